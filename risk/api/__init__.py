@@ -1,0 +1,1 @@
+"""The REST API of the risk app: DRF viewsets on a router, GeoJSON geometries."""

@@ -1,0 +1,1 @@
+"""GeoDjango models of the risk domain (filled in by the QRA issue)."""

@@ -1,0 +1,27 @@
+"""Settings for the test suite: the real PostGIS and Redis, fast password hashing.
+
+The test database is created by pytest-django as ``test_<name>``; Redis database 15 keeps the
+tests' broker traffic apart from a running demo.
+"""
+
+import os
+
+os.environ.setdefault("CELERY_BROKER_URL", "redis://127.0.0.1:6379/15")
+
+from .base import *  # noqa: E402, F403
+from .env import env_str  # noqa: E402
+
+CELERY_BROKER_URL = env_str("CELERY_BROKER_URL", "redis://127.0.0.1:6379/15")
+CELERY_RESULT_BACKEND = env_str("CELERY_RESULT_BACKEND", CELERY_BROKER_URL)
+PASSWORD_HASHERS = ["django.contrib.auth.hashers.MD5PasswordHasher"]
+MEDIA_ROOT = BASE_DIR / "var" / "test-media"  # noqa: F405
+STORAGES = {
+    "default": {"BACKEND": "django.core.files.storage.FileSystemStorage"},
+    "staticfiles": {"BACKEND": "django.contrib.staticfiles.storage.StaticFilesStorage"},
+}
+STATIC_ROOT.mkdir(parents=True, exist_ok=True)  # noqa: F405 - whitenoise wants it to exist
+# Short enough that a chunk whose worker was SIGKILLed is re-delivered within a test, longer
+# than any chunk of the tests' small scenes.
+CELERY_BROKER_TRANSPORT_OPTIONS = {"visibility_timeout": 20}
+CELERY_TASK_TIME_LIMIT = 15
+CELERY_TASK_SOFT_TIME_LIMIT = 12

@@ -1,0 +1,129 @@
+"""Fixtures shared by the whole suite: real Celery worker processes on the real Redis broker.
+
+Workers are separate OS processes (``celery -A rockrisk worker``), never eager mode. They use
+the test database that pytest-django created, so tests that hand work to them must commit
+their data (``@pytest.mark.django_db(transaction=True)``).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+ARTIFACTS = ROOT / "artifacts"
+
+
+class WorkerProcess:
+    """One ``celery worker`` process; ``kill()`` sends SIGKILL to it and its pool."""
+
+    def __init__(self, name: str, env: dict, concurrency: int, pool: str):
+        ARTIFACTS.mkdir(exist_ok=True)
+        self.name = name
+        self.log_path = ARTIFACTS / f"worker-{name}.log"
+        self._log = open(self.log_path, "w")  # noqa: SIM115 - closed in stop()
+        self.process = subprocess.Popen(
+            [
+                sys.executable, "-m", "celery", "-A", "rockrisk", "worker",
+                f"--pool={pool}", f"--concurrency={concurrency}", "-n", f"{name}@%h",
+                "--without-mingle", "--without-gossip", "-l", "info",
+            ],
+            cwd=ROOT, env=env, stdout=self._log, stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
+
+    @property
+    def hostname(self) -> str:
+        import socket
+
+        return f"{self.name}@{socket.gethostname()}"
+
+    def wait_ready(self, app, timeout: float = 60.0) -> None:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if self.process.poll() is not None:
+                raise RuntimeError(f"worker {self.name} exited: see {self.log_path}")
+            replies = app.control.ping(destination=[self.hostname], timeout=1.0)
+            if replies:
+                return
+        raise RuntimeError(f"worker {self.name} did not answer a ping in {timeout} s")
+
+    def kill(self) -> None:
+        """SIGKILL the worker and every process of its session (the pool children)."""
+        os.killpg(self.process.pid, signal.SIGKILL)
+        self.process.wait(timeout=10)
+
+    def stop(self) -> None:
+        if self.process.poll() is None:
+            os.killpg(self.process.pid, signal.SIGTERM)
+            try:
+                self.process.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.process.pid, signal.SIGKILL)
+                self.process.wait(timeout=10)
+        self._log.close()
+
+
+@pytest.fixture(scope="session")
+def worker_env(django_db_setup):
+    """The environment of a worker process: test settings, the test database, the test broker."""
+    from django.conf import settings
+
+    db = settings.DATABASES["default"]
+    env = dict(os.environ)
+    env.update(
+        DJANGO_SETTINGS_MODULE="rockrisk.settings.test",
+        DATABASE_URL=f"postgis://{db['USER']}@{db['HOST'] or '127.0.0.1'}:{db['PORT'] or 5432}/{db['NAME']}",
+        CELERY_BROKER_URL=settings.CELERY_BROKER_URL,
+        CELERY_RESULT_BACKEND=settings.CELERY_RESULT_BACKEND,
+        MEDIA_ROOT=str(settings.MEDIA_ROOT),
+        PYTHONPATH=str(ROOT),
+    )
+    return env
+
+
+@pytest.fixture(scope="session")
+def celery_app():
+    from rockrisk.celery import app
+
+    return app
+
+
+def _purge(app) -> None:
+    with app.connection_for_write() as conn:
+        conn.default_channel.queue_purge("celery")
+
+
+@pytest.fixture
+def start_worker(worker_env, celery_app):
+    """Start real worker processes: ``start_worker(concurrency=1)``; all stopped after the test."""
+    started: list[WorkerProcess] = []
+
+    def _start(concurrency: int = 1, pool: str = "prefork") -> WorkerProcess:
+        worker = WorkerProcess(f"t{uuid.uuid4().hex[:8]}", worker_env, concurrency, pool)
+        started.append(worker)
+        worker.wait_ready(celery_app)
+        return worker
+
+    _purge(celery_app)
+    yield _start
+    for worker in started:
+        worker.stop()
+    _purge(celery_app)
+
+
+@pytest.fixture(scope="session")
+def session_worker(worker_env, celery_app):
+    """One worker shared by the tests that only need the pipeline to run."""
+    _purge(celery_app)
+    worker = WorkerProcess("session", worker_env, 1, "prefork")
+    worker.wait_ready(celery_app)
+    yield worker
+    worker.stop()
