@@ -1,0 +1,54 @@
+#!/usr/bin/env bash
+# `make demo`: migrate, create the admin, load the synthetic demo site, start two Celery
+# workers and beat, analyse the site through them, then serve http://127.0.0.1:8000.
+# `scripts/demo.sh --stop` stops the background processes it started.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PY=${VENV:-.venv}/bin/python
+export DJANGO_SETTINGS_MODULE=${DJANGO_SETTINGS_MODULE:-rockrisk.settings.local}
+RUN=var/run
+LOG=var/log
+mkdir -p "$RUN" "$LOG"
+WORKERS=${ROCKRISK_DEMO_WORKERS:-2}
+
+stop_all() {
+  for pidfile in "$RUN"/*.pid; do
+    [ -e "$pidfile" ] || continue
+    pid=$(cat "$pidfile")
+    if kill -0 "$pid" 2>/dev/null; then kill -TERM -- "-$pid" 2>/dev/null || kill -TERM "$pid" || true; fi
+    rm -f "$pidfile"
+  done
+}
+
+if [ "${1:-}" = "--stop" ]; then stop_all; echo "demo processes stopped"; exit 0; fi
+
+stop_all  # a previous demo's processes
+
+echo "==> migrate"
+"$PY" manage.py migrate --noinput
+echo "==> static files"
+"$PY" manage.py collectstatic --noinput >/dev/null
+
+echo "==> admin user"
+"$PY" manage.py demo_admin
+
+echo "==> demo site (synthetic terrain)"
+"$PY" manage.py demo_site
+
+echo "==> Celery: $WORKERS worker process(es) and beat"
+for i in $(seq 1 "$WORKERS"); do
+  setsid "$PY" -m celery -A rockrisk worker --concurrency=1 -n "demo$i@%h" -l info \
+    >"$LOG/worker$i.log" 2>&1 &
+  echo $! >"$RUN/worker$i.pid"
+done
+setsid "$PY" -m celery -A rockrisk beat -l info --pidfile= \
+  --scheduler django_celery_beat.schedulers:DatabaseScheduler >"$LOG/beat.log" 2>&1 &
+echo $! >"$RUN/beat.pid"
+
+echo "==> analyse the demo site (every volume class x fragmentation on/off x fences on/off)"
+"$PY" manage.py analyse_site --site demo --wait
+
+echo
+echo "==> RockRisk is running at http://127.0.0.1:8000/  (admin: http://127.0.0.1:8000/admin/)"
+echo "    workers and beat keep running in the background; 'make stop' ends them."
+exec "$PY" manage.py runserver 127.0.0.1:8000 --noreload
