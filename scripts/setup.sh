@@ -105,7 +105,7 @@ fi
 
 step "Install RockRisk and compile the simulator (pip install -e .)"
 "$VENV/bin/python" -m pip install -q --no-build-isolation -e ".[dev]"
-"$VENV/bin/python" -c "import simulator, sys; print('    simulator', simulator.__version__)"
+"$VENV/bin/python" -c "import simulator._trajectory; print('    simulator kernel built')"
 
 step "Front-end packages (npm ci)"
 if [ -f frontend/package.json ]; then

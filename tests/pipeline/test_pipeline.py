@@ -1,0 +1,168 @@
+"""The analysis pipeline end to end on real Celery worker processes, PostGIS and Redis.
+
+Every test here commits its data (transactional_db), because the workers are other processes.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from risk import pipeline, services
+from risk.models import Chunk, Deposit, Scenario, SectionChunkResult, SectionReach, Status
+
+from tests.pipeline.scene import build_site
+
+pytestmark = [pytest.mark.celery_worker, pytest.mark.django_db(transaction=True)]
+
+
+@pytest.fixture
+def media(settings):
+    """The workers read the files this process stores: both use the test MEDIA_ROOT."""
+    return settings.MEDIA_ROOT
+
+
+def wait_done(analysis, timeout: float = 240.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        analysis.refresh_from_db()
+        if analysis.status in (Status.DONE, Status.FAILED):
+            break
+        time.sleep(0.3)
+    assert analysis.status == Status.DONE, f"analysis {analysis.status}: {analysis.error}"
+    return analysis
+
+
+def snapshot(analysis) -> dict:
+    """Everything an analysis produced, as plain comparable data (ids of the run excluded)."""
+    out = {}
+    for scenario in Scenario.objects.filter(analysis=analysis).select_related("volume_class"):
+        key = (scenario.volume_class.label, scenario.fragmentation, scenario.fences)
+        reaches = {
+            r.section.name: (r.n_releases, r.distribution, r.mean_width, r.reach_probability)
+            for r in SectionReach.objects.filter(scenario=scenario).select_related("section")
+        }
+        deposits = sorted(
+            (d.release, round(d.geom.x, 9), round(d.geom.y, 9), d.volume_m3, d.generation)
+            for d in Deposit.objects.filter(scenario=scenario)
+        )
+        rasters = {}
+        for raster in scenario.rasters.all():
+            import rasterio
+
+            with rasterio.open(raster.file.path) as src:
+                rasters[raster.kind] = src.read(1).tobytes()
+        out[key] = {"reaches": reaches, "deposits": deposits, "rasters": rasters}
+    return out
+
+
+def run_analysis(site, n_workers_started: list | None = None):
+    analysis = services.analysis_request(site=site)
+    pipeline.analysis_enqueue(analysis.id)
+    return analysis
+
+
+def test_small_site_end_to_end_matches_the_simulator_run_directly(start_worker, media, tmp_path):
+    from risk import reach
+    from simulator import simulate
+
+    site = build_site(tmp_path)
+    start_worker()
+    analysis = wait_done(run_analysis(site))
+
+    scenarios = Scenario.objects.filter(analysis=analysis)
+    assert scenarios.count() == 2 * 2 * 2
+    assert all(s.chunks_done == s.chunks_total == 6 for s in scenarios)
+    assert pipeline.analysis_progress(analysis)["fraction"] == 1.0
+
+    # one scenario recomputed here, in this process, in one call: same P_f(X/D) and W_f
+    scenario = scenarios.get(volume_class__order=1, fragmentation=True, fences=False)
+    terrain, releases, params, fences, lines, sections = pipeline.scenario_inputs(scenario)
+    direct = simulate(terrain, releases, params, fences=fences, control_lines=lines,
+                      fragmentation=True, seed=scenario.seed, release_start=0,
+                      n_releases=scenario.n_releases)
+    reached_any = False
+    for index, section in enumerate(sections):
+        counts, widths = reach.section_reach_counts(direct.crossings, index, 0, scenario.n_releases)
+        distribution, mean_width = reach.reach_distribution(counts, widths)
+        stored = SectionReach.objects.get(scenario=scenario, section=section)
+        assert reach.int_keys(stored.distribution) == pytest.approx(distribution, abs=1e-15)
+        assert reach.int_keys(stored.mean_width) == pytest.approx(mean_width, abs=1e-9)
+        reached_any |= stored.reach_probability > 0
+    assert reached_any, "the scene is built so that blocks reach the trail"
+    # rasters: merged over chunks == the direct run
+    import rasterio
+
+    raster = scenario.rasters.get(kind="max_energy_kj")
+    with rasterio.open(raster.file.path) as src:
+        stored_energy = src.read(1)
+    np.testing.assert_allclose(stored_energy, (direct.rasters["max_energy"] * 1e-3).astype("float32"))
+    # fences change the outcome of the unfragmented scenario of the large class
+    free = scenarios.get(volume_class__order=1, fragmentation=False, fences=False)
+    fenced = scenarios.get(volume_class__order=1, fragmentation=False, fences=True)
+    p_free = sum(r.reach_probability for r in free.reaches.all())
+    p_fenced = sum(r.reach_probability for r in fenced.reaches.all())
+    assert p_fenced < p_free
+
+
+def test_a_chunk_delivered_twice_counts_once(start_worker, media, tmp_path):
+    from risk.tasks import run_chunk
+
+    site = build_site(tmp_path)
+    analysis = services.analysis_request(site=site)
+    chunk = Chunk.objects.filter(scenario__analysis=analysis).order_by("id").first()
+    start_worker(concurrency=2)
+    first, second = run_chunk.delay(chunk.id), run_chunk.delay(chunk.id)
+    outcomes = sorted([first.get(timeout=60), second.get(timeout=60)])
+    assert outcomes[0] in {"already done", "duplicate discarded"}
+    assert outcomes[1] == "stored"
+    chunk.refresh_from_db()
+    assert chunk.status == Status.DONE
+    assert SectionChunkResult.objects.filter(chunk=chunk).count() == site.trail_sections.count()
+    scenario = chunk.scenario
+    scenario.refresh_from_db()
+    assert scenario.chunks_done == 1
+    deposits_once = Deposit.objects.filter(chunk=chunk).count()
+    assert run_chunk.delay(chunk.id).get(timeout=60) == "already done"
+    assert Deposit.objects.filter(chunk=chunk).count() == deposits_once
+
+
+def test_one_and_two_workers_give_identical_results(start_worker, media, tmp_path):
+    site = build_site(tmp_path)
+    one = start_worker()
+    a1 = wait_done(run_analysis(site))
+    first = snapshot(a1)
+    one.stop()
+    start_worker()
+    start_worker()
+    a2 = wait_done(run_analysis(site))
+    workers = set(Chunk.objects.filter(scenario__analysis=a2).values_list("worker", flat=True))
+    assert len(workers) >= 1
+    assert snapshot(a2) == first
+
+
+def test_a_worker_killed_mid_analysis_resumes_to_identical_results(start_worker, media, tmp_path):
+    site = build_site(tmp_path)
+    reference_worker = start_worker()
+    reference = snapshot(wait_done(run_analysis(site)))
+    reference_worker.stop()
+
+    victim = start_worker()
+    analysis = run_analysis(site)
+    total = Chunk.objects.filter(scenario__analysis=analysis).count()
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        done = Chunk.objects.filter(scenario__analysis=analysis, status=Status.DONE).count()
+        if done >= 3:
+            break
+        time.sleep(0.05)
+    victim.kill()  # SIGKILL, mid-analysis
+    done_at_kill = Chunk.objects.filter(scenario__analysis=analysis, status=Status.DONE).count()
+    assert 0 < done_at_kill < total, "the kill must land mid-analysis"
+    start_worker()  # a new worker picks up the queue and, after the visibility timeout, the lost chunk
+    wait_done(analysis, timeout=300)
+    assert snapshot(analysis) == reference
+    attempts = Chunk.objects.filter(scenario__analysis=analysis).values_list("attempts", flat=True)
+    assert max(attempts) >= 1
