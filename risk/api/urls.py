@@ -1,7 +1,15 @@
-"""API routes."""
+"""API routes (docs/risk-design.md)."""
 
 from rest_framework.routers import DefaultRouter
 
+from . import views
+
 router = DefaultRouter()
+router.register("sites", views.SiteViewSet, basename="site")
+router.register("sections", views.TrailSectionViewSet, basename="section")
+router.register("fences", views.FenceViewSet, basename="fence")
+router.register("sources", views.SourceAreaViewSet, basename="source")
+router.register("analyses", views.AnalysisViewSet, basename="analysis")
+router.register("scenarios", views.ScenarioViewSet, basename="scenario")
 
 urlpatterns = router.urls

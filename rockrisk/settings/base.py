@@ -129,6 +129,7 @@ SPECTACULAR_SETTINGS = {
     "DESCRIPTION": "Sites, trail sections, fences, scenarios and the fragment-aware QRA.",
     "VERSION": "0.1.0",
     "SERVE_INCLUDE_SCHEMA": False,
+    "SERVE_PERMISSIONS": ["risk.api.permissions.EngineerReadAdminWrite"],
 }
 
 # --- Celery on Redis -----------------------------------------------------------------------

@@ -1,0 +1,251 @@
+"""Serializers: thin; GeoJSON in EPSG:4326 on the way out, any SRID on the way in; writes go
+through ``risk.services``."""
+
+from __future__ import annotations
+
+from django.core.exceptions import ValidationError as DjangoValidationError
+from drf_spectacular.types import OpenApiTypes
+from drf_spectacular.utils import extend_schema_field
+from rest_framework import serializers
+from rest_framework_gis.fields import GeometryField
+from rest_framework_gis.serializers import GeoFeatureModelSerializer
+
+from risk import selectors, services
+from risk.models import Analysis, Deposit, Fence, Scenario, Site, SourceArea, TrailSection
+
+WGS84 = 4326
+
+
+class WGS84GeometryField(GeometryField):
+    """GeoJSON in EPSG:4326 (lon, lat) for Leaflet; input GeoJSON is WGS84 unless it has a crs,
+    and is transformed to the site's CRS by the services."""
+
+    def __init__(self, **kwargs):
+        kwargs.setdefault("precision", 7)  # ~1 cm
+        super().__init__(**kwargs)
+
+    def to_representation(self, value):
+        if value is not None and not isinstance(value, dict) and value.srid not in (None, WGS84):
+            value = value.transform(WGS84, clone=True)
+        return super().to_representation(value)
+
+
+def django_errors(exc: DjangoValidationError) -> serializers.ValidationError:
+    if hasattr(exc, "error_dict"):
+        return serializers.ValidationError(exc.message_dict)
+    return serializers.ValidationError({"non_field_errors": exc.messages})
+
+
+@extend_schema_field(
+    {
+        "type": "object",
+        "properties": {
+            "chunks_done": {"type": "integer"},
+            "chunks_total": {"type": "integer"},
+            "fraction": {"type": "number"},
+        },
+    }
+)
+class ProgressField(serializers.Field):
+    """{chunks_done, chunks_total, fraction (0..1)} of an analysis (annotated) or a scenario."""
+
+    def __init__(self, **kwargs):
+        kwargs["source"] = "*"
+        kwargs["read_only"] = True
+        super().__init__(**kwargs)
+
+    def to_representation(self, value):
+        return selectors.progress_of(value)
+
+
+class AnalysisSerializer(serializers.ModelSerializer):
+    progress = ProgressField()
+
+    class Meta:
+        model = Analysis
+        fields = [
+            "id",
+            "site",
+            "status",
+            "progress",
+            "created",
+            "started",
+            "finished",
+            "error",
+            "mf_table",
+        ]
+        read_only_fields = fields
+
+
+class AnalysisSummarySerializer(serializers.ModelSerializer):
+    progress = ProgressField()
+
+    class Meta:
+        model = Analysis
+        fields = ["id", "status", "finished", "progress"]
+        read_only_fields = fields
+
+
+class SiteSerializer(serializers.ModelSerializer):
+    last_analysis = AnalysisSummarySerializer(read_only=True, allow_null=True)
+
+    class Meta:
+        model = Site
+        fields = ["id", "name", "slug", "srid", "is_synthetic", "stale", "last_analysis"]
+        read_only_fields = fields
+
+
+class SiteDetailSerializer(SiteSerializer):
+    bounds_wgs84 = serializers.SerializerMethodField(
+        help_text="[[south, west], [north, east]] in degrees (Leaflet's LatLngBounds)."
+    )
+    bounds = serializers.SerializerMethodField(
+        help_text="[xmin, ymin, xmax, ymax] in the site CRS (m)."
+    )
+
+    class Meta(SiteSerializer.Meta):
+        fields = SiteSerializer.Meta.fields + [
+            "description",
+            "cell_size",
+            "width",
+            "height",
+            "transform",
+            "bounds",
+            "bounds_wgs84",
+            "parameters",
+            "created",
+            "updated",
+        ]
+        read_only_fields = fields
+
+    @extend_schema_field({"type": "array", "items": {"type": "array", "items": {"type": "number"}}})
+    def get_bounds_wgs84(self, site: Site):
+        xmin, ymin, xmax, ymax = site.extent.transform(WGS84, clone=True).extent
+        return [[ymin, xmin], [ymax, xmax]]
+
+    @extend_schema_field({"type": "array", "items": {"type": "number"}})
+    def get_bounds(self, site: Site):
+        return list(site.extent.extent)
+
+
+class _FeatureSerializer(GeoFeatureModelSerializer):
+    """Create and update through the services (geometry checked, transformed, inside the DEM)."""
+
+    create_service = None
+
+    def create(self, validated_data):
+        try:
+            return type(self).create_service(**validated_data)
+        except DjangoValidationError as exc:
+            raise django_errors(exc) from exc
+
+    def update(self, instance, validated_data):
+        validated_data.pop("site", None)
+        try:
+            return services.site_feature_update(instance=instance, **validated_data)
+        except DjangoValidationError as exc:
+            raise django_errors(exc) from exc
+
+
+class TrailSectionSerializer(_FeatureSerializer):
+    geom = WGS84GeometryField()
+    length_m = serializers.SerializerMethodField(help_text="Length in the site CRS (m).")
+    create_service = staticmethod(services.trail_section_create)
+
+    class Meta:
+        model = TrailSection
+        geo_field = "geom"
+        id_field = False  # "id" stays in the properties (docs/risk-design.md)
+        fields = [
+            "id",
+            "site",
+            "name",
+            "visitors_per_day",
+            "person_width_m",
+            "walking_speed_kmh",
+            "length_m",
+        ]
+
+    @extend_schema_field(OpenApiTypes.DOUBLE)
+    def get_length_m(self, obj) -> float:
+        return obj.geom.length
+
+
+class FenceSerializer(_FeatureSerializer):
+    geom = WGS84GeometryField()
+    length_m = serializers.SerializerMethodField(help_text="Length in the site CRS (m).")
+    create_service = staticmethod(services.fence_create)
+
+    class Meta:
+        model = Fence
+        geo_field = "geom"
+        id_field = False  # "id" stays in the properties (docs/risk-design.md)
+        fields = ["id", "site", "name", "height_m", "capacity_kj", "length_m"]
+
+    @extend_schema_field(OpenApiTypes.DOUBLE)
+    def get_length_m(self, obj) -> float:
+        return obj.geom.length
+
+
+class SourceAreaSerializer(_FeatureSerializer):
+    geom = WGS84GeometryField()
+    area_m2 = serializers.SerializerMethodField(help_text="Area in the site CRS (m2).")
+    create_service = staticmethod(services.source_area_create)
+
+    class Meta:
+        model = SourceArea
+        geo_field = "geom"
+        id_field = False  # "id" stays in the properties (docs/risk-design.md)
+        fields = ["id", "site", "name", "weight", "area_m2"]
+
+    @extend_schema_field(OpenApiTypes.DOUBLE)
+    def get_area_m2(self, obj) -> float:
+        return obj.geom.area
+
+
+class ScenarioSerializer(serializers.ModelSerializer):
+    progress = ProgressField()
+    volume_class_label = serializers.CharField(source="volume_class.label", read_only=True)
+
+    class Meta:
+        model = Scenario
+        fields = [
+            "id",
+            "analysis",
+            "site",
+            "volume_class",
+            "volume_class_label",
+            "fragmentation",
+            "fences",
+            "n_releases",
+            "seed",
+            "chunk_size",
+            "status",
+            "chunks_done",
+            "chunks_total",
+            "progress",
+            "started",
+            "finished",
+            "elapsed_s",
+            "error",
+        ]
+        read_only_fields = fields
+
+
+class DepositSerializer(GeoFeatureModelSerializer):
+    geom = WGS84GeometryField()
+    volume_class = serializers.IntegerField(source="scenario.volume_class_id", read_only=True)
+
+    class Meta:
+        model = Deposit
+        geo_field = "geom"
+        id_field = False  # "id" stays in the properties (docs/risk-design.md)
+        fields = ["id", "volume_m3", "release", "generation", "status", "runout_m", "volume_class"]
+        read_only_fields = fields
+
+
+class AnalysisStartedSerializer(serializers.Serializer):
+    analysis_id = serializers.IntegerField()
+    status = serializers.CharField()
+    scenarios = serializers.IntegerField()
+    chunks = serializers.IntegerField()

@@ -1,0 +1,749 @@
+"""The fragment-aware QRA arithmetic (thesis Eq. 2.2, 4.22, 4.23; table 5.4).
+
+Pure functions, no Django, no database. For one trail section ``j`` and one configuration
+(fragmentation on/off, fences on/off)::
+
+    R_j = sum_i sum_{f >= 1} N_i * P_f(X/D)_i * P_f(T/X)_j * V_if
+
+    P_f(T/X)_j = min(1, f_p * (W_f + l_p) / (24 * 1000 * v_p))         (Eq. 4.23)
+
+with ``N_i`` the annual frequency of volume class ``i`` (events/yr), ``P_f(X/D)`` the
+probability that exactly ``f`` fragments of one release reach the section, ``W_f`` the mean
+affected width of those releases (m, see ``docs/adr/0004-affected-width.md``), ``f_p`` the
+visitor flow (persons/day), ``l_p`` the width of a person (m), ``v_p`` the walking speed (km/h)
+and ``V_if`` the vulnerability (0..1). The unfragmented case is the same formula with one block
+(``f`` in {0, 1}).
+
+Units: frequencies and risks per year; widths in m; speeds in km/h; flows in persons/day.
+
+Reading of Eq. 4.23: ``f_p / (24 * 1000 * v_p)`` is the linear density of walkers on the trail
+(persons per m: flow divided by speed), so ``f_p (W + l_p) / (24 000 v_p)`` is the expected
+number of persons inside the strip of width ``W + l_p`` that a rockfall of front width ``W``
+hits. Capped at 1 it is used as the probability that "the element" is there; the thesis's
+"individual risk" is therefore, below the cap, numerically the expected annual number of
+fatalities on the section (:func:`expected_fatalities` drops the cap).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, field
+from typing import Any, NamedTuple, Protocol, TypeAlias
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from risk.reach import int_keys
+
+__all__ = [
+    "ClassInput",
+    "ClassRisk",
+    "ConfidenceInterval",
+    "ExposedSection",
+    "FenceReduction",
+    "Reduction",
+    "SectionRisk",
+    "bootstrap_ci",
+    "class_risk",
+    "class_risk_from_exposures",
+    "expected_fatalities",
+    "exposure",
+    "fence_reduction",
+    "fn_curve",
+    "persons_in_strip",
+    "section_risk",
+]
+
+HOURS_PER_DAY = 24.0
+METRES_PER_KM = 1000.0
+# tolerance on sum_f P_f <= 1 (probabilities computed from counts may round up)
+_PROBABILITY_SLACK = 1e-9
+
+Vulnerability: TypeAlias = (
+    float | Mapping[int, float] | Mapping[str, float] | Callable[[int], float]
+)
+
+
+class SectionLike(Protocol):
+    """What the risk engine reads from a trail section (``risk.models.TrailSection`` fits)."""
+
+    visitors_per_day: float
+    person_width_m: float
+    walking_speed_kmh: float
+
+
+@dataclass(frozen=True)
+class ExposedSection:
+    """The exposure parameters of one trail section.
+
+    Parameters
+    ----------
+    visitors_per_day : float
+        f_p, visitor flow, persons/day, >= 0.
+    person_width_m : float
+        l_p, width of a person, m, > 0.
+    walking_speed_kmh : float
+        v_p, mean walking speed, km/h, > 0.
+    name : str
+        For reports only.
+    """
+
+    visitors_per_day: float
+    person_width_m: float = 0.5
+    walking_speed_kmh: float = 4.0
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        _check_section(self)
+
+
+def _check_section(section: SectionLike) -> None:
+    _check_flow_width_speed(
+        float(section.visitors_per_day),
+        0.0,
+        float(section.person_width_m),
+        float(section.walking_speed_kmh),
+    )
+
+
+def _check_flow_width_speed(
+    visitors_per_day: float,
+    affected_width_m: float,
+    person_width_m: float,
+    walking_speed_kmh: float,
+) -> None:
+    if not math.isfinite(visitors_per_day) or visitors_per_day < 0:
+        raise ValueError(
+            f"visitor flow f_p must be a finite number >= 0 persons/day, got {visitors_per_day!r}"
+        )
+    if not math.isfinite(affected_width_m) or affected_width_m < 0:
+        raise ValueError(
+            f"affected width W must be a finite number >= 0 m, got {affected_width_m!r}"
+        )
+    if not math.isfinite(person_width_m) or person_width_m <= 0:
+        raise ValueError(f"person width l_p must be > 0 m, got {person_width_m!r}")
+    if not math.isfinite(walking_speed_kmh) or walking_speed_kmh <= 0:
+        raise ValueError(f"walking speed v_p must be > 0 km/h, got {walking_speed_kmh!r}")
+
+
+def persons_in_strip(
+    visitors_per_day: float,
+    affected_width_m: float,
+    person_width_m: float,
+    walking_speed_kmh: float,
+) -> float:
+    """Expected number of walkers inside the strip a rockfall hits: Eq. 4.23 without the cap.
+
+    Parameters
+    ----------
+    visitors_per_day : float
+        f_p, persons/day, >= 0.
+    affected_width_m : float
+        W_f, width of the rockfall front on the trail, m, >= 0.
+    person_width_m : float
+        l_p, width of a person, m, > 0.
+    walking_speed_kmh : float
+        v_p, mean walking speed, km/h, > 0.
+
+    Returns
+    -------
+    float
+        ``f_p (W_f + l_p) / (24 * 1000 * v_p)``, persons (dimensionless), >= 0.
+
+    Raises
+    ------
+    ValueError
+        On a negative flow or width, or a non-positive person width or speed.
+    """
+    # float(): model fields may hand over Decimal or int values
+    flow, width, person, speed = (
+        float(value)
+        for value in (visitors_per_day, affected_width_m, person_width_m, walking_speed_kmh)
+    )
+    _check_flow_width_speed(flow, width, person, speed)
+    metres_walked_per_day = HOURS_PER_DAY * METRES_PER_KM * speed
+    return flow * (width + person) / metres_walked_per_day
+
+
+def exposure(
+    visitors_per_day: float,
+    affected_width_m: float,
+    person_width_m: float,
+    walking_speed_kmh: float,
+) -> float:
+    """P_f(T/X), the probability that a walker is in the path of the rockfall (Eq. 4.23).
+
+    Parameters
+    ----------
+    visitors_per_day : float
+        f_p, persons/day, >= 0.
+    affected_width_m : float
+        W_f, width of the rockfall front on the trail, m, >= 0.
+    person_width_m : float
+        l_p, width of a person, m, > 0.
+    walking_speed_kmh : float
+        v_p, mean walking speed, km/h, > 0.
+
+    Returns
+    -------
+    float
+        ``min(1, f_p (W_f + l_p) / (24 * 1000 * v_p))``, between 0 and 1.
+
+    Raises
+    ------
+    ValueError
+        On a negative flow or width, or a non-positive person width or speed.
+
+    Examples
+    --------
+    >>> round(exposure(1400, 0.2, 0.5, 4.0), 4)
+    0.0102
+    """
+    return min(
+        1.0, persons_in_strip(visitors_per_day, affected_width_m, person_width_m, walking_speed_kmh)
+    )
+
+
+def _vulnerability_of(vulnerability: Vulnerability, fragments: int) -> float:
+    """V for ``fragments`` fragments: a constant, a callable, or a step mapping.
+
+    A mapping ``{f_min: V}`` is read as a step function (as ``Vulnerability.fragments_min`` in
+    the models): V(f) is the value of the largest key <= f.
+    """
+    if isinstance(vulnerability, Mapping):
+        steps = int_keys(vulnerability)
+        below = [f_min for f_min in steps if f_min <= fragments]
+        if not below:
+            raise ValueError(
+                f"vulnerability has no value for f = {fragments} fragments "
+                f"(its smallest key is {min(steps) if steps else 'missing'})"
+            )
+        value = steps[max(below)]
+    elif callable(vulnerability):
+        value = vulnerability(fragments)
+    else:
+        value = vulnerability
+    value = float(value)
+    if not (0.0 <= value <= 1.0):
+        raise ValueError(f"vulnerability must be between 0 and 1, got {value} for f = {fragments}")
+    return value
+
+
+@dataclass(frozen=True)
+class ClassInput:
+    """The simulated and tabled inputs of one volume class for one section and configuration.
+
+    Parameters
+    ----------
+    label : str
+        Volume class, e.g. ``"0.5-5 m3"``.
+    annual_frequency : float
+        N_i, events/yr, >= 0.
+    distribution : mapping of int (or str) to float
+        ``{f: P_f(X/D)}``, probability that exactly f fragments of one release reach the
+        section; f = 0 may be present and is ignored; the values sum to <= 1.
+    widths : mapping of int (or str) to float
+        ``{f: W_f}``, mean affected width, m; needed for every f >= 1 with P_f > 0.
+    vulnerability : float, mapping or callable
+        V_if in 0..1: one value for all f, a step mapping ``{f_min: V}`` (V(f) = value of the
+        largest key <= f), or a callable ``f -> V``.
+    """
+
+    label: str
+    annual_frequency: float
+    distribution: Mapping[int, float] | Mapping[str, float]
+    widths: Mapping[int, float] | Mapping[str, float]
+    vulnerability: Vulnerability = 1.0
+
+
+@dataclass(frozen=True)
+class ClassRisk:
+    """One row of the risk breakdown (thesis table 5.4).
+
+    Attributes
+    ----------
+    label : str
+        Volume class.
+    annual_frequency : float
+        N_i, events/yr.
+    vulnerability : float
+        V, the P_f-weighted mean of V_f over f >= 1 (V(1) when nothing reaches).
+    reach_probability : float
+        P(X:D) = sum_{f >= 1} P_f(X/D).
+    exposure : float
+        P(T:X), the P_f-weighted mean of P_f(T/X) over f >= 1 (0 when nothing reaches).
+    risk : float
+        N_i * sum_f P_f(X/D) * P_f(T/X) * V_f, annual probability of loss of life.
+        Equal to N_i * V * P(X:D) * P(T:X) when V does not depend on f.
+    exposures : dict of int to float
+        ``{f: P_f(T/X)}`` for the f that reach.
+    contributions : dict of int to float
+        ``{f: N_i P_f P_f(T/X) V_f}``, per year; they sum to ``risk``.
+    """
+
+    label: str
+    annual_frequency: float
+    vulnerability: float
+    reach_probability: float
+    exposure: float
+    risk: float
+    exposures: dict[int, float] = field(default_factory=dict)
+    contributions: dict[int, float] = field(default_factory=dict)
+
+
+def _checked_distribution(distribution: Mapping[Any, float], label: str) -> dict[int, float]:
+    probabilities = int_keys(distribution)
+    for f, p in probabilities.items():
+        if f < 0:
+            raise ValueError(f"class {label!r}: number of fragments f = {f} is negative")
+        if not (math.isfinite(p) and 0.0 <= p <= 1.0):
+            raise ValueError(f"class {label!r}: P_{f}(X/D) = {p!r} is not a probability")
+    if sum(probabilities.values()) > 1.0 + _PROBABILITY_SLACK:
+        raise ValueError(
+            f"class {label!r}: P_f(X/D) sum to {sum(probabilities.values())} > 1 over f"
+        )
+    return {f: float(p) for f, p in probabilities.items() if f >= 1 and p > 0.0}
+
+
+def _checked_frequency(annual_frequency: float, label: str) -> float:
+    if not (math.isfinite(annual_frequency) and annual_frequency >= 0):
+        raise ValueError(
+            f"class {label!r}: annual frequency N_i must be >= 0 events/yr, "
+            f"got {annual_frequency!r}"
+        )
+    return float(annual_frequency)
+
+
+def class_risk_from_exposures(
+    label: str,
+    annual_frequency: float,
+    distribution: Mapping[int, float] | Mapping[str, float],
+    exposures: Mapping[int, float] | Mapping[str, float],
+    vulnerability: Vulnerability = 1.0,
+) -> ClassRisk:
+    """Risk of one volume class from P_f(X/D), P_f(T/X) and V_f (no section needed).
+
+    Parameters
+    ----------
+    label : str
+        Volume class.
+    annual_frequency : float
+        N_i, events/yr, >= 0.
+    distribution : mapping of int (or str) to float
+        ``{f: P_f(X/D)}``; f = 0 ignored.
+    exposures : mapping of int (or str) to float
+        ``{f: P_f(T/X)}`` in 0..1, for every f >= 1 with P_f > 0.
+    vulnerability : float, mapping or callable
+        As in :class:`ClassInput`.
+
+    Returns
+    -------
+    ClassRisk
+    """
+    frequency = _checked_frequency(annual_frequency, label)
+    reaching = _checked_distribution(distribution, label)
+    exposure_of = int_keys(exposures)
+    terms: list[tuple[int, float, float, float]] = []
+    for f, p in reaching.items():
+        if f not in exposure_of:
+            raise ValueError(f"class {label!r}: no exposure P_f(T/X) for f = {f}")
+        e = float(exposure_of[f])
+        if not (math.isfinite(e) and 0.0 <= e <= 1.0):
+            raise ValueError(f"class {label!r}: P_{f}(T/X) = {e!r} is not a probability")
+        terms.append((f, p, e, _vulnerability_of(vulnerability, f)))
+    return _class_risk(label, frequency, terms, vulnerability)
+
+
+def _class_risk(
+    label: str,
+    frequency: float,
+    terms: list[tuple[int, float, float, float]],
+    vulnerability: Vulnerability,
+) -> ClassRisk:
+    reach = math.fsum(p for _, p, _, _ in terms)
+    contributions = {f: frequency * p * e * v for f, p, e, v in terms}
+    if reach > 0.0:
+        mean_exposure = math.fsum(p * e for _, p, e, _ in terms) / reach
+        mean_vulnerability = math.fsum(p * v for _, p, _, v in terms) / reach
+    else:
+        mean_exposure = 0.0
+        mean_vulnerability = _vulnerability_of(vulnerability, 1)
+    return ClassRisk(
+        label=label,
+        annual_frequency=frequency,
+        vulnerability=mean_vulnerability,
+        reach_probability=reach,
+        exposure=mean_exposure,
+        risk=math.fsum(contributions.values()),
+        exposures={f: e for f, _, e, _ in terms},
+        contributions=contributions,
+    )
+
+
+def _reaching_terms(
+    volume_class: ClassInput, section: SectionLike, *, capped: bool
+) -> list[tuple[int, float, float, float]]:
+    """(f, P_f, exposure or persons in strip, V_f) for each f >= 1 with P_f > 0."""
+    label = volume_class.label
+    reaching = _checked_distribution(volume_class.distribution, label)
+    widths = int_keys(volume_class.widths)
+    of_width = exposure if capped else persons_in_strip
+    terms = []
+    for f, p in reaching.items():
+        if f not in widths:
+            raise ValueError(f"class {label!r}: no affected width W_f for f = {f}")
+        e = of_width(
+            section.visitors_per_day,
+            float(widths[f]),
+            section.person_width_m,
+            section.walking_speed_kmh,
+        )
+        terms.append((f, p, e, _vulnerability_of(volume_class.vulnerability, f)))
+    return terms
+
+
+def class_risk(volume_class: ClassInput, section: SectionLike) -> ClassRisk:
+    """Risk of one volume class on one section: N_i sum_f P_f(X/D) P_f(T/X) V_f (Eq. 4.22).
+
+    Parameters
+    ----------
+    volume_class : ClassInput
+        N_i, P_f(X/D), W_f (m) and V of the class.
+    section : ExposedSection or any object with ``visitors_per_day`` (persons/day),
+        ``person_width_m`` (m) and ``walking_speed_kmh`` (km/h)
+
+    Returns
+    -------
+    ClassRisk
+        N_i, V, P(X:D), P(T:X), the risk (annual probability of loss of life) and its parts.
+    """
+    _check_section(section)
+    frequency = _checked_frequency(volume_class.annual_frequency, volume_class.label)
+    terms = _reaching_terms(volume_class, section, capped=True)
+    return _class_risk(volume_class.label, frequency, terms, volume_class.vulnerability)
+
+
+@dataclass(frozen=True)
+class SectionRisk:
+    """The risk breakdown of one section and configuration (thesis table 5.4).
+
+    Attributes
+    ----------
+    name : str
+    classes : tuple of ClassRisk
+        One row per volume class, in input order.
+    total : float
+        Sum of the class risks: the annual probability of loss of life, per year.
+    """
+
+    name: str
+    classes: tuple[ClassRisk, ...]
+    total: float
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready: ``{name, total_risk, classes: [{label, annual_frequency, ...}]}``."""
+        return {
+            "name": self.name,
+            "total_risk": self.total,
+            "classes": [
+                {
+                    "label": row.label,
+                    "annual_frequency": row.annual_frequency,
+                    "vulnerability": row.vulnerability,
+                    "reach_probability": row.reach_probability,
+                    "exposure": row.exposure,
+                    "risk": row.risk,
+                }
+                for row in self.classes
+            ],
+        }
+
+
+def section_risk(classes: Iterable[ClassInput], section: SectionLike) -> SectionRisk:
+    """Risk of one section over all volume classes: R_j = sum_i R_ij.
+
+    Parameters
+    ----------
+    classes : iterable of ClassInput
+        One per volume class.
+    section : ExposedSection or any object with ``visitors_per_day`` (persons/day),
+        ``person_width_m`` (m) and ``walking_speed_kmh`` (km/h); ``name`` is used if present.
+
+    Returns
+    -------
+    SectionRisk
+        Per-class rows and the total annual probability of loss of life.
+
+    Notes
+    -----
+    The total is the sum over classes, as in the thesis (Eq. 2.2); for the small values of
+    practice it equals the probability of at least one fatal event, 1 - exp(-sum).
+    """
+    rows = tuple(class_risk(volume_class, section) for volume_class in classes)
+    return SectionRisk(
+        name=str(getattr(section, "name", "")),
+        classes=rows,
+        total=math.fsum(row.risk for row in rows),
+    )
+
+
+# -- beyond the thesis ----------------------------------------------------------------------
+
+
+class ConfidenceInterval(NamedTuple):
+    """A point estimate and a bootstrap percentile interval (same unit as the values)."""
+
+    estimate: float
+    low: float | None
+    high: float | None
+    level: float
+
+
+def bootstrap_ci(
+    chunk_values: ArrayLike,
+    weights: ArrayLike | None = None,
+    n_boot: int = 2000,
+    seed: int = 0,
+    level: float = 0.95,
+) -> ConfidenceInterval:
+    """Confidence interval of a risk from the spread between simulation chunks.
+
+    The estimate is the weighted mean of the chunk values (weights = releases per chunk). The
+    chunks are resampled with replacement ``n_boot`` times (a fixed ``seed``, so the interval
+    is reproducible) and the interval is the central ``level`` range of the resampled means
+    (percentile bootstrap).
+
+    Parameters
+    ----------
+    chunk_values : array_like of shape (n_chunks,)
+        The quantity computed from each chunk alone, e.g. the class or section risk per year.
+    weights : array_like of shape (n_chunks,), optional
+        Releases per chunk, > 0; equal weights if omitted.
+    n_boot : int
+        Number of bootstrap resamples, >= 1.
+    seed : int
+        Seed of the resampling (``numpy.random.default_rng``).
+    level : float
+        Coverage, 0 < level < 1.
+
+    Returns
+    -------
+    ConfidenceInterval
+        ``(estimate, low, high, level)``; ``low`` and ``high`` are None with fewer than two
+        chunks (no spread to learn from).
+
+    Notes
+    -----
+    This is Monte Carlo (sampling) uncertainty only: N_i, V and the simulator parameters are
+    taken as exact. The risk is linear in the per-release counts and widths below the exposure
+    cap, so the weighted mean of chunk risks equals the risk of the pooled chunks there.
+    """
+    values = np.asarray(chunk_values, dtype=np.float64).ravel()
+    if values.size == 0:
+        raise ValueError("bootstrap_ci needs at least one chunk value")
+    if not np.all(np.isfinite(values)):
+        raise ValueError("chunk values must be finite")
+    if weights is None:
+        w = np.ones_like(values)
+    else:
+        w = np.asarray(weights, dtype=np.float64).ravel()
+        if w.shape != values.shape:
+            raise ValueError(f"weights has {w.size} entries for {values.size} chunk values")
+        if not (np.all(np.isfinite(w)) and np.all(w > 0)):
+            raise ValueError("weights (releases per chunk) must be finite and > 0")
+    if int(n_boot) != n_boot or n_boot < 1:
+        raise ValueError(f"n_boot must be an integer >= 1, got {n_boot!r}")
+    if not (0.0 < level < 1.0):
+        raise ValueError(f"level must be between 0 and 1 (exclusive), got {level!r}")
+    estimate = float(np.sum(w * values) / np.sum(w))
+    if values.size < 2:
+        return ConfidenceInterval(estimate, None, None, level)
+    rng = np.random.default_rng(seed)
+    picks = rng.integers(0, values.size, size=(int(n_boot), values.size))
+    picked_w = w[picks]
+    means = np.sum(picked_w * values[picks], axis=1) / np.sum(picked_w, axis=1)
+    tail = (1.0 - level) / 2.0
+    low, high = np.quantile(means, [tail, 1.0 - tail])
+    return ConfidenceInterval(estimate, float(low), float(high), level)
+
+
+class Reduction(NamedTuple):
+    """Risk reduction: ``absolute`` = without - with (per year); ``relative`` = absolute /
+    without (None when the risk without is 0). Negative values mean the fences add risk."""
+
+    absolute: float
+    relative: float | None
+
+
+@dataclass(frozen=True)
+class FenceReduction:
+    """Risk reduction bought by fences.
+
+    Attributes
+    ----------
+    sections : dict
+        ``{section: Reduction}``.
+    total : Reduction
+        On the sum of the section risks (a walker who walks every section).
+    per_fence : dict
+        ``{fence: FenceReduction}`` of each fence alone, when per-fence results were given.
+    """
+
+    sections: dict[Any, Reduction]
+    total: Reduction
+    per_fence: dict[Any, FenceReduction] = field(default_factory=dict)
+
+
+def _risk_value(value: float | SectionRisk) -> float:
+    risk = float(value.total) if isinstance(value, SectionRisk) else float(value)
+    if not (math.isfinite(risk) and risk >= 0):
+        raise ValueError(f"a risk must be a finite number >= 0 per year, got {risk!r}")
+    return risk
+
+
+def _reduction(without: float, with_: float) -> Reduction:
+    absolute = without - with_
+    return Reduction(absolute, absolute / without if without > 0 else None)
+
+
+def _section_reductions(
+    risk_without: Mapping[Any, float | SectionRisk], risk_with: Mapping[Any, float | SectionRisk]
+) -> FenceReduction:
+    if set(risk_without) != set(risk_with):
+        missing = set(risk_without) ^ set(risk_with)
+        raise ValueError(
+            f"sections differ between the two configurations: {sorted(map(str, missing))}"
+        )
+    sections = {
+        key: _reduction(_risk_value(risk_without[key]), _risk_value(risk_with[key]))
+        for key in risk_without
+    }
+    total = _reduction(
+        math.fsum(_risk_value(v) for v in risk_without.values()),
+        math.fsum(_risk_value(v) for v in risk_with.values()),
+    )
+    return FenceReduction(sections=sections, total=total)
+
+
+def fence_reduction(
+    risk_without: Mapping[Any, float | SectionRisk],
+    risk_with: Mapping[Any, float | SectionRisk],
+    per_fence: Mapping[Any, Mapping[Any, float | SectionRisk]] | None = None,
+) -> FenceReduction:
+    """The risk reduction that the fences buy, per section and in total (and per fence).
+
+    Parameters
+    ----------
+    risk_without : mapping of section to float or SectionRisk
+        Annual risk of each section with no fence (per year).
+    risk_with : mapping of section to float or SectionRisk
+        The same sections with all fences in place.
+    per_fence : mapping of fence to (mapping of section to float or SectionRisk), optional
+        For each fence, the section risks with only that fence in place.
+
+    Returns
+    -------
+    FenceReduction
+        ``sections`` and ``total`` compare ``risk_without`` with ``risk_with``; each entry of
+        ``per_fence`` compares ``risk_without`` with that fence alone.
+
+    Notes
+    -----
+    The per-fence reductions need not add up to the total: fences in series catch the same
+    blocks, and a fence can deflect blocks onto another section.
+    """
+    result = _section_reductions(risk_without, risk_with)
+    fences = {
+        fence: _section_reductions(risk_without, alone)
+        for fence, alone in (per_fence or {}).items()
+    }
+    return FenceReduction(sections=result.sections, total=result.total, per_fence=fences)
+
+
+def expected_fatalities(classes: Iterable[ClassInput], section: SectionLike) -> float:
+    """Expected annual number of fatalities on a section.
+
+    ``sum_i N_i sum_{f >= 1} P_f(X/D) V_f E[persons hit | f]`` with
+    ``E[persons hit | f] = f_p (W_f + l_p) / (24 * 1000 * v_p)`` (Eq. 4.23 without the cap:
+    walkers on the trail at linear density f_p / (24 000 v_p) persons/m, each inside the strip
+    of width W_f + l_p is hit, each hit is fatal with probability V_f).
+
+    Parameters
+    ----------
+    classes : iterable of ClassInput
+    section : ExposedSection or an object with ``visitors_per_day`` (persons/day),
+        ``person_width_m`` (m), ``walking_speed_kmh`` (km/h)
+
+    Returns
+    -------
+    float
+        Fatalities per year. Equal to :func:`section_risk`'s total while every exposure is
+        below 1; larger when the cap bites (busy sections, wide fronts).
+    """
+    _check_section(section)
+    total = []
+    for volume_class in classes:
+        frequency = _checked_frequency(volume_class.annual_frequency, volume_class.label)
+        for _, p, mean_hit, v in _reaching_terms(volume_class, section, capped=False):
+            total.append(frequency * p * v * mean_hit)
+    return math.fsum(total)
+
+
+def _poisson_at_least(n: NDArray[np.int64], mean: float) -> NDArray[np.float64]:
+    """P(X >= n) for X ~ Poisson(mean), summed over the upper tail (no 1 - cdf cancellation)."""
+    if mean <= 0.0:
+        return (n <= 0).astype(np.float64)
+    k_max = int(max(n.max(), mean + 40.0 * math.sqrt(mean) + 40.0))
+    k = np.arange(k_max + 1)
+    log_pmf = -mean + k * math.log(mean) - np.array([math.lgamma(x + 1.0) for x in k])
+    pmf = np.exp(log_pmf)
+    tail = np.cumsum(pmf[::-1])[::-1]  # tail[k] = P(X >= k), up to k_max
+    return tail[np.clip(n, 0, k_max)]
+
+
+def fn_curve(
+    classes: Iterable[ClassInput],
+    section: SectionLike,
+    max_fatalities: int | None = None,
+) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+    """F-N curve of a section: annual frequency F of events with N or more fatalities.
+
+    The number of walkers in the strip hit by one event with f fragments reaching is Poisson
+    with mean ``lambda_f = f_p (W_f + l_p) / (24 * 1000 * v_p)`` (walkers arrive independently);
+    each is killed with probability V_f independently, so the fatalities are Poisson with mean
+    ``V_f lambda_f``. Then ``F(N) = sum_i N_i sum_{f >= 1} P_f(X/D) P(Poisson(V_f lambda_f) >= N)``.
+
+    Parameters
+    ----------
+    classes : iterable of ClassInput
+    section : ExposedSection or an object with ``visitors_per_day`` (persons/day),
+        ``person_width_m`` (m), ``walking_speed_kmh`` (km/h)
+    max_fatalities : int, optional
+        Largest N; by default far enough into the tail that the rest is negligible
+        (``max V lambda + 10 sqrt(max V lambda) + 10``).
+
+    Returns
+    -------
+    n : ndarray of shape (n_max,), int64
+        N = 1, 2, ..., n_max fatalities.
+    frequency : ndarray of shape (n_max,), float64
+        F(N), events/yr with N or more fatalities; non-increasing. ``sum(frequency)`` equals
+        :func:`expected_fatalities` when ``n_max`` covers the tail.
+    """
+    _check_section(section)
+    events: list[tuple[float, float]] = []  # (annual frequency, mean fatalities per event)
+    for volume_class in classes:
+        frequency = _checked_frequency(volume_class.annual_frequency, volume_class.label)
+        for _, p, mean_hit, v in _reaching_terms(volume_class, section, capped=False):
+            events.append((frequency * p, v * mean_hit))
+    if max_fatalities is None:
+        largest = max((mean for _, mean in events), default=0.0)
+        max_fatalities = int(math.ceil(largest + 10.0 * math.sqrt(largest) + 10.0))
+    if int(max_fatalities) != max_fatalities or max_fatalities < 1:
+        raise ValueError(f"max_fatalities must be an integer >= 1, got {max_fatalities!r}")
+    n = np.arange(1, int(max_fatalities) + 1, dtype=np.int64)
+    frequency_at_least = np.zeros(n.size, dtype=np.float64)
+    for rate, mean in events:
+        frequency_at_least += rate * _poisson_at_least(n, mean)
+    return n, frequency_at_least

@@ -1,0 +1,333 @@
+"""From the simulator's control-line crossings to P_f(X/D) and W_f for one trail section.
+
+Pure functions, no Django. The input is the ``crossings`` structured array of a
+``simulator.SimulationResult`` (see ``docs/simulator-api.md``): one row per control-line
+crossing, with at least the fields ``line`` (int), ``release`` (int, global release index),
+``fragment`` (int, index within its release), ``radius`` (m) and ``chainage`` (m along the line
+from its first vertex); ``time`` (s since release) is used when present.
+
+Definitions (``docs/adr/0004-affected-width.md``):
+
+- a release "reaches" a section with ``f`` fragments when exactly ``f`` distinct fragments of
+  that release cross the section's control line; a fragment that crosses the line more than
+  once counts once, at its first crossing by time;
+- the affected width ``W`` of one release on one section is the length (m) of the union of the
+  intervals ``[chainage - radius, chainage + radius]`` of those first crossings: one block gives
+  its diameter, fragments that hit the same stretch are not counted twice;
+- ``W_f`` is the mean of ``W`` over the releases with exactly ``f`` fragments reaching.
+
+The per-chunk summaries (``counts``, ``width_sums``) are plain sums over releases, so they add
+over chunks: any split of the releases into chunks gives the same ``P_f`` and ``W_f``.
+Dictionaries have ``int`` keys; JSON turns them into strings, so every function here accepts
+``str`` keys too (see :func:`int_keys`).
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Iterable, Mapping
+from typing import TypeVar
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "REQUIRED_CROSSING_FIELDS",
+    "affected_width",
+    "combine_counts",
+    "int_keys",
+    "reach_distribution",
+    "reach_probability",
+    "release_reach",
+    "section_reach_counts",
+]
+
+_INTEGER = re.compile(r"\s*-?[0-9]+\s*")
+
+REQUIRED_CROSSING_FIELDS = ("line", "release", "fragment", "radius", "chainage")
+
+ValueT = TypeVar("ValueT")
+
+Counts = dict[int, int]
+WidthSums = dict[int, float]
+
+
+def int_keys(mapping: Mapping[int, ValueT] | Mapping[str, ValueT]) -> dict[int, ValueT]:
+    """Return a copy of ``mapping`` with its keys converted to ``int`` and sorted.
+
+    Parameters
+    ----------
+    mapping : mapping of int or str to values
+        For example ``{"0": 12, "1": 3}`` as read back from a JSON column.
+
+    Returns
+    -------
+    dict of int to values
+        Keys in increasing order.
+
+    Raises
+    ------
+    ValueError
+        If a key is not an integer (``"1.5"``, ``"a"``) or two keys name the same integer
+        (``1`` and ``"1"``).
+    """
+    converted: dict[int, ValueT] = {}
+    for key, value in mapping.items():
+        if isinstance(key, (int, np.integer)) and not isinstance(key, bool):
+            number = int(key)
+        elif isinstance(key, str) and _INTEGER.fullmatch(key):
+            number = int(key)
+        else:
+            raise ValueError(f"key {key!r} is not an integer number of fragments")
+        if number in converted:
+            raise ValueError(f"key {key!r} appears twice (as int and as str)")
+        converted[number] = value
+    return dict(sorted(converted.items()))
+
+
+def affected_width(chainages: ArrayLike, radii: ArrayLike) -> float:
+    """Length of the union of the intervals ``[c - r, c + r]`` along a line.
+
+    Parameters
+    ----------
+    chainages : array_like of shape (n,), m
+        Where each fragment crosses the line, measured along it from its first vertex.
+    radii : array_like of shape (n,), m
+        The fragments' equivalent-sphere radii, >= 0.
+
+    Returns
+    -------
+    float
+        The affected width W, m. ``0.0`` for no fragments; ``2 r`` for one fragment. Intervals
+        are not clipped to the ends of the line.
+
+    Raises
+    ------
+    ValueError
+        On shapes that differ, non-finite values or a negative radius.
+    """
+    centre = np.asarray(chainages, dtype=np.float64).ravel()
+    radius = np.asarray(radii, dtype=np.float64).ravel()
+    if centre.shape != radius.shape:
+        raise ValueError(f"chainages and radii differ in length ({centre.size} and {radius.size})")
+    if centre.size == 0:
+        return 0.0
+    if not (np.all(np.isfinite(centre)) and np.all(np.isfinite(radius))):
+        raise ValueError("chainages and radii must be finite (m)")
+    if np.any(radius < 0.0):
+        raise ValueError(f"radius must be >= 0 m, got {radius.min()} m")
+    start = centre - radius
+    order = np.argsort(start, kind="stable")
+    start = start[order]
+    end = (centre + radius)[order]
+    # Sweep: an interval opens a new merged run when it starts after the furthest end so far.
+    reach_so_far = np.maximum.accumulate(end)
+    opens = np.ones(start.size, dtype=bool)
+    opens[1:] = start[1:] > reach_so_far[:-1]
+    run_start = start[opens]
+    run_last = np.flatnonzero(opens)[1:] - 1
+    run_end = np.append(reach_so_far[run_last], reach_so_far[-1])
+    return float(np.sum(run_end - run_start))
+
+
+def _check_crossings(crossings: np.ndarray) -> None:
+    names = crossings.dtype.names or ()
+    missing = [name for name in REQUIRED_CROSSING_FIELDS if name not in names]
+    if missing:
+        raise ValueError(
+            f"crossings lack the field(s) {', '.join(missing)}; expected a structured array "
+            f"with at least {', '.join(REQUIRED_CROSSING_FIELDS)} (see docs/simulator-api.md)"
+        )
+
+
+def _check_range(release_start: int, n_releases: int) -> None:
+    if int(release_start) != release_start or release_start < 0:
+        raise ValueError(f"release_start must be an integer >= 0, got {release_start!r}")
+    if int(n_releases) != n_releases or n_releases < 1:
+        raise ValueError(f"n_releases must be an integer >= 1, got {n_releases!r}")
+
+
+def release_reach(
+    crossings: np.ndarray, line: int, release_start: int, n_releases: int
+) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+    """Per release: how many distinct fragments cross one line, and their affected width.
+
+    Parameters
+    ----------
+    crossings : numpy structured array
+        ``SimulationResult.crossings``; fields ``line``, ``release``, ``fragment``, ``radius``
+        (m), ``chainage`` (m) and optionally ``time`` (s).
+    line : int
+        Index of the section's control line.
+    release_start, n_releases : int
+        The releases to count, ``release_start <= release < release_start + n_releases``;
+        crossings of other releases or other lines are ignored (so a merged result can be
+        summarised chunk by chunk).
+
+    Returns
+    -------
+    n_fragments : ndarray of shape (n_releases,), int64
+        Number of distinct fragments of each release that cross the line.
+    width : ndarray of shape (n_releases,), float64, m
+        Affected width W of each release (0 where no fragment crosses).
+    """
+    _check_crossings(crossings)
+    _check_range(release_start, n_releases)
+    release_start, n_releases = int(release_start), int(n_releases)
+    release = crossings["release"].astype(np.int64, copy=False)
+    mine = (
+        (crossings["line"] == line)
+        & (release >= release_start)
+        & (release < release_start + n_releases)
+    )
+    rows = crossings[mine]
+    n_fragments = np.zeros(n_releases, dtype=np.int64)
+    width = np.zeros(n_releases, dtype=np.float64)
+    if rows.size == 0:
+        return n_fragments, width
+
+    # First crossing of each (release, fragment) by time; row order breaks ties.
+    time = rows["time"] if "time" in (rows.dtype.names or ()) else np.zeros(rows.size)
+    order = np.lexsort((np.arange(rows.size), time, rows["fragment"], rows["release"]))
+    rows = rows[order]
+    first = np.ones(rows.size, dtype=bool)
+    first[1:] = (rows["release"][1:] != rows["release"][:-1]) | (
+        rows["fragment"][1:] != rows["fragment"][:-1]
+    )
+    rows = rows[first]
+
+    index = rows["release"].astype(np.int64) - release_start
+    n_fragments += np.bincount(index, minlength=n_releases)
+    # rows are sorted by release: one slice per release that reached the line
+    bounds = np.flatnonzero(np.diff(index)) + 1
+    for group in np.split(np.arange(rows.size), bounds):
+        width[index[group[0]]] = affected_width(rows["chainage"][group], rows["radius"][group])
+    return n_fragments, width
+
+
+def section_reach_counts(
+    crossings: np.ndarray, line: int, release_start: int, n_releases: int
+) -> tuple[Counts, WidthSums]:
+    """Chunk summary for one section: releases per number of fragments, and their widths.
+
+    Parameters
+    ----------
+    crossings : numpy structured array
+        ``SimulationResult.crossings`` (see :func:`release_reach`).
+    line : int
+        Index of the section's control line.
+    release_start, n_releases : int
+        The chunk's releases.
+
+    Returns
+    -------
+    counts : dict of int to int
+        ``{f: number of releases with exactly f distinct fragments crossing}``; ``f = 0`` is
+        always present; the counts sum to ``n_releases``.
+    width_sums : dict of int to float, m
+        ``{f: sum of W over those releases}``, same keys (``width_sums[0] == 0.0``).
+
+    Notes
+    -----
+    Both are sums over releases: add them over chunks with :func:`combine_counts`.
+    """
+    n_fragments, width = release_reach(crossings, line, release_start, n_releases)
+    values, inverse = np.unique(n_fragments, return_inverse=True)
+    how_many = np.bincount(inverse, minlength=values.size)
+    width_total = np.bincount(inverse, weights=width, minlength=values.size)
+    counts: Counts = {0: 0}
+    width_sums: WidthSums = {0: 0.0}
+    for f, count, total in zip(
+        values.tolist(), how_many.tolist(), width_total.tolist(), strict=True
+    ):
+        counts[int(f)] = int(count)
+        width_sums[int(f)] = float(total)
+    return counts, width_sums
+
+
+def combine_counts(
+    parts: Iterable[
+        tuple[Mapping[int, int] | Mapping[str, int], Mapping[int, float] | Mapping[str, float]]
+    ],
+) -> tuple[Counts, WidthSums]:
+    """Add chunk summaries ``(counts, width_sums)`` (int or str keys).
+
+    Parameters
+    ----------
+    parts : iterable of (counts, width_sums)
+        As returned by :func:`section_reach_counts`, or read back from JSON.
+
+    Returns
+    -------
+    counts : dict of int to int
+    width_sums : dict of int to float, m
+        Sums over the parts, keys sorted, ``0`` always present.
+    """
+    counts: Counts = {0: 0}
+    width_sums: WidthSums = {0: 0.0}
+    for part_counts, part_widths in parts:
+        part_counts_int = int_keys(part_counts)
+        part_widths_int = int_keys(part_widths)
+        extra = set(part_widths_int) - set(part_counts_int)
+        if extra:
+            raise ValueError(f"width_sums has keys {sorted(extra)} that counts lacks")
+        for f, count in part_counts_int.items():
+            if f < 0 or count < 0 or int(count) != count:
+                raise ValueError(f"counts must map f >= 0 to integers >= 0, got {f}: {count}")
+            counts[f] = counts.get(f, 0) + int(count)
+            width_sums[f] = width_sums.get(f, 0.0) + float(part_widths_int.get(f, 0.0))
+    return dict(sorted(counts.items())), dict(sorted(width_sums.items()))
+
+
+def reach_distribution(
+    counts: Mapping[int, int] | Mapping[str, int],
+    width_sums: Mapping[int, float] | Mapping[str, float],
+) -> tuple[dict[int, float], dict[int, float]]:
+    """P_f(X/D) and W_f from (combined) counts and width sums.
+
+    Parameters
+    ----------
+    counts : mapping of f to int
+        Releases with exactly ``f`` fragments reaching, ``f = 0`` included (int or str keys).
+    width_sums : mapping of f to float, m
+        Sum of the affected width over those releases.
+
+    Returns
+    -------
+    distribution : dict of int to float
+        ``{f: P_f(X/D)}``, the fraction of releases with exactly ``f`` fragments reaching;
+        sums to 1 over all keys, ``f = 0`` included.
+    mean_width : dict of int to float, m
+        ``{f: W_f}``, the mean affected width of those releases, for every ``f`` with a
+        non-zero count (``W_0 = 0``).
+
+    Raises
+    ------
+    ValueError
+        If there are no releases at all.
+    """
+    combined_counts, combined_widths = combine_counts([(counts, width_sums)])
+    total = sum(combined_counts.values())
+    if total <= 0:
+        raise ValueError("no releases counted: cannot form P_f(X/D)")
+    distribution = {f: count / total for f, count in combined_counts.items()}
+    mean_width = {
+        f: combined_widths[f] / count for f, count in combined_counts.items() if count > 0
+    }
+    return distribution, mean_width
+
+
+def reach_probability(distribution: Mapping[int, float] | Mapping[str, float]) -> float:
+    """P(X:D) = sum of P_f(X/D) over f >= 1: the probability that at least one fragment reaches.
+
+    Parameters
+    ----------
+    distribution : mapping of f to float
+        ``{f: P_f(X/D)}`` (int or str keys); ``f = 0`` is ignored.
+
+    Returns
+    -------
+    float
+        Between 0 and 1.
+    """
+    return float(sum(p for f, p in int_keys(distribution).items() if f >= 1))

@@ -1,0 +1,574 @@
+"""Services: every function that changes the risk domain's state.
+
+Keyword-only and typed; each runs in a transaction and calls ``full_clean()`` before
+``save()``. Errors are django ``ValidationError``s naming the field (or feature) and the unit.
+Views, the admin, the importers and the management commands call these and nothing else to
+write. The Celery pipeline's own writes (chunks, results) live in ``risk.pipeline``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from django.core.exceptions import ValidationError
+from django.core.files import File
+from django.core.files.storage import default_storage
+from django.db import IntegrityError, transaction
+from django.db.models import Max, ProtectedError, RestrictedError
+from django.utils.text import slugify
+
+from . import rasters, validators
+from .models import (
+    Analysis,
+    Chunk,
+    Fence,
+    MagnitudeFrequencyRow,
+    MagnitudeFrequencyTable,
+    Scenario,
+    Site,
+    SourceArea,
+    Status,
+    TrailSection,
+    VolumeClass,
+    Vulnerability,
+)
+
+DEFAULT_N_RELEASES = 1000  # releases per scenario
+DEFAULT_CHUNK_SIZE = 100  # releases per chunk: a few seconds of simulation
+#: Keys of Site.parameters that configure the scenario matrix, not the simulator.
+MATRIX_KEYS = ("n_releases", "chunk_size", "seed")
+
+
+# --------------------------------------------------------------------------------------------
+# Sites
+# --------------------------------------------------------------------------------------------
+
+
+def _unique_slug(name: str, slug: str | None) -> str:
+    base = slugify(slug or name)[:180] or "site"
+    candidate, n = base, 2
+    while Site.objects.filter(slug=candidate).exists():
+        candidate, n = f"{base}-{n}", n + 1
+    return candidate
+
+
+def _store(source: Path, folder: str, stem: str) -> str:
+    """Copy a server-side file into MEDIA storage; return its storage name."""
+    with source.open("rb") as handle:
+        return default_storage.save(
+            f"{folder}/{stem}{source.suffix.lower() or '.tif'}", File(handle)
+        )
+
+
+def _delete_stored(*names: str | None) -> None:
+    for name in names:
+        if name:
+            default_storage.delete(name)
+
+
+def site_create(
+    *,
+    name: str,
+    dem_path: str | Path,
+    landcover_path: str | Path | None = None,
+    parameters: Mapping[str, Any] | None = None,
+    slug: str | None = None,
+    description: str = "",
+    is_synthetic: bool = False,
+) -> Site:
+    """Create a site from a DEM GeoTIFF on this server (and an optional land cover).
+
+    The files are copied into MEDIA storage and checked there (``risk.rasters``); the site's
+    SRID, extent, cell size, shape and transform come from the DEM. Nothing is left behind
+    when a check fails.
+    """
+    source = Path(dem_path)
+    rasters.read_dem_metadata(source)  # fail before copying anything
+    if landcover_path is not None:
+        rasters._local_file(landcover_path, "landcover")
+    stored_dem = stored_landcover = None
+    try:
+        slug_value = _unique_slug(name, slug)
+        stored_dem = _store(source, "dems", slug_value)
+        meta = rasters.read_dem_metadata(default_storage.path(stored_dem))
+        if landcover_path is not None:
+            stored_landcover = _store(Path(landcover_path), "landcover", slug_value)
+            rasters.read_landcover_metadata(default_storage.path(stored_landcover), meta)
+        with transaction.atomic():
+            site = Site(
+                name=name,
+                slug=slug_value,
+                description=description,
+                srid=meta.srid,
+                dem=stored_dem,
+                landcover=stored_landcover,
+                extent=meta.extent,
+                cell_size=meta.cell_size,
+                width=meta.width,
+                height=meta.height,
+                transform=list(meta.transform),
+                parameters=dict(parameters or {}),
+                is_synthetic=is_synthetic,
+                stale=True,
+            )
+            site.full_clean()
+            site.save()
+    except BaseException:
+        _delete_stored(stored_dem, stored_landcover)
+        raise
+    return site
+
+
+def site_files_delete(*, site: Site) -> None:
+    """Delete a site's stored rasters (used when an import is rolled back)."""
+    _delete_stored(
+        site.dem.name if site.dem else None, site.landcover.name if site.landcover else None
+    )
+
+
+def site_landcover_set(*, site: Site, landcover_path: str | Path | None) -> Site:
+    """Replace (or, with None, remove) the site's land-cover raster."""
+    old = site.landcover.name if site.landcover else None
+    stored = None
+    try:
+        if landcover_path is not None:
+            rasters._local_file(landcover_path, "landcover")
+            meta = rasters.read_dem_metadata(site.dem.path)
+            stored = _store(Path(landcover_path), "landcover", site.slug)
+            rasters.read_landcover_metadata(default_storage.path(stored), meta)
+        with transaction.atomic():
+            site.landcover = stored
+            site.stale = True
+            site.full_clean()
+            site.save()
+    except BaseException:
+        _delete_stored(stored)
+        raise
+    if old and old != stored:
+        transaction.on_commit(lambda: _delete_stored(old))
+    return site
+
+
+def site_update(*, site: Site, **fields: Any) -> Site:
+    """Change a site's descriptive fields or parameters (not its DEM)."""
+    allowed = {"name", "description", "parameters", "is_synthetic"}
+    unknown = set(fields) - allowed
+    if unknown:
+        raise ValidationError(f"These site fields cannot be changed: {sorted(unknown)}.")
+    with transaction.atomic():
+        for key, value in fields.items():
+            setattr(site, key, value)
+        if "parameters" in fields:
+            site.stale = True
+        site.full_clean()
+        site.save()
+    return site
+
+
+def _mark_stale(site: Site) -> None:
+    Site.objects.filter(pk=site.pk).update(stale=True)
+    site.stale = True
+
+
+def _save(instance, *, validate_constraints: bool = True):
+    instance.full_clean(validate_constraints=validate_constraints)
+    try:
+        with transaction.atomic():
+            instance.save()
+    except IntegrityError as exc:  # a race past full_clean's unique checks
+        raise ValidationError(f"{instance._meta.verbose_name}: {exc}") from exc
+    return instance
+
+
+# --------------------------------------------------------------------------------------------
+# Sources, trail sections, fences
+# --------------------------------------------------------------------------------------------
+
+
+@transaction.atomic
+def source_area_create(*, site: Site, name: str, geom, weight: float = 1.0) -> SourceArea:
+    """A release area (Polygon/MultiPolygon) or point; ``geom`` in any SRID (it is transformed)."""
+    geom = validators.site_geometry(site=site, geom=geom, kinds=validators.SOURCE_KINDS)
+    source = SourceArea(site=site, name=name, geom=geom, weight=weight)
+    _save(source)
+    _mark_stale(site)
+    return source
+
+
+@transaction.atomic
+def trail_section_create(
+    *,
+    site: Site,
+    name: str,
+    geom,
+    visitors_per_day: float,
+    person_width_m: float = 0.5,
+    walking_speed_kmh: float = 4.0,
+) -> TrailSection:
+    """A trail section (LineString, any SRID) with f_p (persons/day), l_p (m), v_p (km/h)."""
+    geom = validators.site_geometry(site=site, geom=geom, kinds=("LineString",))
+    section = TrailSection(
+        site=site,
+        name=name,
+        geom=geom,
+        visitors_per_day=visitors_per_day,
+        person_width_m=person_width_m,
+        walking_speed_kmh=walking_speed_kmh,
+    )
+    _save(section)
+    _mark_stale(site)
+    return section
+
+
+@transaction.atomic
+def fence_create(*, site: Site, name: str, geom, height_m: float, capacity_kj: float) -> Fence:
+    """A rockfall fence (LineString, any SRID), height (m) and energy capacity (kJ)."""
+    geom = validators.site_geometry(site=site, geom=geom, kinds=("LineString",))
+    fence = Fence(
+        site=site,
+        name=name,
+        geom=geom,
+        height_m=height_m,
+        capacity_kj=capacity_kj,
+    )
+    _save(fence)
+    _mark_stale(site)
+    return fence
+
+
+_EDITABLE = {
+    SourceArea: {"name", "geom", "weight"},
+    TrailSection: {"name", "geom", "visitors_per_day", "person_width_m", "walking_speed_kmh"},
+    Fence: {"name", "geom", "height_m", "capacity_kj"},
+}
+#: Fields whose change invalidates the simulation (the exposure ones only change the QRA).
+_SIMULATED = {SourceArea: {"geom", "weight"}, TrailSection: {"geom"}, Fence: set(_EDITABLE[Fence])}
+
+
+@transaction.atomic
+def site_feature_update(*, instance: SourceArea | TrailSection | Fence, **fields: Any):
+    """Change a source, section or fence; geometry input is checked and transformed."""
+    allowed = _EDITABLE[type(instance)]
+    unknown = set(fields) - allowed
+    if unknown:
+        raise ValidationError(f"These fields cannot be changed: {sorted(unknown)}.")
+    for key, value in fields.items():
+        if key == "geom":
+            kinds = validators.SOURCE_KINDS if isinstance(instance, SourceArea) else ("LineString",)
+            value = validators.site_geometry(site=instance.site, geom=value, kinds=kinds)
+        setattr(instance, key, value)
+    _save(instance)
+    if set(fields) & _SIMULATED[type(instance)]:
+        _mark_stale(instance.site)
+    return instance
+
+
+@transaction.atomic
+def site_feature_delete(*, instance: SourceArea | TrailSection | Fence) -> None:
+    site = instance.site
+    instance.delete()
+    _mark_stale(site)
+
+
+# --------------------------------------------------------------------------------------------
+# Volume classes, magnitude-frequency tables, vulnerability
+# --------------------------------------------------------------------------------------------
+
+
+def _class_key(value) -> tuple[str, Any]:
+    if isinstance(value, VolumeClass):
+        return ("id", value.pk)
+    if isinstance(value, int) and not isinstance(value, bool):
+        return ("id", value)
+    return ("label", str(value))
+
+
+@transaction.atomic
+def volume_classes_replace(
+    *, site: Site, classes: Sequence[Mapping[str, Any]]
+) -> list[VolumeClass]:
+    """Set the site's volume classes to ``classes``: dicts with ``label``, ``lower_m3``,
+    ``upper_m3`` (None = open) and ``representative_volumes`` (m3).
+
+    Classes are matched to existing ones by label (kept, so their frequencies, vulnerabilities
+    and results stay linked), others created, missing ones deleted. The set must be contiguous
+    and non-overlapping; ``order`` follows the lower bounds.
+    """
+    Site.objects.select_for_update().filter(pk=site.pk).first()
+    if not classes:
+        raise ValidationError("At least one volume class is required.")
+    labels = [str(c.get("label", "")).strip() for c in classes]
+    if any(not label for label in labels):
+        raise ValidationError({"label": "Every volume class needs a label."})
+    duplicates = sorted({label for label in labels if labels.count(label) > 1})
+    if duplicates:
+        raise ValidationError({"label": f"Duplicate volume class labels: {duplicates}."})
+    for label, data in zip(labels, classes, strict=True):
+        try:
+            validators.volume_class_fields(
+                lower_m3=data.get("lower_m3"),
+                upper_m3=data.get("upper_m3"),
+                representative_volumes=data.get("representative_volumes"),
+            )
+        except ValidationError as exc:
+            raise ValidationError(
+                {k: [f"class {label!r}: {m}" for m in v] for k, v in exc.message_dict.items()}
+            ) from exc
+    validators.volume_classes_contiguous(
+        [
+            (
+                label,
+                float(c["lower_m3"]),
+                None if c.get("upper_m3") is None else float(c["upper_m3"]),
+            )
+            for label, c in zip(labels, classes, strict=True)
+        ]
+    )
+    existing = {vc.label: vc for vc in site.volume_classes.all()}
+    removed = [vc for label, vc in existing.items() if label not in labels]
+    try:
+        for vc in removed:
+            vc.delete()
+    except (ProtectedError, RestrictedError) as exc:
+        raise ValidationError(
+            f"Volume class {vc.label!r} is used by the scenarios of an earlier analysis; delete "
+            f"that analysis before removing the class."
+        ) from exc
+    # free the orders first so the renumbering never collides with the unique constraint
+    kept = list(site.volume_classes.filter(label__in=labels))
+    for offset, vc in enumerate(kept):
+        VolumeClass.objects.filter(pk=vc.pk).update(order=20_000 + offset)
+    result = []
+    ordered = sorted(zip(labels, classes, strict=True), key=lambda item: float(item[1]["lower_m3"]))
+    for order, (label, data) in enumerate(ordered):
+        vc = existing.get(label) or VolumeClass(site=site, label=label)
+        vc.order = order
+        vc.lower_m3 = float(data["lower_m3"])
+        vc.upper_m3 = None if data.get("upper_m3") is None else float(data["upper_m3"])
+        vc.representative_volumes = [float(v) for v in data["representative_volumes"]]
+        _save(vc)
+        result.append(vc)
+    _mark_stale(site)
+    return result
+
+
+def _site_classes_by_key(site: Site) -> dict[tuple[str, Any], VolumeClass]:
+    by_key: dict[tuple[str, Any], VolumeClass] = {}
+    for vc in site.volume_classes.all():
+        by_key[("id", vc.pk)] = vc
+        by_key[("label", vc.label)] = vc
+    return by_key
+
+
+def mf_next_version(*, site: Site) -> int:
+    return (site.mf_tables.aggregate(v=Max("version"))["v"] or 0) + 1
+
+
+@transaction.atomic
+def mf_table_create(
+    *,
+    site: Site,
+    frequencies: Mapping[Any, float],
+    note: str = "",
+    user=None,
+    activate: bool = False,
+) -> MagnitudeFrequencyTable:
+    """A new version of the site's magnitude-frequency table.
+
+    ``frequencies`` maps each of the site's volume classes (a VolumeClass, its id or its label)
+    to its annual frequency N_i (events/yr, >= 0); every class must be given.
+    """
+    Site.objects.select_for_update().filter(pk=site.pk).first()
+    by_key = _site_classes_by_key(site)
+    rows: dict[int, tuple[VolumeClass, float]] = {}
+    for key, value in frequencies.items():
+        vc = by_key.get(_class_key(key))
+        if vc is None:
+            raise ValidationError(
+                {"frequencies": f"{key!r} is not a volume class of site {site.name!r}."}
+            )
+        try:
+            validators.non_negative(value, field="annual_frequency", unit="events/yr")
+            if value is None:
+                raise ValidationError({"annual_frequency": "annual_frequency is required."})
+        except ValidationError as exc:
+            raise ValidationError(
+                {"frequencies": f"class {vc.label!r}: {'; '.join(exc.messages)}"}
+            ) from exc
+        rows[vc.pk] = (vc, float(value))
+    missing = [vc.label for vc in site.volume_classes.all() if vc.pk not in rows]
+    if missing:
+        raise ValidationError(
+            {"frequencies": f"No annual frequency (events/yr) for volume classes {missing}."}
+        )
+    table = MagnitudeFrequencyTable(
+        site=site,
+        version=mf_next_version(site=site),
+        note=note,
+        created_by=user,
+        is_active=False,
+    )
+    _save(table)
+    for vc, value in rows.values():
+        _save(MagnitudeFrequencyRow(table=table, volume_class=vc, annual_frequency=value))
+    if activate:
+        mf_table_activate(table=table)
+    return table
+
+
+@transaction.atomic
+def mf_table_activate(*, table: MagnitudeFrequencyTable) -> MagnitudeFrequencyTable:
+    """Make ``table`` the one version of its site's magnitude-frequency table the QRA uses."""
+    list(MagnitudeFrequencyTable.objects.select_for_update().filter(site_id=table.site_id))
+    MagnitudeFrequencyTable.objects.filter(site_id=table.site_id, is_active=True).exclude(
+        pk=table.pk
+    ).update(is_active=False)
+    table.is_active = True
+    _save(table)
+    return table
+
+
+@transaction.atomic
+def vulnerability_set(
+    *,
+    volume_class: VolumeClass,
+    value: float,
+    fragments_min: int = 1,
+    fragments_max: int | None = None,
+) -> Vulnerability:
+    """Set V (0..1) for a volume class and a range of fragment counts f (default: all f)."""
+    row = Vulnerability.objects.filter(
+        volume_class=volume_class, fragments_min=fragments_min
+    ).first() or Vulnerability(
+        site_id=volume_class.site_id, volume_class=volume_class, fragments_min=fragments_min
+    )
+    row.fragments_max = fragments_max
+    row.value = value
+    return _save(row)
+
+
+# --------------------------------------------------------------------------------------------
+# Analyses
+# --------------------------------------------------------------------------------------------
+
+
+def scenario_seed(*, site: Site, volume_class: VolumeClass, base_seed: int = 0) -> int:
+    """A deterministic seed (0 <= seed < 2**62) per site and volume class.
+
+    The four configurations of a class (fragmentation and fences on/off) share it on purpose
+    (common random numbers): the same releases, perturbed the same way, so the differences
+    between configurations, e.g. the risk reduction the fences buy, are not blurred by
+    independent Monte Carlo noise.
+    """
+    text = f"rockrisk:{site.pk}:{base_seed}:{volume_class.order}:{volume_class.label}"
+    return int.from_bytes(hashlib.blake2b(text.encode(), digest_size=8).digest(), "big") >> 2
+
+
+@transaction.atomic
+def analysis_request(*, site: Site, user=None) -> Analysis:
+    """Create an analysis of ``site`` with its scenario matrix and chunks (queued).
+
+    Every volume class x fragmentation on/off x fences on/off is one scenario of
+    ``parameters['n_releases']`` releases split into chunks of ``parameters['chunk_size']``.
+    Nothing is enqueued here: ``risk.pipeline.analysis_enqueue`` sends the chunks after commit.
+    """
+    site = Site.objects.select_for_update().get(pk=site.pk)
+    busy = site.analyses.filter(status__in=[Status.QUEUED, Status.RUNNING]).first()
+    if busy is not None:
+        raise ValidationError(
+            f"Analysis {busy.pk} of site {site.name!r} is still {busy.status}; wait for it to "
+            f"finish."
+        )
+    classes = list(site.volume_classes.order_by("order"))
+    if not classes:
+        raise ValidationError(f"Site {site.name!r} has no volume classes to simulate.")
+    if not site.source_areas.exists():
+        raise ValidationError(f"Site {site.name!r} has no source areas to release blocks from.")
+    parameters = dict(site.parameters or {})
+    validators.site_parameters(parameters)
+    n_releases = int(parameters.get("n_releases", DEFAULT_N_RELEASES))
+    chunk_size = min(int(parameters.get("chunk_size", DEFAULT_CHUNK_SIZE)), n_releases)
+    base_seed = int(parameters.get("seed", 0))
+    simulation = {k: v for k, v in parameters.items() if k not in MATRIX_KEYS}
+
+    analysis = Analysis(
+        site=site,
+        status=Status.QUEUED,
+        requested_by=user if getattr(user, "is_authenticated", False) else None,
+        mf_table=site.mf_tables.filter(is_active=True).first(),
+    )
+    _save(analysis)
+    n_chunks = math.ceil(n_releases / chunk_size)
+    scenarios = []
+    for vc in classes:
+        seed = scenario_seed(site=site, volume_class=vc, base_seed=base_seed)
+        for fragmentation in (False, True):
+            for fences in (False, True):
+                scenario = Scenario(
+                    analysis=analysis,
+                    site=site,
+                    volume_class=vc,
+                    fragmentation=fragmentation,
+                    fences=fences,
+                    n_releases=n_releases,
+                    seed=seed,
+                    chunk_size=chunk_size,
+                    parameters=simulation,
+                    status=Status.QUEUED,
+                    chunks_total=n_chunks,
+                )
+                # the matrix is unique by construction; the database enforces it anyway
+                scenario.full_clean(validate_constraints=False)
+                scenarios.append(scenario)
+    Scenario.objects.bulk_create(scenarios)
+    chunks = []
+    for scenario in scenarios:
+        for index in range(n_chunks):
+            start = index * chunk_size
+            chunk = Chunk(
+                scenario=scenario,
+                index=index,
+                release_start=start,
+                n_releases=min(chunk_size, n_releases - start),
+                status=Status.QUEUED,
+            )
+            chunk.full_clean(validate_constraints=False)
+            chunks.append(chunk)
+    Chunk.objects.bulk_create(chunks, batch_size=2000)
+    Site.objects.filter(pk=site.pk).update(stale=False)
+    return analysis
+
+
+def analysis_start(*, site: Site, user=None) -> Analysis:
+    """Request an analysis and hand it to the pipeline (sent to the workers after commit)."""
+    with transaction.atomic():
+        analysis = analysis_request(site=site, user=user)
+        enqueue = _pipeline_enqueue()
+        if enqueue is not None:
+            enqueue(analysis.id)
+    return analysis
+
+
+def _pipeline_enqueue():
+    """``risk.pipeline.analysis_enqueue`` if the pipeline provides it (imported lazily: the
+    pipeline imports the simulator, which the web process need not load at start-up)."""
+    try:
+        from . import pipeline
+    except ImportError:
+        return None
+    return getattr(pipeline, "analysis_enqueue", None)
+
+
+def features_bulk_create(*, instances: Iterable[SourceArea | TrailSection | Fence]) -> list:
+    """Save already-validated features (the importers' all-or-nothing write)."""
+    saved = []
+    with transaction.atomic():
+        for instance in instances:
+            saved.append(_save(instance))
+        for site in {i.site for i in saved}:
+            _mark_stale(site)
+    return saved

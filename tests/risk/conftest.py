@@ -1,0 +1,65 @@
+"""Fixtures of the risk tests: media in tmp_path, a DEM on disk, users and clients."""
+
+from __future__ import annotations
+
+import pytest
+from django.test import Client
+
+from tests.risk import factories
+
+
+@pytest.fixture(autouse=True)
+def media_root(settings, tmp_path):
+    settings.MEDIA_ROOT = tmp_path / "media"
+    settings.MEDIA_ROOT.mkdir()
+    return settings.MEDIA_ROOT
+
+
+@pytest.fixture
+def dem_path(tmp_path):
+    folder = tmp_path / "input"
+    folder.mkdir(exist_ok=True)
+    return factories.write_geotiff(folder / "dem.tif")
+
+
+@pytest.fixture
+def site(db):
+    return factories.SiteFactory()
+
+
+@pytest.fixture
+def engineer(db):
+    return factories.UserFactory()
+
+
+@pytest.fixture
+def admin_user(db):
+    return factories.AdminFactory()
+
+
+@pytest.fixture
+def engineer_client(engineer):
+    client = Client()
+    client.force_login(engineer)
+    return client
+
+
+@pytest.fixture
+def admin_client(admin_user):
+    client = Client()
+    client.force_login(admin_user)
+    return client
+
+
+@pytest.fixture
+def site_with_classes(site):
+    from risk import services
+
+    services.volume_classes_replace(
+        site=site,
+        classes=[
+            {"label": label, "lower_m3": lo, "upper_m3": hi, "representative_volumes": vols}
+            for label, lo, hi, vols, _n, _v in factories.THESIS_CLASSES
+        ],
+    )
+    return site

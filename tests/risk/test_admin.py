@@ -1,0 +1,265 @@
+"""The admin: DEM upload checked on the saved file, each validation rule, read-only runs,
+the "Analyse site" action, and plain-text geometry widgets (no web map)."""
+
+from __future__ import annotations
+
+import pytest
+from django.core.files.uploadedfile import SimpleUploadedFile
+
+from risk import pipeline, services
+from risk.models import (
+    Fence,
+    MagnitudeFrequencyTable,
+    Site,
+    TrailSection,
+    VolumeClass,
+    Vulnerability,
+)
+from tests.risk import factories as f
+
+pytestmark = pytest.mark.django_db
+
+
+def _errors(response) -> str:
+    assert response.status_code == 200, "the form was expected to be re-shown with errors"
+    return response.content.decode()
+
+
+def _inline(prefix: str, rows: list[dict], initial: int = 0) -> dict:
+    data = {
+        f"{prefix}-TOTAL_FORMS": str(len(rows)),
+        f"{prefix}-INITIAL_FORMS": str(initial),
+        f"{prefix}-MIN_NUM_FORMS": "0",
+        f"{prefix}-MAX_NUM_FORMS": "1000",
+    }
+    for i, row in enumerate(rows):
+        for key, value in row.items():
+            data[f"{prefix}-{i}-{key}"] = value
+    return data
+
+
+def test_dem_upload_creates_the_site_from_the_saved_file(admin_client, dem_path):
+    with dem_path.open("rb") as handle:
+        upload = SimpleUploadedFile("dem.tif", handle.read(), content_type="image/tiff")
+    response = admin_client.post(
+        "/admin/risk/site/add/",
+        {
+            "name": "Uploaded",
+            "description": "",
+            "dem": upload,
+            "parameters": "{}",
+        },
+    )
+    assert response.status_code == 302, response.content.decode()[:3000]
+    site = Site.objects.get(name="Uploaded")
+    assert site.srid == 2056 and site.width == 60 and site.dem.storage.exists(site.dem.name)
+
+
+def test_a_bad_dem_upload_is_refused_with_the_reason(admin_client, tmp_path):
+    bad = f.write_geotiff(
+        tmp_path / "geo.tif", crs="EPSG:4326", cell_size=0.0001, origin=(7.4, 46.9)
+    )
+    upload = SimpleUploadedFile("geo.tif", bad.read_bytes(), content_type="image/tiff")
+    response = admin_client.post(
+        "/admin/risk/site/add/", {"name": "Bad", "dem": upload, "parameters": "{}"}
+    )
+    assert "geographic" in _errors(response)
+    assert not Site.objects.exists()
+
+
+def test_geometry_is_edited_as_text_and_transformed(admin_client, site):
+    page = admin_client.get("/admin/risk/trailsection/add/").content.decode()
+    assert "<textarea" in page and "openlayers" not in page.lower() and "osm" not in page.lower()
+    wgs84 = f.line((10, 20), (110, 22)).transform(4326, clone=True).ewkt
+    response = admin_client.post(
+        "/admin/risk/trailsection/add/",
+        {
+            "site": site.pk,
+            "name": "upper trail",
+            "geom": wgs84,
+            "visitors_per_day": "1400",
+            "person_width_m": "0.5",
+            "walking_speed_kmh": "4",
+        },
+    )
+    assert response.status_code == 302, _errors(response)[:2000]
+    section = TrailSection.objects.get(name="upper trail")
+    assert section.geom.srid == 2056
+    change = admin_client.get(f"/admin/risk/trailsection/{section.pk}/change/").content.decode()
+    assert "SRID=2056;LINESTRING" in change
+
+
+@pytest.mark.parametrize(
+    ("geom", "extra", "message"),
+    [
+        (f.line((10, 20), (500, 20)).ewkt, {}, "not inside the DEM extent"),
+        ("LINESTRING(2600010 1200020, 2600050 1200020)", {}, "has no SRID"),
+        ("SRID=2056;POINT(2600010 1200020)", {}, "expected LineString"),
+        ("SRID=2056;LINESTRING(", {}, "not a readable geometry"),
+        (f.line((10, 20), (60, 20)).ewkt, {"walking_speed_kmh": "0"}, "walking_speed_kmh must be"),
+        (f.line((10, 20), (60, 20)).ewkt, {"person_width_m": "-1"}, "person_width_m"),
+        (f.line((10, 20), (60, 20)).ewkt, {"visitors_per_day": "0"}, "persons/day"),
+    ],
+)
+def test_section_admin_validation(admin_client, site, geom, extra, message):
+    data = {
+        "site": site.pk,
+        "name": "s",
+        "geom": geom,
+        "visitors_per_day": "10",
+        "person_width_m": "0.5",
+        "walking_speed_kmh": "4",
+        **extra,
+    }
+    assert message in _errors(admin_client.post("/admin/risk/trailsection/add/", data))
+    assert not TrailSection.objects.exists()
+
+
+def test_fence_and_source_admin_validation(admin_client, site):
+    data = {
+        "site": site.pk,
+        "name": "F",
+        "geom": f.line((20, 50), (100, 50)).ewkt,
+        "height_m": "0",
+        "capacity_kj": "500",
+    }
+    assert "height_m must be &gt; 0 m" in _errors(admin_client.post("/admin/risk/fence/add/", data))
+    x, y = f.X0, f.Y0 - 100
+    bowtie = (
+        f"SRID=2056;POLYGON(({x + 40} {y + 80}, {x + 80} {y + 95}, {x + 80} {y + 80}, "
+        f"{x + 40} {y + 95}, {x + 40} {y + 80}))"
+    )
+    response = admin_client.post(
+        "/admin/risk/sourcearea/add/",
+        {"site": site.pk, "name": "bowtie", "geom": bowtie, "weight": "1"},
+    )
+    assert "Self-intersection" in _errors(response)
+    assert not Fence.objects.exists()
+
+
+def test_volume_class_admin_refuses_overlaps_and_gaps(admin_client, site):
+    f.VolumeClassFactory(
+        site=site, label="small", order=0, lower_m3=0, upper_m3=1, representative_volumes=[0.5]
+    )
+    base = {"site": site.pk, "order": "1", "label": "next", "representative_volumes": "[2]"}
+    overlap = admin_client.post(
+        "/admin/risk/volumeclass/add/", {**base, "lower_m3": "0.5", "upper_m3": "5"}
+    )
+    assert "overlap" in _errors(overlap)
+    gap = admin_client.post(
+        "/admin/risk/volumeclass/add/",
+        {**base, "lower_m3": "2", "upper_m3": "5", "representative_volumes": "[3]"},
+    )
+    assert "leave a gap" in _errors(gap)
+    fine = admin_client.post(
+        "/admin/risk/volumeclass/add/", {**base, "lower_m3": "1", "upper_m3": "5"}
+    )
+    assert fine.status_code == 302
+    assert VolumeClass.objects.filter(site=site).count() == 2
+
+
+def test_site_inline_volume_classes_must_be_contiguous(admin_client, site):
+    data = {
+        "name": site.name,
+        "slug": site.slug,
+        "description": "",
+        "parameters": "{}",
+        **_inline(
+            "volume_classes",
+            [
+                {
+                    "order": "0",
+                    "label": "a",
+                    "lower_m3": "0",
+                    "upper_m3": "1",
+                    "representative_volumes": "[0.5]",
+                },
+                {
+                    "order": "1",
+                    "label": "b",
+                    "lower_m3": "0.5",
+                    "upper_m3": "",
+                    "representative_volumes": "[2]",
+                },
+            ],
+        ),
+    }
+    response = admin_client.post(f"/admin/risk/site/{site.pk}/change/", data)
+    assert "overlap" in _errors(response)
+    data["volume_classes-1-lower_m3"] = "1"
+    assert admin_client.post(f"/admin/risk/site/{site.pk}/change/", data).status_code == 302
+    assert VolumeClass.objects.filter(site=site).count() == 2
+
+
+def test_mf_table_admin_refuses_negative_frequencies_and_versions_itself(
+    admin_client, site_with_classes
+):
+    site = site_with_classes
+    vc = site.volume_classes.first()
+    rows = [{"volume_class": str(vc.pk), "annual_frequency": "-1"}]
+    data = {"site": site.pk, "note": "n", **_inline("rows", rows)}
+    response = admin_client.post("/admin/risk/magnitudefrequencytable/add/", data)
+    assert "greater than or equal to 0" in _errors(response)
+    assert not MagnitudeFrequencyTable.objects.exists()
+    data["rows-0-annual_frequency"] = "45.1"
+    assert admin_client.post("/admin/risk/magnitudefrequencytable/add/", data).status_code == 302
+    assert admin_client.post("/admin/risk/magnitudefrequencytable/add/", data).status_code == 302
+    tables = list(MagnitudeFrequencyTable.objects.order_by("version"))
+    assert [t.version for t in tables] == [1, 2] and not any(t.is_active for t in tables)
+    response = admin_client.post(
+        "/admin/risk/magnitudefrequencytable/",
+        {"action": "activate", "_selected_action": [str(tables[1].pk)]},
+    )
+    assert response.status_code == 302
+    assert MagnitudeFrequencyTable.objects.get(is_active=True) == tables[1]
+
+
+def test_vulnerability_admin_refuses_values_outside_0_1(admin_client, site_with_classes):
+    vc = site_with_classes.volume_classes.first()
+    data = {
+        "site": site_with_classes.pk,
+        "volume_class": vc.pk,
+        "fragments_min": "1",
+        "fragments_max": "",
+        "value": "1.5",
+    }
+    assert "less than or equal to 1" in _errors(
+        admin_client.post("/admin/risk/vulnerability/add/", data)
+    )
+    data["value"] = "0.9"
+    assert admin_client.post("/admin/risk/vulnerability/add/", data).status_code == 302
+    assert Vulnerability.objects.get().value == 0.9
+
+
+def test_analyse_site_action_requests_and_enqueues(admin_client, site_with_classes, monkeypatch):
+    f.SourceAreaFactory(site=site_with_classes)
+    sent = []
+    monkeypatch.setattr(pipeline, "analysis_enqueue", sent.append)
+    response = admin_client.post(
+        "/admin/risk/site/",
+        {"action": "analyse_site", "_selected_action": [str(site_with_classes.pk)]},
+        follow=True,
+    )
+    assert "analysis" in response.content.decode() and "requested" in response.content.decode()
+    analysis = site_with_classes.analyses.get()
+    assert sent == [analysis.pk] and analysis.scenarios.count() == 24
+    # a second request while it is queued is refused with a message, not an error page
+    response = admin_client.post(
+        "/admin/risk/site/",
+        {"action": "analyse_site", "_selected_action": [str(site_with_classes.pk)]},
+        follow=True,
+    )
+    assert "still queued" in response.content.decode()
+
+
+def test_analyses_are_read_only_with_progress(admin_client, site_with_classes):
+    f.SourceAreaFactory(site=site_with_classes)
+    analysis = services.analysis_request(site=site_with_classes)
+    listing = admin_client.get("/admin/risk/analysis/").content.decode()
+    assert "<progress" in listing and "0 / 72 chunks" in listing
+    page = admin_client.get(f"/admin/risk/analysis/{analysis.pk}/change/")
+    assert page.status_code == 200
+    assert 'name="status"' not in page.content.decode()  # nothing editable
+    assert admin_client.get("/admin/risk/analysis/add/").status_code == 403
+    scenario = analysis.scenarios.first()
+    assert admin_client.get(f"/admin/risk/scenario/{scenario.pk}/change/").status_code == 200

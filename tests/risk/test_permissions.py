@@ -1,0 +1,138 @@
+"""Who may do what: anonymous users nothing, engineers (logged in) read, admins (staff) write,
+upload rasters and start analyses; CSRF on session writes."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from django.test import Client
+from django.urls import reverse
+
+from risk import pipeline
+from risk.api.urls import router
+from tests.risk import factories as f
+
+pytestmark = pytest.mark.django_db
+
+
+@pytest.fixture
+def world(site):
+    sections = f.thesis_site(site)
+    f.SourceAreaFactory(site=site)
+    fence = f.FenceFactory(site=site)
+    analysis = f.done_analysis(site, sections)
+    return {
+        "site": site.pk,
+        "section": sections[0].pk,
+        "fence": fence.pk,
+        "source": site.source_areas.first().pk,
+        "analysis": analysis.pk,
+        "scenario": analysis.scenarios.first().pk,
+    }
+
+
+def api_urls(world) -> list[str]:
+    """Every route of the API router (list, detail and extra actions), filled with real ids."""
+    urls = []
+    for pattern in router.urls:
+        text = str(pattern.pattern)
+        if "format" in text:
+            continue
+        name = pattern.name
+        kwargs = {"pk": world[name.split("-")[0]]} if "<pk>" in text or "(?P<pk>" in text else {}
+        urls.append(reverse(name, kwargs=kwargs))
+    return sorted(set(urls))
+
+
+def test_the_route_list_covers_the_design(world):
+    urls = api_urls(world)
+    site = world["site"]
+    for expected in (
+        f"/api/sites/{site}/qra/",
+        f"/api/sites/{site}/sections/",
+        f"/api/sites/{site}/deposits/",
+        f"/api/sites/{site}/analyse/",
+        f"/api/sections/{world['section']}/qra/",
+        f"/api/analyses/{world['analysis']}/",
+    ):
+        assert expected in urls
+    assert len(urls) >= 20
+
+
+def test_anonymous_users_get_nothing_from_the_api(world):
+    client = Client()
+    for url in api_urls(world):
+        for method in ("get", "post"):
+            response = getattr(client, method)(url)
+            assert response.status_code in (401, 403), (method, url, response.status_code)
+            assert "features" not in response.content.decode()
+
+
+@pytest.mark.parametrize(
+    "path",
+    [
+        "/admin/",
+        "/admin/risk/site/",
+        "/admin/risk/trailsection/",
+        "/admin/risk/magnitudefrequencytable/add/",
+    ],
+)
+def test_anonymous_and_engineers_are_sent_to_the_admin_login(path, engineer_client):
+    for client in (Client(), engineer_client):
+        response = client.get(path)
+        assert response.status_code == 302
+        assert response["Location"].startswith("/admin/login/")
+
+
+def test_engineers_read_everything_but_write_nothing(world, engineer_client, monkeypatch):
+    sent = []
+    monkeypatch.setattr(pipeline, "analysis_enqueue", sent.append)
+    for url in api_urls(world):
+        if url.endswith("/analyse/"):
+            continue
+        assert engineer_client.get(url).status_code == 200, url
+    site = world["site"]
+    assert engineer_client.post(f"/api/sites/{site}/analyse/").status_code == 403
+    assert not sent
+    feature = {
+        "type": "Feature",
+        "geometry": json.loads(f.line((10, 20), (60, 20)).geojson),
+        "properties": {"site": site, "name": "x", "visitors_per_day": 1},
+    }
+    for method, url in [
+        ("post", "/api/sections/"),
+        ("post", "/api/fences/"),
+        ("put", f"/api/sections/{world['section']}/"),
+        ("patch", f"/api/fences/{world['fence']}/"),
+        ("delete", f"/api/sources/{world['source']}/"),
+    ]:
+        response = getattr(engineer_client, method)(url, feature, content_type="application/json")
+        assert response.status_code == 403, (method, url)
+
+
+def test_admins_write_and_start_analyses(world, admin_client, monkeypatch):
+    sent = []
+    monkeypatch.setattr(pipeline, "analysis_enqueue", sent.append)
+    response = admin_client.post(f"/api/sites/{world['site']}/analyse/")
+    assert response.status_code == 202 and sent == [response.json()["analysis_id"]]
+    patch = admin_client.patch(
+        f"/api/fences/{world['fence']}/",
+        {"properties": {"height_m": 5}},
+        content_type="application/json",
+    )
+    assert patch.status_code == 200 and patch.json()["properties"]["height_m"] == 5
+    assert admin_client.delete(f"/api/sources/{world['source']}/").status_code == 204
+
+
+def test_csrf_is_enforced_for_session_writes(world, admin_user, monkeypatch):
+    monkeypatch.setattr(pipeline, "analysis_enqueue", lambda analysis_id: None)
+    client = Client(enforce_csrf_checks=True)
+    client.force_login(admin_user)
+    url = f"/api/sites/{world['site']}/analyse/"
+    refused = client.post(url)
+    assert refused.status_code == 403 and "CSRF" in refused.content.decode()
+    client.get("/admin/")  # sets the csrftoken cookie
+    token = client.cookies["csrftoken"].value
+    accepted = client.post(url, HTTP_X_CSRFTOKEN=token)
+    assert accepted.status_code == 202, accepted.content
