@@ -1,10 +1,47 @@
-"""Page views: thin, they render templates; the data come from the REST API."""
+"""Page views: thin, they render templates; the data come from the REST API and /maps/."""
 
+from django.conf import settings
 from django.contrib.auth.decorators import login_required
-from django.shortcuts import render
+from django.shortcuts import get_object_or_404, render
+from django.urls import reverse
+from django.views.decorators.http import require_safe
+
+from risk.models import Site
 
 
+@require_safe
 @login_required
 def site_list(request):
-    """The list of sites (the landing page after log-in)."""
-    return render(request, "frontend/site_list.html")
+    """The list of sites (the landing page after log-in), filled from ``GET /api/sites/``."""
+    config = {"api": {"sites": "/api/sites/"}, "site_url": "/sites/{id}/"}
+    return render(request, "frontend/site_list.html", {"page_config": config})
+
+
+@require_safe
+@login_required
+def site_map(request, site_id: int):
+    """The risk map of one site. Everything the page's script needs is in ``page_config``."""
+    site = get_object_or_404(Site, pk=site_id)
+    api = f"/api/sites/{site.pk}/"
+    config = {
+        "site": {"id": site.pk, "name": site.name, "is_synthetic": site.is_synthetic},
+        "is_staff": bool(request.user.is_staff),
+        "api": {
+            "site": api,
+            "sections": f"{api}sections/",
+            "fences": f"{api}fences/",
+            "sources": f"{api}sources/",
+            "deposits": f"{api}deposits/",
+            "qra": f"{api}qra/",
+            "analyse": f"{api}analyse/",
+            "analysis": "/api/analyses/{id}/",
+        },
+        "maps": {
+            "hillshade": reverse("frontend:hillshade-json", args=[site.pk]),
+            "rasters": reverse("frontend:site-rasters", args=[site.pk]),
+        },
+    }
+    tile_url = getattr(settings, "ROCKRISK_TILE_URL", "")
+    if tile_url:  # only then: the page makes no request to another host by default
+        config["tile_url"] = tile_url
+    return render(request, "frontend/site_map.html", {"site": site, "page_config": config})

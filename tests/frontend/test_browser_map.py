@@ -1,0 +1,484 @@
+"""The risk map in a real browser: Playwright (sync API) driving Debian's headless Chromium
+against pytest-django's live server, with a small analysed site (tests/frontend/conftest.py).
+
+Every test records the page's requests (none may go to a host other than the live server),
+its console errors and uncaught exceptions (there must be none), and saves a screenshot into
+artifacts/. The colours the map must show are computed from the API's JSON with the page's own
+scale function (``/static/frontend/scale.js``, imported into the page).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+from pathlib import Path
+from urllib.parse import urlsplit
+
+import pytest
+
+from tests.frontend.conftest import CLASSES, SECTIONS, build_analysed_site
+
+pytestmark = [pytest.mark.browser, pytest.mark.django_db(transaction=True)]
+
+ROOT = Path(__file__).resolve().parents[2]
+ARTIFACTS = ROOT / "artifacts"
+VENDOR = ROOT / "frontend" / "static" / "vendor"
+CHROMIUM_FLAGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+    "--disable-quic",
+]
+PASSWORDS = {"engineer": "rock-solid-1", "admin": "rock-solid-2"}
+TIMEOUT_MS = 10_000
+
+
+@pytest.fixture(scope="session")
+def browser():
+    executable = shutil.which("chromium")
+    if executable is None:
+        pytest.fail("Debian's chromium is not installed: run scripts/setup.sh (make test does)")
+    if not (VENDOR / "leaflet" / "leaflet.js").exists():
+        pytest.fail(
+            "frontend/static/vendor/ is missing: run `npm ci && npm run build` in frontend/"
+        )
+    from playwright.sync_api import sync_playwright
+
+    # Playwright's sync API runs an event loop in this thread; the ORM calls of the tests
+    # (fixtures, direct updates) are still synchronous.
+    previous = os.environ.get("DJANGO_ALLOW_ASYNC_UNSAFE")
+    os.environ["DJANGO_ALLOW_ASYNC_UNSAFE"] = "true"
+    ARTIFACTS.mkdir(exist_ok=True)
+    try:
+        with sync_playwright() as playwright:
+            browser = playwright.chromium.launch(
+                executable_path=executable, headless=True, args=CHROMIUM_FLAGS
+            )
+            yield browser
+            browser.close()
+    finally:
+        if previous is None:
+            os.environ.pop("DJANGO_ALLOW_ASYNC_UNSAFE", None)
+        else:
+            os.environ["DJANGO_ALLOW_ASYNC_UNSAFE"] = previous
+
+
+class PageLog:
+    """What a page did: every request URL, console errors, uncaught exceptions."""
+
+    def __init__(self, page, origin: str):
+        self.origin = origin
+        self.requests: list[str] = []
+        self.errors: list[str] = []
+        page.on("request", lambda request: self.requests.append(request.url))
+        page.on(
+            "console",
+            lambda message: (
+                self.errors.append(f"console.{message.type}: {message.text}")
+                if message.type == "error"
+                else None
+            ),
+        )
+        page.on("pageerror", lambda error: self.errors.append(f"uncaught: {error}"))
+
+    def foreign_requests(self) -> list[str]:
+        expected = urlsplit(self.origin)
+        foreign = []
+        for url in self.requests:
+            parts = urlsplit(url)
+            if parts.scheme in ("data", "blob", "about"):
+                continue
+            if (parts.scheme, parts.netloc) != (expected.scheme, expected.netloc):
+                foreign.append(url)
+        return foreign
+
+    def check(self) -> None:
+        assert self.requests, "the page made no request at all"
+        assert self.foreign_requests() == [], "requests to other hosts"
+        assert self.errors == [], "console errors or uncaught exceptions"
+
+
+@pytest.fixture
+def analysed(media_root, tmp_path, users):
+    return build_analysed_site(tmp_path)
+
+
+@pytest.fixture
+def new_page(browser, live_server):
+    """``new_page(width, height)`` -> (page, log); every page is checked at the end."""
+    opened = []
+
+    def _open(width: int = 1366, height: int = 860):
+        context = browser.new_context(viewport={"width": width, "height": height})
+        context.set_default_timeout(TIMEOUT_MS)
+        page = context.new_page()
+        log = PageLog(page, live_server.url)
+        opened.append((context, log))
+        return page, log
+
+    yield _open
+    for context, log in opened:
+        context.close()
+        log.check()
+
+
+def screenshot(page, name: str) -> Path:
+    path = ARTIFACTS / f"frontend-{name}.png"
+    page.screenshot(path=str(path), full_page=False)
+    return path
+
+
+def log_in(page, live_server, username: str, next_path: str = "/") -> None:
+    page.goto(f"{live_server.url}/accounts/login/?next={next_path}")
+    page.get_by_label("Username").fill(username)
+    page.get_by_label("Password").fill(PASSWORDS[username])
+    page.get_by_role("button", name="Log in").click()
+    page.wait_for_url(f"{live_server.url}{next_path}")
+
+
+def open_map(page, live_server, site, username: str = "engineer") -> None:
+    log_in(page, live_server, username, f"/sites/{site.pk}/")
+    page.wait_for_selector("body[data-ready=true]")
+    page.wait_for_selector("body[data-loading=false]")
+
+
+def wait_for_config(page, key: str) -> None:
+    """Wait until every section path is drawn for configuration ``key`` and loading ended.
+    (A horizontal path has an empty bounding box: Playwright would call it invisible.)"""
+    page.wait_for_function(
+        """(key) => {
+            const paths = [...document.querySelectorAll("path[data-section-id]")];
+            return paths.length > 0 && paths.every((p) => p.dataset.config === key)
+                && document.body.dataset.loading === "false";
+        }""",
+        arg=key,
+    )
+
+
+def click_path(page, selector: str) -> None:
+    """Click the middle of an SVG path, as a user does."""
+    x, y = page.locator(selector).evaluate(
+        """(path) => {
+            const point = path.getPointAtLength(path.getTotalLength() / 2);
+            const matrix = path.getScreenCTM();
+            return [point.x * matrix.a + matrix.e, point.y * matrix.d + matrix.f];
+        }"""
+    )
+    page.mouse.click(x, y)
+
+
+def api(page, path: str):
+    """GET an API URL with the page's session (same origin, so it is on the request log)."""
+    return page.evaluate(
+        """async (path) => {
+            const response = await fetch(path, {credentials: "same-origin"});
+            if (!response.ok) throw new Error(path + ": " + response.status);
+            return response.json();
+        }""",
+        path,
+    )
+
+
+def scale_colors(page, risks: list) -> list[str]:
+    """The page's own riskColor() of each risk."""
+    return page.evaluate(
+        """async (risks) => {
+            const scale = await import("/static/frontend/scale.js");
+            return risks.map((r) => scale.riskColor(r));
+        }""",
+        risks,
+    )
+
+
+def ratio_colors(page, pairs: list) -> list[dict]:
+    return page.evaluate(
+        """async (pairs) => {
+            const scale = await import("/static/frontend/scale.js");
+            return pairs.map(([a, b]) => {
+                const ratio = scale.riskRatio(a, b);
+                return {ratio, color: scale.ratioColor(ratio)};
+            });
+        }""",
+        pairs,
+    )
+
+
+def drawn_sections(page) -> dict[str, dict]:
+    """{section id: {risk, stroke, ratio, config}} of the section paths on the map."""
+    return page.evaluate(
+        """() => Object.fromEntries([...document.querySelectorAll("path[data-section-id]")].map(
+            (el) => [el.dataset.sectionId, {
+                risk: el.dataset.risk, stroke: el.getAttribute("stroke"),
+                ratio: el.dataset.ratio ?? null, config: el.dataset.config,
+            }]))"""
+    )
+
+
+def assert_colours_match_api(page, qra: dict) -> dict[str, str]:
+    drawn = drawn_sections(page)
+    sections = {str(s["section_id"]): s for s in qra["sections"]}
+    assert set(drawn) == set(sections)
+    ids = sorted(sections)
+    expected = dict(
+        zip(ids, scale_colors(page, [sections[i]["total_risk"] for i in ids]), strict=True)
+    )
+    for sid in ids:
+        assert float(drawn[sid]["risk"]) == pytest.approx(sections[sid]["total_risk"], rel=1e-12)
+        assert drawn[sid]["stroke"] == expected[sid], sections[sid]["name"]
+    return {sid: drawn[sid]["stroke"] for sid in ids}
+
+
+def panel_numbers(page) -> dict:
+    return page.evaluate(
+        """() => ({
+            section: document.getElementById("qra-table").dataset.sectionId,
+            total: Number(document.getElementById("qra-total").dataset.risk),
+            rows: [...document.querySelectorAll("#qra-table tbody tr")].map((tr) => {
+                const cell = (field) => tr.querySelector(`[data-field=${field}]`);
+                const value = (field) => Number(cell(field).dataset.value);
+                return {
+                    volume_class: Number(tr.dataset.volumeClass),
+                    risk: value("risk"),
+                    annual_frequency: value("annual_frequency"),
+                    reach_probability: value("reach_probability"),
+                };
+            }),
+        })"""
+    )
+
+
+def assert_panel_matches(page, section: dict) -> None:
+    numbers = panel_numbers(page)
+    assert numbers["section"] == str(section["section_id"])
+    assert numbers["total"] == pytest.approx(section["total_risk"], rel=1e-12)
+    assert len(numbers["rows"]) == len(section["classes"]) == len(CLASSES)
+    for row, expected in zip(numbers["rows"], section["classes"], strict=True):
+        assert row["volume_class"] == expected["volume_class"]
+        assert row["risk"] == pytest.approx(expected["risk"], rel=1e-12)
+        assert row["annual_frequency"] == pytest.approx(expected["annual_frequency"], rel=1e-12)
+        assert row["reach_probability"] == pytest.approx(expected["reach_probability"], rel=1e-12)
+
+
+# --------------------------------------------------------------------------------------------
+def test_anonymous_visit_goes_to_login_then_the_form_logs_in(new_page, live_server, analysed):
+    page, _log = new_page()
+    map_path = f"/sites/{analysed.site.pk}/"
+    page.goto(f"{live_server.url}{map_path}")
+    assert urlsplit(page.url).path == "/accounts/login/"
+    assert f"next={map_path}" in page.url
+    screenshot(page, "login")
+
+    # log in through the form: back to the page asked for
+    page.get_by_label("Username").fill("engineer")
+    page.get_by_label("Password").fill(PASSWORDS["engineer"])
+    page.get_by_role("button", name="Log in").click()
+    page.wait_for_url(f"{live_server.url}{map_path}")
+    page.wait_for_selector("body[data-ready=true]")
+
+    # the site list: last analysis and its status, a link to the map
+    page.goto(f"{live_server.url}/")
+    row = page.locator(f"tr[data-site-id='{analysed.site.pk}']")
+    row.wait_for()
+    assert "Testhang" in row.inner_text()
+    assert row.locator("[data-status]").get_attribute("data-status") == "done"
+    screenshot(page, "site-list")
+    row.get_by_role("link", name="Open the map of Testhang").click()
+    page.wait_for_url(f"{live_server.url}{map_path}")
+
+
+def test_map_colours_sections_by_the_api_risk(new_page, live_server, analysed):
+    page, log = new_page()
+    open_map(page, live_server, analysed.site)
+    qra = api(page, f"/api/sites/{analysed.site.pk}/qra/?fragmentation=1&fences=0")
+    colours = assert_colours_match_api(page, qra)
+    assert len(set(colours.values())) == len(SECTIONS)  # three risks, three colours
+    assert float(page.locator("#site-total").get_attribute("data-risk")) == pytest.approx(
+        qra["total_risk"], rel=1e-12
+    )
+    # the legend marks the two acceptability thresholds
+    thresholds = page.locator(".legend-threshold").evaluate_all(
+        "(els) => els.map((el) => Number(el.dataset.threshold))"
+    )
+    assert sorted(thresholds) == [1e-6, 1e-4]
+
+    # the hillshade loaded from the app and lies under the sections
+    hillshade = page.locator("img.hillshade")
+    assert hillshade.evaluate("(img) => img.complete && img.naturalWidth > 0")
+    box = hillshade.bounding_box()
+    for path in page.locator("path[data-section-id]").all():
+        inner = path.bounding_box()
+        assert box["x"] <= inner["x"] and inner["x"] + inner["width"] <= box["x"] + box["width"]
+        assert box["y"] <= inner["y"] and inner["y"] + inner["height"] <= box["y"] + box["height"]
+    assert any("/maps/sites/" in url and "hillshade.png" in url for url in log.requests)
+    screenshot(page, "map")
+
+
+def test_fences_switch_recolours_and_updates_the_panel(new_page, live_server, analysed):
+    page, log = new_page()
+    open_map(page, live_server, analysed.site)
+    site = analysed.site.pk
+    without = api(page, f"/api/sites/{site}/qra/?fragmentation=1&fences=0")
+    with_fences = api(page, f"/api/sites/{site}/qra/?fragmentation=1&fences=1")
+    before = assert_colours_match_api(page, without)
+
+    section_a = analysed.sections[0]
+    page.locator(f"#section-list button[data-section-id='{section_a.pk}']").click()
+    page.wait_for_selector(f"#qra-table[data-section-id='{section_a.pk}']")
+    by_id = {s["section_id"]: s for s in without["sections"]}
+    assert_panel_matches(page, by_id[section_a.pk])
+
+    qra_requests = sum("/qra/" in url for url in log.requests)
+    page.get_by_label("Fences in place").check()
+    wait_for_config(page, "fragmentation=1&fences=1")
+    after = assert_colours_match_api(page, with_fences)
+    changed = [sid for sid in before if before[sid] != after[sid]]
+    assert str(section_a.pk) in changed and str(analysed.sections[1].pk) in changed
+    by_id = {s["section_id"]: s for s in with_fences["sections"]}
+    page.wait_for_function(
+        "(total) => Number(document.getElementById('qra-total').dataset.risk) === total",
+        arg=by_id[section_a.pk]["total_risk"],
+    )
+    assert_panel_matches(page, by_id[section_a.pk])
+    assert (
+        by_id[section_a.pk]["total_risk"]
+        < {s["section_id"]: s for s in without["sections"]}[section_a.pk]["total_risk"]
+    )
+    # one more QRA request (the new configuration), no analysis re-run
+    assert sum("/qra/" in url for url in log.requests) == qra_requests + 1
+    assert not any("/analyse/" in url for url in log.requests)
+    screenshot(page, "map-fences")
+
+    # back: served from the page's cache, colours as before
+    page.get_by_label("Fences in place").uncheck()
+    wait_for_config(page, "fragmentation=1&fences=0")
+    assert assert_colours_match_api(page, without) == before
+
+
+def test_clicking_a_section_opens_its_table_and_charts(new_page, live_server, analysed):
+    page, _log = new_page()
+    open_map(page, live_server, analysed.site)
+    section_b = analysed.sections[1]
+    click_path(page, f"path[data-section-id='{section_b.pk}']")
+    page.wait_for_selector(f"#qra-table[data-section-id='{section_b.pk}']")
+    assert page.locator("#panel").is_visible()
+    assert page.locator("#panel-title").inner_text() == section_b.name
+    qra = api(page, f"/api/sites/{analysed.site.pk}/qra/?fragmentation=1&fences=0")
+    section = next(s for s in qra["sections"] if s["section_id"] == section_b.pk)
+    assert_panel_matches(page, section)
+    assert section["total_risk"] == pytest.approx(sum(c["risk"] for c in section["classes"]))
+    # three charts drawn
+    for chart in ("chart-risk", "chart-fragments", "chart-width"):
+        size = page.locator(f"#{chart}").evaluate("(c) => [c.width, c.height]")
+        assert size[0] > 0 and size[1] > 0
+    screenshot(page, "section-panel")
+    page.keyboard.press("Escape")
+    assert page.locator("#panel").is_hidden()
+
+    # the same from the keyboard: a section path takes the focus, Enter opens its table
+    section_a = analysed.sections[0]
+    page.locator(f"path[data-section-id='{section_a.pk}']").focus()
+    page.keyboard.press("Enter")
+    page.wait_for_selector(f"#qra-table[data-section-id='{section_a.pk}']")
+    assert page.locator("#panel-title").inner_text() == section_a.name
+
+
+def test_compare_view_layers_and_keyboard(new_page, live_server, analysed):
+    page, _log = new_page()
+    open_map(page, live_server, analysed.site)
+    site = analysed.site.pk
+
+    # keyboard: the fragmentation switch is reachable and toggles with Space
+    page.get_by_label("Fragmentation").focus()
+    page.keyboard.press("Space")
+    wait_for_config(page, "fragmentation=0&fences=0")
+    page.keyboard.press("Space")
+    wait_for_config(page, "fragmentation=1&fences=0")
+
+    # compare view: with / without fences, fragmental
+    page.get_by_label("Ratio with / without fences").check()
+    page.wait_for_selector("path[data-section-id][data-mode='ratio-fences']", state="attached")
+    page.wait_for_selector("body[data-loading=false]")
+    with_fences = api(page, f"/api/sites/{site}/qra/?fragmentation=1&fences=1")
+    without = api(page, f"/api/sites/{site}/qra/?fragmentation=1&fences=0")
+    pairs = {
+        str(a["section_id"]): (a["total_risk"], b["total_risk"])
+        for a, b in zip(with_fences["sections"], without["sections"], strict=True)
+    }
+    ids = sorted(pairs)
+    expected = dict(zip(ids, ratio_colors(page, [pairs[i] for i in ids]), strict=True))
+    drawn = drawn_sections(page)
+    for sid in ids:
+        assert float(drawn[sid]["ratio"]) == pytest.approx(expected[sid]["ratio"], rel=1e-12)
+        assert drawn[sid]["stroke"] == expected[sid]["color"]
+    assert float(drawn[str(analysed.sections[0].pk)]["ratio"]) < 1  # the fence helps
+
+    # fences popup: capacity (kJ) and height (m)
+    click_path(page, "path[data-fence-id]")
+    popup = page.locator(".leaflet-popup-content")
+    popup.wait_for()
+    assert "1000 kJ" in popup.inner_text() and "3.5 m" in popup.inner_text()
+
+    # deposits, clustered
+    page.get_by_label("Deposits (clustered, size by volume)").check()
+    page.wait_for_selector(".marker-cluster, .deposit-icon")
+
+    # a raster with its legend in kJ
+    page.get_by_label("Raster", exact=True).select_option("max_energy_kj")
+    page.wait_for_selector("img.raster-overlay[data-kind='max_energy_kj']")
+    assert "kJ" in page.locator("#raster-legend").inner_text()
+
+    # the site's deposit statistics
+    page.get_by_role("button", name="Deposit statistics (RBSD, runout)").click()
+    page.wait_for_selector("#panel-site:not([hidden])")
+    count = int(page.locator("#panel-site-summary").get_attribute("data-deposits"))
+    volume_class = page.get_by_label("Volume class (rasters, deposits)").input_value()
+    assert volume_class == str(analysed.scenarios[0].volume_class_id)
+    deposits = api(
+        page, f"/api/sites/{site}/deposits/?fragmentation=1&fences=0&volume_class={volume_class}"
+    )
+    assert count == len(deposits["features"]) > 0
+    screenshot(page, "map-compare-layers")
+
+
+def test_tablet_layout_keeps_the_map_usable(new_page, live_server, analysed):
+    page, _log = new_page(width=768, height=1024)
+    open_map(page, live_server, analysed.site)
+    toggle = page.get_by_role("button", name="Controls")
+    assert toggle.is_visible() and toggle.get_attribute("aria-expanded") == "false"
+    map_box = page.locator("#map").bounding_box()
+    assert map_box["width"] >= 700 and map_box["height"] >= 800
+    toggle.click()
+    assert page.get_by_label("Fences in place").is_visible()
+    screenshot(page, "tablet")
+
+
+def test_admin_starts_an_analysis_and_sees_its_progress(
+    new_page, live_server, analysed, monkeypatch
+):
+    """The POST is real (CSRF, permissions, services); only the hand-off to Celery is
+    replaced, so no task is left on the broker. Progress comes from polling the API."""
+    from risk import models, services
+
+    monkeypatch.setattr(services, "_pipeline_enqueue", lambda: None)
+    page, log = new_page()
+    open_map(page, live_server, analysed.site, username="admin")
+    page.get_by_role("button", name="Start analysis").click()
+    page.wait_for_selector("#analysis[data-status=queued]")
+    progress = page.locator("#analysis-progress")
+    assert progress.is_visible()
+    analysis = models.Analysis.objects.filter(site=analysed.site).order_by("-id").first()
+    assert analysis.pk != analysed.analysis.pk
+    assert page.locator("#analysis").get_attribute("data-analysis-id") == str(analysis.pk)
+    # half the chunks done: the poll shows it
+    chunks = list(models.Chunk.objects.filter(scenario__analysis=analysis).order_by("id"))
+    models.Chunk.objects.filter(pk__in=[c.pk for c in chunks[: len(chunks) // 2]]).update(
+        status=models.Status.DONE
+    )
+    models.Analysis.objects.filter(pk=analysis.pk).update(status=models.Status.RUNNING)
+    page.wait_for_function("() => document.getElementById('analysis-progress').value === 50")
+    assert any(url.endswith(f"/api/analyses/{analysis.pk}/") for url in log.requests)
+    screenshot(page, "analysis-progress")

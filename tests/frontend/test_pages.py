@@ -1,0 +1,217 @@
+"""The pages and the /maps/ endpoints through Django's test client (no browser)."""
+
+from __future__ import annotations
+
+import json
+import time
+
+import pytest
+from django.test import Client
+
+from tests.frontend.conftest import SRID, build_analysed_site
+
+pytestmark = pytest.mark.django_db
+
+
+@pytest.fixture
+def analysed(media_root, tmp_path):
+    return build_analysed_site(tmp_path)
+
+
+@pytest.fixture
+def engineer_client(users):
+    client = Client()
+    client.force_login(users["engineer"])
+    return client
+
+
+@pytest.fixture
+def admin_client(users):
+    client = Client()
+    client.force_login(users["admin"])
+    return client
+
+
+def page_config(response) -> dict:
+    html = response.content.decode()
+    start = html.index('<script id="page-config" type="application/json">') + len(
+        '<script id="page-config" type="application/json">'
+    )
+    return json.loads(html[start : html.index("</script>", start)])
+
+
+# --- access --------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    "url",
+    [
+        "/",
+        "/sites/1/",
+        "/maps/sites/1/hillshade.png",
+        "/maps/sites/1/hillshade.json",
+        "/maps/sites/1/rasters.json",
+        "/maps/scenarios/1/passages.json",
+    ],
+)
+def test_anonymous_visits_are_sent_to_the_login_page(client, url):
+    response = client.get(url)
+    assert response.status_code == 302
+    assert response["Location"].startswith("/accounts/login/?next=")
+
+
+def test_login_page_has_a_labelled_form(client):
+    response = client.get("/accounts/login/")
+    html = response.content.decode()
+    assert response.status_code == 200
+    for snippet in (
+        '<label for="id_username">',
+        '<label for="id_password">',
+        'type="submit"',
+        "csrfmiddlewaretoken",
+        "frontend/app.css",
+    ):
+        assert snippet in html
+
+
+def test_login_through_the_form_lands_on_the_site_list(client, users):
+    response = client.post(
+        "/accounts/login/", {"username": "engineer", "password": "rock-solid-1"}, follow=True
+    )
+    assert response.redirect_chain[-1][0] == "/"
+    assert b'id="site-table"' in response.content
+
+
+def test_wrong_password_shows_an_error(client, users):
+    response = client.post("/accounts/login/", {"username": "engineer", "password": "nope"})
+    assert response.status_code == 200
+    assert b'role="alert"' in response.content
+
+
+# --- the map page ------------------------------------------------------------------------------
+def test_map_page_config_for_an_engineer(engineer_client, analysed):
+    site = analysed.site
+    response = engineer_client.get(f"/sites/{site.pk}/")
+    assert response.status_code == 200
+    config = page_config(response)
+    assert config["site"] == {"id": site.pk, "name": site.name, "is_synthetic": True}
+    assert config["is_staff"] is False
+    assert config["api"]["qra"] == f"/api/sites/{site.pk}/qra/"
+    assert config["maps"]["hillshade"] == f"/maps/sites/{site.pk}/hillshade.json"
+    assert "tile_url" not in config  # off by default: no request to any other host
+    html = response.content.decode()
+    assert 'id="start-analysis"' not in html
+    assert "/static/vendor/leaflet/leaflet.js" in html
+    assert "https://" not in html and "http://" not in html  # nothing from a CDN
+
+
+def test_map_page_for_an_admin_has_the_start_button(admin_client, analysed):
+    response = admin_client.get(f"/sites/{analysed.site.pk}/")
+    assert page_config(response)["is_staff"] is True
+    assert b'<button type="button" id="start-analysis"' in response.content
+
+
+def test_tile_url_is_passed_only_when_set(engineer_client, analysed, settings):
+    settings.ROCKRISK_TILE_URL = "https://tiles.example.org/{z}/{x}/{y}.png"
+    config = page_config(engineer_client.get(f"/sites/{analysed.site.pk}/"))
+    assert config["tile_url"] == settings.ROCKRISK_TILE_URL
+
+
+def test_map_page_of_a_missing_site_is_404(engineer_client, db):
+    assert engineer_client.get("/sites/999999/").status_code == 404
+
+
+# --- hillshade ---------------------------------------------------------------------------------
+def test_hillshade_json_png_and_cache(engineer_client, analysed, media_root):
+    site = analysed.site
+    response = engineer_client.get(f"/maps/sites/{site.pk}/hillshade.json")
+    assert response.status_code == 200
+    meta = response.json()
+    (south, west), (north, east) = meta["bounds"]
+    assert 46 < south < north < 48 and 7 < west < east < 8.5  # the Swiss plateau
+    assert meta["legend"]["unit"] == "m"
+    assert meta["url"].startswith(f"/maps/sites/{site.pk}/hillshade.png?v=")
+
+    png = engineer_client.get(meta["url"])
+    assert png.status_code == 200
+    assert png["Content-Type"] == "image/png"
+    assert "immutable" in png["Cache-Control"]
+    body = b"".join(png.streaming_content)
+    assert body[:8] == b"\x89PNG\r\n\x1a\n"
+
+    cached = sorted((media_root / "dems" / "_maps").glob("*.hillshade.*.png"))
+    assert len(cached) == 1
+    stamp = cached[0].stat().st_mtime_ns
+    time.sleep(0.01)
+    again = engineer_client.get(f"/maps/sites/{site.pk}/hillshade.json").json()
+    assert again == meta and cached[0].stat().st_mtime_ns == stamp  # served from the cache
+
+    bare = engineer_client.get(f"/maps/sites/{site.pk}/hillshade.png")
+    assert bare["Cache-Control"] == "private, no-cache"
+
+
+def test_section_coordinates_agree_between_geodjango_and_the_map_images(analysed):
+    """The API transforms sections with GeoDjango (GDAL), the images with rasterio (PROJ):
+    both must put a point at the same WGS84 position, or the overlays would drift."""
+    from rasterio.warp import transform as transform_points
+
+    for section in analysed.sections:
+        for x, y in section.geom.coords:
+            geo = section.geom.__class__([(x, y), (x + 1, y)], srid=SRID).transform(
+                4326, clone=True
+            )
+            lon_geos, lat_geos = geo.coords[0]
+            lons, lats = transform_points(f"EPSG:{SRID}", "EPSG:4326", [x], [y])
+            assert lon_geos == pytest.approx(lons[0], abs=1e-8)
+            assert lat_geos == pytest.approx(lats[0], abs=1e-8)
+
+
+def test_missing_dem_file_is_404(engineer_client, analysed):
+    import os
+
+    os.remove(analysed.site.dem.path)
+    assert engineer_client.get(f"/maps/sites/{analysed.site.pk}/hillshade.json").status_code == 404
+
+
+# --- scenario rasters ----------------------------------------------------------------------------
+def test_site_rasters_index(engineer_client, analysed, django_assert_max_num_queries):
+    # session, user, site, analysis, scenarios, rasters: constant in the number of scenarios
+    with django_assert_max_num_queries(6):
+        response = engineer_client.get(f"/maps/sites/{analysed.site.pk}/rasters.json")
+    index = response.json()
+    assert index["analysis_id"] == analysed.analysis.pk
+    assert set(index["kinds"]) == {"max_energy_kj", "passages", "reach_probability"}
+    assert index["kinds"]["max_energy_kj"]["unit"] == "kJ"
+    assert len(index["scenarios"]) == 2 * 4  # volume classes x fragmentation x fences
+    first = index["scenarios"][0]
+    assert first["rasters"]["max_energy_kj"] == f"/maps/scenarios/{first['id']}/max_energy_kj.json"
+
+
+@pytest.mark.parametrize(
+    ("kind", "unit", "scale"),
+    [
+        ("max_energy_kj", "kJ", "linear"),
+        ("passages", "trajectories per cell", "log"),
+        ("reach_probability", "per release", "log"),
+    ],
+)
+def test_raster_json_legend_matches_the_stored_raster(engineer_client, analysed, kind, unit, scale):
+    from risk.models import ScenarioRaster
+
+    raster = ScenarioRaster.objects.filter(scenario__analysis=analysed.analysis, kind=kind).first()
+    meta = engineer_client.get(f"/maps/scenarios/{raster.scenario_id}/{kind}.json").json()
+    legend = meta["legend"]
+    assert (legend["unit"], legend["scale"]) == (unit, scale)
+    assert legend["max"] == pytest.approx(raster.max_value, rel=1e-6)
+    assert legend["min"] > 0
+    png = engineer_client.get(meta["url"])
+    assert png["Content-Type"] == "image/png"
+
+
+def test_unknown_raster_kind_or_scenario_is_404(engineer_client, analysed):
+    scenario = analysed.scenarios[0]
+    assert engineer_client.get(f"/maps/scenarios/{scenario.pk}/nonsense.json").status_code == 404
+    assert engineer_client.get("/maps/scenarios/999999/passages.json").status_code == 404
+
+
+def test_map_images_refuse_post(engineer_client, analysed):
+    response = engineer_client.post(f"/maps/sites/{analysed.site.pk}/hillshade.json")
+    assert response.status_code == 405
