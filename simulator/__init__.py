@@ -1,0 +1,37 @@
+"""RockRisk's rockfall trajectory simulator: a pure library (no Django).
+
+Lumped-mass blocks fly exact ballistic arcs over a bilinear DEM, rebound after Gischig et al.
+(2015) with Wyllie's K_n, and may break by the RockGIS fractal fragmentation law (Matas et al.
+2020; thesis ch. 4). Results are deterministic per (seed, release) whatever the chunking.
+
+Public API (see ``docs/simulator-api.md``)::
+
+    from simulator import (Terrain, Material, SimulationParams, Releases, Fence, ControlLine,
+                           simulate, merge_results, SimulationResult, TerrainError,
+                           ParameterError, STATUS_STOPPED, STATUS_FENCE, STATUS_EXITED,
+                           STATUS_LIMIT)
+"""
+
+from simulator.core import simulate
+from simulator.errors import ParameterError, SimulatorError, TerrainError
+from simulator.params import ControlLine, Fence, Material, Releases, SimulationParams
+from simulator.result import (
+                              CROSSING_DTYPE,
+                              DEPOSIT_DTYPE,
+                              FENCE_EVENT_DTYPE,
+                              STATUS_EXITED,
+                              STATUS_FENCE,
+                              STATUS_LIMIT,
+                              STATUS_NAMES,
+                              STATUS_STOPPED,
+                              SimulationResult,
+                              merge_results,
+)
+from simulator.terrain import Terrain
+
+__all__ = [
+    "Terrain", "Material", "SimulationParams", "Releases", "Fence", "ControlLine",
+    "simulate", "merge_results", "SimulationResult", "TerrainError", "ParameterError",
+    "SimulatorError", "STATUS_STOPPED", "STATUS_FENCE", "STATUS_EXITED", "STATUS_LIMIT",
+    "STATUS_NAMES", "DEPOSIT_DTYPE", "CROSSING_DTYPE", "FENCE_EVENT_DTYPE",
+]

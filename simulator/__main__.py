@@ -1,0 +1,100 @@
+"""Command line: ``python -m simulator run scene.yaml --out DIR`` and ``foj-report``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+
+class Progress:
+    """A dependency-free progress bar on stderr (only when it is a terminal or forced)."""
+
+    def __init__(self, label, enabled=None):
+        self.label = label
+        self.t0 = time.perf_counter()
+        self.enabled = sys.stderr.isatty() if enabled is None else enabled
+
+    def __call__(self, done, total):
+        if not self.enabled or total <= 0:
+            return
+        frac = done / total
+        el = time.perf_counter() - self.t0
+        eta = el / frac - el if frac > 0 else 0.0
+        bar = "#" * int(30 * frac)
+        sys.stderr.write(f"\r{self.label} [{bar:<30}] {done}/{total} {el:5.1f}s eta {eta:5.1f}s")
+        if done >= total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+
+def _run(args) -> int:
+    from simulator.io import write_outputs
+    from simulator.scene import load_scene
+
+    sc = load_scene(args.scene)
+    kw = {}
+    if args.releases is not None:
+        kw["n_releases"] = args.releases
+    if args.seed is not None:
+        kw["seed"] = args.seed
+    if args.no_fragmentation:
+        kw["fragmentation"] = False
+    t0 = time.perf_counter()
+    res = sc.simulate(progress=Progress(f"simulating {sc.name}", True if args.progress else None),
+                      **kw)
+    secs = time.perf_counter() - t0
+    files = write_outputs(res, args.out, control_lines=sc.control_lines, fences=sc.fences)
+    s = res.summary()
+    print(f"{sc.name}: {res.n_releases} releases, {s['fragment_count']} fragments in "
+          f"{secs:.2f} s -> {args.out} ({len(files)} outputs)")
+    if "runout_m" in s:
+        print(f"runout p50 {s['runout_m']['p50']:.1f} m, max {s['runout_m']['max']:.1f} m; "
+              f"max energy {s['max_energy_kj']:.1f} kJ; status {s['status']}")
+    return 0
+
+
+def _foj(args) -> int:
+    from simulator.foj import foj_report, format_report
+
+    r = foj_report(events=args.events, seed=args.seed, break_ratio=args.threshold,
+                   progress=Progress("Foj", True if args.progress else None))
+    print(format_report(r))
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(r, fh, indent=2, default=float)
+    return 0
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m simulator",
+                                 description="RockRisk rockfall trajectory simulator")
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    r = sub.add_parser("run", help="run a scene file and write its outputs")
+    r.add_argument("scene", help="scene YAML (or the name of a shipped scene: example, foj)")
+    r.add_argument("--out", required=True, help="output directory")
+    r.add_argument("--releases", type=int, help="number of releases (overrides the scene)")
+    r.add_argument("--seed", type=int, help="seed (overrides the scene)")
+    r.add_argument("--no-fragmentation", action="store_true")
+    r.add_argument("--progress", action="store_true", help="force the progress bar")
+    r.set_defaults(func=_run)
+    f = sub.add_parser("foj-report", help="the Foj quarry validation against the thesis")
+    f.add_argument("--events", type=int, default=100)
+    f.add_argument("--seed", type=int)
+    f.add_argument("--threshold", type=float, help="breakage threshold (MinAreaRatio)")
+    f.add_argument("--json", help="also write the report as JSON here")
+    f.add_argument("--progress", action="store_true")
+    f.set_defaults(func=_foj)
+    args = ap.parse_args(argv)
+    from simulator.errors import SimulatorError
+
+    try:
+        return args.func(args)
+    except SimulatorError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1486 @@
+# cython: language_level=3
+"""Trajectory kernel: flight, contact, rebound, fragmentation, fences, control lines, rasters.
+
+Private. The public face is :func:`simulator.simulate`; it validates everything and hands this
+module contiguous arrays. Everything below ``Engine.run`` runs under ``nogil`` on C structs
+(``_types.pxd``) and raw pointers taken once from typed memoryviews.
+
+Units: SI (m, s, kg, J, rad). Energies are J here; kJ appear only in the public Fence API.
+"""
+
+from libc.math cimport sqrt, fabs, exp, log, pow, asin, sin, cos, isnan, M_PI, INFINITY
+from libc.stdlib cimport malloc, realloc, free
+from libc.string cimport memcpy, memset
+from libc.stdint cimport int32_t, int64_t, uint64_t
+
+import numpy as np
+cimport numpy as cnp
+
+from simulator._types cimport (
+    Grid, MaterialC, ParamsC, Block, DepositRec, CrossingRec, FenceRec, Buf, Rng,
+    ST_STOPPED, ST_FENCE, ST_EXITED, ST_LIMIT, ST_BROKEN, RC_OK, RC_NOMEM,
+    LAW_SCALE_INVARIANT, LAW_SCALE_VARIANT,
+)
+
+cnp.import_array()
+
+# --------------------------------------------------------------------------------------------
+# Counter-based random streams: splitmix64 hashes (seed, release) into a xoshiro256** state.
+# Written in C so that the 64-bit constants and wrap-around are exactly those of the reference.
+# --------------------------------------------------------------------------------------------
+cdef extern from *:
+    """
+    #include <stdint.h>
+    static inline uint64_t rr_splitmix64(uint64_t *x) {
+        uint64_t z = (*x += 0x9E3779B97F4A7C15ULL);
+        z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
+        z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
+        return z ^ (z >> 31);
+    }
+    static inline uint64_t rr_rotl(const uint64_t x, int k) { return (x << k) | (x >> (64 - k)); }
+    static inline uint64_t rr_xoshiro_next(uint64_t *s) {
+        const uint64_t result = rr_rotl(s[1] * 5, 7) * 9;
+        const uint64_t t = s[1] << 17;
+        s[2] ^= s[0]; s[3] ^= s[1]; s[1] ^= s[2]; s[0] ^= s[3];
+        s[2] ^= t; s[3] = rr_rotl(s[3], 45);
+        return result;
+    }
+    static inline void rr_seed(uint64_t *s, uint64_t seed, uint64_t release) {
+        uint64_t x = seed;
+        uint64_t h = rr_splitmix64(&x);
+        x = h ^ (release * 0xD2B74407B1CE6E93ULL);
+        s[0] = rr_splitmix64(&x); s[1] = rr_splitmix64(&x);
+        s[2] = rr_splitmix64(&x); s[3] = rr_splitmix64(&x);
+    }
+    static inline double rr_uniform(uint64_t *s) {
+        return (double)(rr_xoshiro_next(s) >> 11) * 0x1.0p-53;
+    }
+    """
+    void rr_seed(uint64_t* s, uint64_t seed, uint64_t release) noexcept nogil
+    double rr_uniform(uint64_t* s) noexcept nogil
+    uint64_t rr_xoshiro_next(uint64_t* s) noexcept nogil
+
+
+cdef inline double uni(Rng* r) noexcept nogil:
+    """U[0, 1) with 53 random bits."""
+    return rr_uniform(&r.s0)
+
+
+# --------------------------------------------------------------------------------------------
+# Growable record buffers (memory grows only with the records kept).
+# --------------------------------------------------------------------------------------------
+cdef inline int buf_init(Buf* b, size_t rec, size_t cap) noexcept nogil:
+    b.rec = rec
+    b.n = 0
+    b.cap = cap if cap > 0 else 16
+    b.data = <char*> malloc(b.cap * rec)
+    return RC_OK if b.data != NULL else RC_NOMEM
+
+
+cdef inline void* buf_push(Buf* b) noexcept nogil:
+    """Pointer to a new record slot, or NULL when out of memory."""
+    cdef size_t ncap
+    cdef char* nd
+    if b.n == b.cap:
+        ncap = b.cap * 2
+        nd = <char*> realloc(b.data, ncap * b.rec)
+        if nd == NULL:
+            return NULL
+        b.data = nd
+        b.cap = ncap
+    b.n += 1
+    return <void*> (b.data + (b.n - 1) * b.rec)
+
+
+cdef inline void buf_free(Buf* b) noexcept nogil:
+    if b.data != NULL:
+        free(b.data)
+    b.data = NULL
+    b.n = 0
+    b.cap = 0
+
+
+# --------------------------------------------------------------------------------------------
+# Terrain: bilinear between cell centres (thesis Fig. 4.1).
+# --------------------------------------------------------------------------------------------
+cdef inline double ground_z(const Grid* g, double x, double y) noexcept nogil:
+    """Ground height (m) at (x, y); NaN outside the cell-centre hull or next to nodata."""
+    cdef double fx = (x - g.x0) * g.inv_cs - 0.5
+    cdef double fy = (g.y0 - y) * g.inv_cs - 0.5
+    cdef double jf, if_
+    cdef int64_t j, i
+    cdef double u, w, z00, z01, z10, z11
+    cdef const double* r0
+    if not (fx >= 0.0 and fy >= 0.0):           # also rejects NaN
+        return <double> NAN_
+    j = <int64_t> fx                            # truncation == floor for fx >= 0
+    i = <int64_t> fy
+    jf = <double> j
+    if_ = <double> i
+    if j >= g.nx - 1:
+        if j == g.nx - 1 and fx == jf:
+            j -= 1
+        else:
+            return <double> NAN_
+    if i >= g.ny - 1:
+        if i == g.ny - 1 and fy == if_:
+            i -= 1
+        else:
+            return <double> NAN_
+    u = fx - j
+    w = fy - i
+    r0 = g.z + i * g.nx + j
+    z00 = r0[0]
+    z01 = r0[1]
+    z10 = r0[g.nx]
+    z11 = r0[g.nx + 1]
+    return z00 + u * (z01 - z00) + w * ((z10 - z00) + u * (z00 - z01 - z10 + z11))
+
+
+cdef inline double ground_zn(const Grid* g, double x, double y, double* n) noexcept nogil:
+    """Ground height (m) and the unit upward normal ``n`` (OUT, 3) of the same bilinear patch."""
+    cdef double fx = (x - g.x0) * g.inv_cs - 0.5
+    cdef double fy = (g.y0 - y) * g.inv_cs - 0.5
+    cdef double jf, if_
+    cdef int64_t j, i
+    cdef double u, w, z00, z01, z10, z11, b, c, d, dzdx, dzdy, inv
+    cdef const double* r0
+    n[0] = 0.0
+    n[1] = 0.0
+    n[2] = 1.0
+    if not (fx >= 0.0 and fy >= 0.0):
+        return <double> NAN_
+    j = <int64_t> fx
+    i = <int64_t> fy
+    jf = <double> j
+    if_ = <double> i
+    if j >= g.nx - 1:
+        if j == g.nx - 1 and fx == jf:
+            j -= 1
+        else:
+            return <double> NAN_
+    if i >= g.ny - 1:
+        if i == g.ny - 1 and fy == if_:
+            i -= 1
+        else:
+            return <double> NAN_
+    u = fx - j
+    w = fy - i
+    r0 = g.z + i * g.nx + j
+    z00 = r0[0]
+    z01 = r0[1]
+    z10 = r0[g.nx]
+    z11 = r0[g.nx + 1]
+    b = z01 - z00
+    c = z10 - z00
+    d = z00 - z01 - z10 + z11
+    dzdx = (b + d * w) * g.inv_cs
+    dzdy = -(c + d * u) * g.inv_cs        # rows run southwards, y northwards
+    inv = 1.0 / sqrt(dzdx * dzdx + dzdy * dzdy + 1.0)
+    n[0] = -dzdx * inv
+    n[1] = -dzdy * inv
+    n[2] = inv
+    return z00 + u * b + w * (c + u * d)
+
+
+cdef extern from *:
+    """
+    #include <math.h>
+    #define NAN_ (NAN)
+    """
+    double NAN_
+
+
+cdef inline int64_t cell_of(const Grid* g, double x, double y) noexcept nogil:
+    """Flat index of the DEM cell containing (x, y), or -1 outside the grid."""
+    cdef double cx = (x - g.x0) * g.inv_cs
+    cdef double cy = (g.y0 - y) * g.inv_cs
+    cdef int64_t ix, iy
+    if not (cx >= 0.0 and cy >= 0.0):
+        return -1
+    ix = <int64_t> cx                            # truncation == floor for cx >= 0
+    iy = <int64_t> cy
+    if ix >= g.nx or iy >= g.ny:
+        return -1
+    return iy * g.nx + ix
+
+
+cdef inline double ffloor(double x) noexcept nogil:
+    """floor() for finite |x| < 2^62 without a libm call (x86-64 baseline has no roundsd)."""
+    cdef int64_t i = <int64_t> x
+    return <double> (i - (x < <double> i))
+
+
+# --------------------------------------------------------------------------------------------
+# Small vector helpers.
+# --------------------------------------------------------------------------------------------
+cdef inline void rotate(double* v, const double* k, double ang) noexcept nogil:
+    """Rotate v (IN/OUT, 3) about the unit axis k (IN, 3) by ang (rad), Rodrigues."""
+    cdef double c = cos(ang)
+    cdef double s = sin(ang)
+    cdef double kv = k[0] * v[0] + k[1] * v[1] + k[2] * v[2]
+    cdef double cx = k[1] * v[2] - k[2] * v[1]
+    cdef double cy = k[2] * v[0] - k[0] * v[2]
+    cdef double cz = k[0] * v[1] - k[1] * v[0]
+    v[0] = v[0] * c + cx * s + k[0] * kv * (1.0 - c)
+    v[1] = v[1] * c + cy * s + k[1] * kv * (1.0 - c)
+    v[2] = v[2] * c + cz * s + k[2] * kv * (1.0 - c)
+
+
+cdef inline void normalize(double* v) noexcept nogil:
+    cdef double nrm = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    if nrm > 0.0:
+        v[0] /= nrm
+        v[1] /= nrm
+        v[2] /= nrm
+
+
+# --------------------------------------------------------------------------------------------
+# Rebound (thesis Eq. 4.1-4.13, Gischig et al. 2015 with Wyllie's K_n).
+# --------------------------------------------------------------------------------------------
+cdef double rebound(double* v, double* w, const double* n, double R, double V,
+                    const MaterialC* m, double u_slope, double u_aspect,
+                    double* knkt) noexcept nogil:
+    """Reflect the velocity ``v`` (IN/OUT, m/s) and spin ``w`` (IN/OUT, rad/s) of a sphere of
+    radius ``R`` (m) and volume ``V`` (m3) at a surface of unit normal ``n`` (IN).
+
+    ``u_slope``, ``u_aspect`` are U[0,1) draws (IN) for the roughness tilt; ``knkt`` (OUT, 4)
+    receives K_n, K_t, theta (deg) and the capping flag. Returns the reflected normal velocity
+    v_N^r (m/s, >= 0) in the perturbed local frame, the one the fragmentation law uses.
+    See :func:`simulator.rebound_velocity` for the full reading and the caps.
+    """
+    cdef double nn[3]
+    cdef double ax[3]
+    cdef double eL[3]
+    cdef double eT[3]
+    cdef double vn, speed2, speed, h, alpha, beta, tx, ty, tz, vL, theta, kn, kt, ed
+    cdef double wL, wT, vLr, vTr, RwLr, RwTr, vNr, e_in, e_tan, e_out, cap_flag, nd
+    nn[0] = n[0]
+    nn[1] = n[1]
+    nn[2] = n[2]
+    speed2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2]
+    speed = sqrt(speed2)
+    # Roughness: slope tilt about v x z (tilts the normal against the motion), then aspect tilt
+    # about the horizontal direction of v.
+    h = sqrt(v[0] * v[0] + v[1] * v[1])
+    if h > 1e-12:
+        alpha = m.slope_var * exp(-0.05 * V) * u_slope
+        if alpha != 0.0:
+            ax[0] = v[1] / h
+            ax[1] = -v[0] / h
+            ax[2] = 0.0
+            rotate(nn, ax, alpha)
+        beta = m.aspect_var * (2.0 * u_aspect - 1.0)
+        if beta != 0.0:
+            ax[0] = v[0] / h
+            ax[1] = v[1] / h
+            ax[2] = 0.0
+            rotate(nn, ax, beta)
+        normalize(nn)
+    vn = v[0] * nn[0] + v[1] * nn[1] + v[2] * nn[2]
+    if vn >= 0.0:
+        # The tilt turned the surface away from the block: use the unperturbed normal.
+        nn[0] = n[0]
+        nn[1] = n[1]
+        nn[2] = n[2]
+        vn = v[0] * nn[0] + v[1] * nn[1] + v[2] * nn[2]
+        if vn > 0.0:
+            vn = 0.0
+    # Local frame e_L (along the tangential incident velocity), e_T = e_N x e_L, e_N.
+    tx = v[0] - vn * nn[0]
+    ty = v[1] - vn * nn[1]
+    tz = v[2] - vn * nn[2]
+    vL = sqrt(tx * tx + ty * ty + tz * tz)
+    if vL > 1e-12:
+        eL[0] = tx / vL
+        eL[1] = ty / vL
+        eL[2] = tz / vL
+    else:
+        vL = 0.0
+        # normal incidence: any tangent (the x axis projected on the plane, else the y axis)
+        if fabs(nn[0]) < 0.9:
+            eL[0] = 1.0 - nn[0] * nn[0]
+            eL[1] = -nn[0] * nn[1]
+            eL[2] = -nn[0] * nn[2]
+        else:
+            eL[0] = -nn[1] * nn[0]
+            eL[1] = 1.0 - nn[1] * nn[1]
+            eL[2] = -nn[1] * nn[2]
+        normalize(eL)
+    eT[0] = nn[1] * eL[2] - nn[2] * eL[1]
+    eT[1] = nn[2] * eL[0] - nn[0] * eL[2]
+    eT[2] = nn[0] * eL[1] - nn[1] * eL[0]
+    wL = w[0] * eL[0] + w[1] * eL[1] + w[2] * eL[2]
+    wT = w[0] * eT[0] + w[1] * eT[1] + w[2] * eT[2]
+    # Restitution factors.
+    if speed > 0.0:
+        theta = asin(min(1.0, -vn / speed)) * (180.0 / M_PI)
+    else:
+        theta = 0.0
+    if theta > 1e-9:
+        kn = m.kna * pow(theta, m.knb)
+        if kn > m.kn_max:
+            kn = m.kn_max
+    else:
+        kn = m.kn_max
+    if kn < 0.0:
+        kn = 0.0
+    ed = R * vn * vn
+    kt = m.et05 / (ed + m.et05)
+    # Non-slip sphere (Eq. 4.4, 4.5 in a right-handed L, T, N frame; v_T^i = 0 by construction).
+    vTr = kt * (-(2.0 / 7.0) * R * wL)
+    RwLr = -vTr
+    vLr = kt * ((5.0 / 7.0) * vL + (2.0 / 7.0) * R * wT)
+    RwTr = vLr
+    vNr = -kn * vn
+    # Energy cap (per unit mass; I = 2/5 m R^2): never more out than in.
+    e_in = 0.5 * speed2 + 0.2 * R * R * (w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
+    e_tan = 0.5 * (vLr * vLr + vTr * vTr) + 0.5 * 0.4 * (RwLr * RwLr + RwTr * RwTr)
+    e_out = e_tan + 0.5 * vNr * vNr
+    cap_flag = 0.0
+    if e_out > e_in:
+        cap_flag = 1.0
+        nd = 2.0 * (e_in - e_tan) * (1.0 - 1e-14)
+        vNr = sqrt(nd) if nd > 0.0 else 0.0
+    # Back to global axes (Eq. 4.9, 4.10); omega_N^r = 0 (Eq. 4.8).
+    v[0] = vLr * eL[0] + vTr * eT[0] + vNr * nn[0]
+    v[1] = vLr * eL[1] + vTr * eT[1] + vNr * nn[1]
+    v[2] = vLr * eL[2] + vTr * eT[2] + vNr * nn[2]
+    if R > 0.0:
+        w[0] = (RwLr * eL[0] + RwTr * eT[0]) / R
+        w[1] = (RwLr * eL[1] + RwTr * eT[1]) / R
+        w[2] = (RwLr * eL[2] + RwTr * eT[2]) / R
+    # Never leave into the true ground: mirror an inward normal component (energy unchanged).
+    vn = v[0] * n[0] + v[1] * n[1] + v[2] * n[2]
+    if vn < 0.0:
+        v[0] -= 2.0 * vn * n[0]
+        v[1] -= 2.0 * vn * n[1]
+        v[2] -= 2.0 * vn * n[2]
+    if knkt != NULL:
+        knkt[0] = kn
+        knkt[1] = kt
+        knkt[2] = theta
+        knkt[3] = cap_flag
+    return vNr
+
+
+# --------------------------------------------------------------------------------------------
+# Fragmentation laws: a table of swappable functions with one signature.
+# --------------------------------------------------------------------------------------------
+ctypedef int (*law_fn)(double V, double ekn, const MaterialC* m, double v_min,
+                       double* work, Buf* out) noexcept nogil
+
+
+cdef inline int _fractal_volumes(double V, double lmax, double df, double v_min,
+                                 Buf* out) noexcept nogil:
+    """Fill ``out`` (OUT, doubles) with V*lmax*n^(-1/df) while the running sum plus the next
+    stays under V and the next stays at or above v_min; the remainder is the last fragment
+    (merged into the first one when it is below v_min). ``df <= 0`` or not finite: the limit
+    df -> 0+ (one fragment of V*lmax and the remainder). Volume is conserved exactly up to
+    rounding of one subtraction. Returns RC_*."""
+    cdef double total = 0.0
+    cdef double vn, rem, expo
+    cdef double* slot
+    cdef double* first
+    cdef int64_t k = 1
+    out.n = 0
+    if not (lmax > 0.0) or lmax >= 1.0 or V * lmax < v_min:
+        return RC_OK                           # no fragment: the block stays whole
+    if not (df > 0.0) or df != df or df == INFINITY:
+        expo = -INFINITY
+    else:
+        expo = -1.0 / df
+    while True:
+        if k == 1:
+            vn = V * lmax
+        elif expo == -INFINITY:
+            break
+        else:
+            vn = V * lmax * pow(<double> k, expo)
+        if not (vn >= v_min) or total + vn >= V:
+            break
+        slot = <double*> buf_push(out)
+        if slot == NULL:
+            return RC_NOMEM
+        slot[0] = vn
+        total += vn
+        k += 1
+    rem = V - total
+    if out.n == 0:
+        return RC_OK
+    if rem >= v_min and rem > 1e-12 * V:
+        slot = <double*> buf_push(out)
+        if slot == NULL:
+            return RC_NOMEM
+        slot[0] = rem
+    elif rem > 0.0:
+        first = <double*> out.data
+        first[0] += rem
+    if out.n == 1:
+        out.n = 0                              # a single "fragment" is the intact block
+    return RC_OK
+
+
+cdef inline void _rockgis_bq(double V, double ekn, const MaterialC* m, double* work) noexcept nogil:
+    """work (OUT): r, b, q, N_a, I_a."""
+    cdef double ia = 6.0 * pow(V, 2.0 / 3.0)
+    cdef double na = m.a1 * pow(ekn, m.a2) if ekn > 0.0 else 0.0
+    cdef double r = na / (ia + na) if ia + na > 0.0 else 0.0
+    cdef double b = m.b1 * r + m.b2
+    cdef double q = m.q1 * r + m.q2
+    if not (b >= 1.0):
+        b = 1.0
+    if not (q >= 0.0):
+        q = 0.0
+    if q > 1.0:
+        q = 1.0
+    work[0] = r
+    work[1] = b
+    work[2] = q
+    work[3] = na
+    work[4] = ia
+
+
+cdef int law_scale_invariant(double V, double ekn, const MaterialC* m, double v_min,
+                             double* work, Buf* out) noexcept nogil:
+    """RockGIS reading (default): L_max = q, D_f = 3 + ln(1-q)/ln(b)."""
+    cdef double r, b, q, df
+    _rockgis_bq(V, ekn, m, work)
+    r = work[0]
+    b = work[1]
+    q = work[2]
+    out.n = 0
+    if not (r > m.break_ratio):
+        work[5] = 0.0
+        work[6] = 0.0
+        return RC_OK
+    if b > 1.0 and q < 1.0:
+        df = 3.0 + log(1.0 - q) / log(b)
+    else:
+        df = -INFINITY
+    work[5] = q
+    work[6] = df
+    return _fractal_volumes(V, q, df, v_min, out)
+
+
+cdef int law_scale_variant(double V, double ekn, const MaterialC* m, double v_min,
+                           double* work, Buf* out) noexcept nogil:
+    """Scale-variant option: L_max = q b^s (capped at 1), D_f = 3 + ln(b^s - L_max)/ln(b)."""
+    cdef double r, b, q, df, bs, lmax, arg
+    _rockgis_bq(V, ekn, m, work)
+    r = work[0]
+    b = work[1]
+    q = work[2]
+    out.n = 0
+    if not (r > m.break_ratio):
+        work[5] = 0.0
+        work[6] = 0.0
+        return RC_OK
+    bs = pow(b, m.scale_exponent)
+    lmax = q * bs
+    if lmax > 1.0:
+        lmax = 1.0
+    arg = bs - lmax
+    if b > 1.0 and arg > 0.0:
+        df = 3.0 + log(arg) / log(b)
+    else:
+        df = -INFINITY
+    work[5] = lmax
+    work[6] = df
+    return _fractal_volumes(V, lmax, df, v_min, out)
+
+
+cdef law_fn LAWS[2]
+LAWS[LAW_SCALE_INVARIANT] = law_scale_invariant
+LAWS[LAW_SCALE_VARIANT] = law_scale_variant
+
+
+# --------------------------------------------------------------------------------------------
+# Ejection cone (Hall's method): uniform on the spherical cap of half-angle theta/2.
+# --------------------------------------------------------------------------------------------
+cdef inline void cone_dir(const double* a, double cos_half, double u1, double u2,
+                          double* d) noexcept nogil:
+    """Direction d (OUT, 3) in the cone of cos(half-aperture) ``cos_half`` around the unit axis
+    ``a`` (IN, 3), from two U[0,1) draws: z = 1 - (1 - cos_half) u1, phi = 2 pi u2."""
+    cdef double z = 1.0 - (1.0 - cos_half) * u1
+    cdef double s = sqrt(max(0.0, 1.0 - z * z))
+    cdef double phi = 2.0 * M_PI * u2
+    cdef double cx = s * cos(phi)
+    cdef double cy = s * sin(phi)
+    # Orthonormal basis around a (Duff et al. 2017, branch-free).
+    cdef double sign = 1.0 if a[2] >= 0.0 else -1.0
+    cdef double aa = -1.0 / (sign + a[2])
+    cdef double bb = a[0] * a[1] * aa
+    cdef double e1x = 1.0 + sign * a[0] * a[0] * aa
+    cdef double e1y = sign * bb
+    cdef double e1z = -sign * a[0]
+    cdef double e2x = bb
+    cdef double e2y = sign + a[1] * a[1] * aa
+    cdef double e2z = -a[1]
+    d[0] = cx * e1x + cy * e2x + z * a[0]
+    d[1] = cx * e1y + cy * e2y + z * a[1]
+    d[2] = cx * e1z + cy * e2z + z * a[2]
+
+
+# --------------------------------------------------------------------------------------------
+# Python-callable wrappers of the pieces (tests and the reference comparison use them).
+# --------------------------------------------------------------------------------------------
+def _rebound(double[::1] v, double[::1] w, double[::1] n, double R, double V, dict mat,
+             double u_slope, double u_aspect):
+    """Test hook: one rebound with explicit draws; returns (v, w, vNr, kn, kt, theta, capped)."""
+    cdef MaterialC m = material_from_dict(mat)
+    cdef double vv[3]
+    cdef double ww[3]
+    cdef double nn[3]
+    cdef double info[4]
+    cdef int k
+    for k in range(3):
+        vv[k] = v[k]
+        ww[k] = w[k]
+        nn[k] = n[k]
+    vnr = rebound(vv, ww, nn, R, V, &m, u_slope, u_aspect, info)
+    return ((vv[0], vv[1], vv[2]), (ww[0], ww[1], ww[2]), vnr, info[0], info[1], info[2],
+            bool(info[3]))
+
+
+def _fragment_volumes(double V, double ekn, dict mat, double v_min):
+    """Test hook: the fragment volumes (m3) of one impact by the material's law, and
+    (r, b, q, N_a, I_a, L_max, D_f)."""
+    cdef MaterialC m = material_from_dict(mat)
+    cdef Buf out
+    cdef double work[8]
+    cdef int rc
+    memset(work, 0, sizeof(work))
+    if m.law < 0 or m.law > 1:
+        raise ValueError("unknown fragmentation law")
+    if buf_init(&out, sizeof(double), 64) != RC_OK:
+        raise MemoryError
+    try:
+        rc = LAWS[m.law](V, ekn, &m, v_min, work, &out)
+        if rc != RC_OK:
+            raise MemoryError
+        vols = np.empty(out.n, dtype=np.float64)
+        if out.n:
+            memcpy(cnp.PyArray_DATA(vols), out.data, out.n * sizeof(double))
+    finally:
+        buf_free(&out)
+    return vols, tuple(work[k] for k in range(7))
+
+
+def _cone_directions(double[::1] axis, double aperture_deg, double[:, ::1] u):
+    """Test hook: directions (n, 3) from draws u (n, 2) in the cone around ``axis``."""
+    cdef Py_ssize_t i
+    cdef double a[3]
+    cdef double d[3]
+    cdef double ch = cos(0.5 * aperture_deg * M_PI / 180.0)
+    a[0] = axis[0]
+    a[1] = axis[1]
+    a[2] = axis[2]
+    normalize(a)
+    out = np.empty((u.shape[0], 3))
+    cdef double[:, ::1] o = out
+    for i in range(u.shape[0]):
+        cone_dir(a, ch, u[i, 0], u[i, 1], d)
+        o[i, 0] = d[0]
+        o[i, 1] = d[1]
+        o[i, 2] = d[2]
+    return out
+
+
+def _uniforms(uint64_t seed, uint64_t release, Py_ssize_t n):
+    """Test hook: the first n U[0,1) draws of the stream keyed by (seed, release)."""
+    cdef Rng r
+    cdef Py_ssize_t i
+    rr_seed(&r.s0, seed, release)
+    out = np.empty(n)
+    cdef double[::1] o = out
+    for i in range(n):
+        o[i] = uni(&r)
+    return out
+
+
+def _ground(const double[:, ::1] z, double x0, double y0, double cs, double[:, ::1] xy):
+    """Test hook: (n, 4) array of ground height and normal at points xy (n, 2)."""
+    cdef Grid g
+    cdef Py_ssize_t i
+    cdef double nn[3]
+    g.z = &z[0, 0]
+    g.mat = NULL
+    g.ny = z.shape[0]
+    g.nx = z.shape[1]
+    g.x0 = x0
+    g.y0 = y0
+    g.cs = cs
+    g.inv_cs = 1.0 / cs
+    out = np.empty((xy.shape[0], 4))
+    cdef double[:, ::1] o = out
+    for i in range(xy.shape[0]):
+        o[i, 0] = ground_zn(&g, xy[i, 0], xy[i, 1], nn)
+        o[i, 1] = nn[0]
+        o[i, 2] = nn[1]
+        o[i, 3] = nn[2]
+    return out
+
+
+cdef MaterialC material_from_dict(dict d) except *:
+    cdef MaterialC m
+    m.kna = d["kna"]
+    m.knb = d["knb"]
+    m.kn_max = d["kn_max"]
+    m.et05 = d["et05"]
+    m.slope_var = d["slope_var"]
+    m.aspect_var = d["aspect_var"]
+    m.a1 = d["a1"]
+    m.a2 = d["a2"]
+    m.b1 = d["b1"]
+    m.b2 = d["b2"]
+    m.q1 = d["q1"]
+    m.q2 = d["q2"]
+    m.break_ratio = d["break_ratio"]
+    m.cos_half_cone = cos(0.5 * d["cone_deg"] * M_PI / 180.0)
+    m.sin_limit = sin(d["cone_limit_deg"] * M_PI / 180.0)
+    m.speed_keep = sqrt(1.0 - d["energy_loss"])
+    m.spin_factor = d["spin_factor"]
+    se = d.get("scale_exponent")
+    m.scale_exponent = 0.0 if se is None else se
+    m.law = LAW_SCALE_INVARIANT if se is None else LAW_SCALE_VARIANT
+    return m
+
+
+# --------------------------------------------------------------------------------------------
+# The engine: state of one run, its buffers and rasters.
+# --------------------------------------------------------------------------------------------
+cdef struct Lines:
+    int64_t nlines, nseg
+    const double* seg        # (nseg, 4): ax, ay, bx, by (m)
+    const int64_t* seg_line  # (nseg,) line index
+    const double* seg_ch0    # (nseg,) chainage at a (m)
+    const double* seg_len    # (nseg,) segment length (m)
+    const int64_t* seg_last  # (nseg,) 1 on the last segment of its line (closed at b)
+    const int64_t* line_s0   # (nlines+1,) first segment of each line
+    const double* lbox       # (nlines, 4): xmin, ymin, xmax, ymax
+    double box[4]            # union of lbox
+    const double* height     # fences: (nlines,) m
+    const double* capacity   # fences: (nlines,) J
+
+
+cdef struct Rasters:
+    int64_t* passages
+    int64_t* reach
+    double* max_e
+    double* max_h
+    int64_t* mark            # last release (+1) that touched the cell
+
+
+cdef struct Counters:
+    int64_t steps, impacts, fragments, breaks, cells, bisections
+    double flight_time
+
+
+cdef struct Ctx:
+    Grid grid
+    const MaterialC* mats
+    int64_t nmat
+    ParamsC p
+    Lines cl
+    Lines fe
+    Rasters ras
+    Counters cnt
+    Buf deposits, crossings, fevents, stack, fvols, tpts, tidx
+    # releases
+    const double* src        # (nsrc, 2)
+    int64_t nsrc
+    const double* vols       # (nvol,)
+    int64_t nvol
+    double rel_height, jitter, speed_jitter, spin_jitter
+    double v0[3]
+    double w0[3]
+    uint64_t seed
+    int64_t keep_upto        # trajectories kept for releases < keep_upto
+
+
+cdef inline int seg_hit(const Lines* L, int64_t k, double px, double py, double dx, double dy,
+                        double* s_out, double* u_out) noexcept nogil:
+    """Does the step p + s d, s in (0, 1], cross segment k (u in [0, 1), [0, 1] on a line's
+    last segment)? s_out, u_out (OUT)."""
+    cdef const double* sg = L.seg + 4 * k
+    cdef double ex = sg[2] - sg[0]
+    cdef double ey = sg[3] - sg[1]
+    cdef double den = dx * ey - dy * ex
+    cdef double wx, wy, s, u
+    if den == 0.0:
+        return 0
+    wx = sg[0] - px
+    wy = sg[1] - py
+    s = (wx * ey - wy * ex) / den
+    u = (wx * dy - wy * dx) / den
+    if not (s > 0.0 and s <= 1.0 and u >= 0.0):
+        return 0
+    if u > 1.0 or (u == 1.0 and L.seg_last[k] == 0):
+        return 0
+    s_out[0] = s
+    u_out[0] = u
+    return 1
+
+
+cdef inline int box_overlap(const double* b, double x0, double y0, double x1,
+                            double y1) noexcept nogil:
+    cdef double xmin = x0 if x0 < x1 else x1
+    cdef double xmax = x1 if x0 < x1 else x0
+    cdef double ymin = y0 if y0 < y1 else y1
+    cdef double ymax = y1 if y0 < y1 else y0
+    return not (xmax < b[0] or xmin > b[2] or ymax < b[1] or ymin > b[3])
+
+
+cdef inline void cell_visit(Ctx* c, int64_t cell, int64_t mark, double e, double h) noexcept nogil:
+    """A fragment enters ``cell``: count a passage, a reached release, the maxima."""
+    c.ras.passages[cell] += 1
+    if c.ras.mark[cell] != mark:
+        c.ras.mark[cell] = mark
+        c.ras.reach[cell] += 1
+    if e > c.ras.max_e[cell]:
+        c.ras.max_e[cell] = e
+    if h > c.ras.max_h[cell]:
+        c.ras.max_h[cell] = h
+    c.cnt.cells += 1
+
+
+cdef inline void cell_update(Ctx* c, int64_t cell, double e, double h) noexcept nogil:
+    if cell >= 0:
+        if e > c.ras.max_e[cell]:
+            c.ras.max_e[cell] = e
+        if h > c.ras.max_h[cell]:
+            c.ras.max_h[cell] = h
+
+
+cdef double dda(Ctx* c, const Block* b, double t1, double s_end, int64_t mark,
+                double mass, double erot) noexcept nogil:
+    """Walk the DEM cells crossed by the step's horizontal segment (a straight line: the
+    ballistic path is straight in plan) over s in (0, s_end]; visit each entered cell.
+    Returns the s at which the block entered a cell outside the grid or over nodata, or 2.0."""
+    cdef const Grid* g = &c.grid
+    cdef double dx = b.vx * t1 * s_end
+    cdef double dy = b.vy * t1 * s_end
+    cdef double cx = (b.x - g.x0) * g.inv_cs
+    cdef double cy = (g.y0 - b.y) * g.inv_cs
+    cdef double dcx = dx * g.inv_cs
+    cdef double dcy = -dy * g.inv_cs
+    cdef double fcol = ffloor(cx)
+    cdef double frow = ffloor(cy)
+    cdef int64_t col, row, stx, sty, ecol, erow, cell
+    cdef double tmx, tmy, tdx, tdy, s, t, vz, zz, zg, e
+    ecol = <int64_t> ffloor(cx + dcx)
+    erow = <int64_t> ffloor(cy + dcy)
+    col = <int64_t> fcol
+    row = <int64_t> frow
+    if col == ecol and row == erow:
+        return 2.0
+    if dcx > 0.0:
+        stx = 1
+        tdx = 1.0 / dcx
+        tmx = (fcol + 1.0 - cx) * tdx
+    elif dcx < 0.0:
+        stx = -1
+        tdx = -1.0 / dcx
+        tmx = (cx - fcol) * tdx
+    else:
+        stx = 0
+        tdx = INFINITY
+        tmx = INFINITY
+    if dcy > 0.0:
+        sty = 1
+        tdy = 1.0 / dcy
+        tmy = (frow + 1.0 - cy) * tdy
+    elif dcy < 0.0:
+        sty = -1
+        tdy = -1.0 / dcy
+        tmy = (cy - frow) * tdy
+    else:
+        sty = 0
+        tdy = INFINITY
+        tmy = INFINITY
+    while True:
+        if tmx < tmy:
+            s = tmx
+            if s > 1.0:
+                break
+            col += stx
+            tmx += tdx
+        else:
+            s = tmy
+            if s > 1.0:
+                break
+            row += sty
+            tmy += tdy
+        if col < 0 or row < 0 or col >= g.nx or row >= g.ny:
+            return s * s_end
+        cell = row * g.nx + col
+        if isnan(g.z[cell]):
+            return s * s_end
+        t = s * s_end * t1
+        vz = b.vz - c.p.g * t
+        zz = b.z + b.vz * t - 0.5 * c.p.g * t * t
+        zg = ground_z(g, b.x + dx * s, b.y + dy * s)
+        e = 0.5 * mass * (b.vx * b.vx + b.vy * b.vy + vz * vz) + erot
+        cell_visit(c, cell, mark, e, zz - zg if zg == zg else 0.0)
+        if col == ecol and row == erow:
+            break
+    return 2.0
+
+
+cdef int record_crossings(Ctx* c, const Block* b, double t1, double s_lo, double s_hi,
+                          int64_t release, double mass, double erot) noexcept nogil:
+    """Record every control-line crossing of the step with s in (s_lo, s_hi]."""
+    cdef const Lines* L = &c.cl
+    cdef double dx = b.vx * t1
+    cdef double dy = b.vy * t1
+    cdef double s, u, t, vz, x, y, zg
+    cdef int64_t li, k
+    cdef CrossingRec* r
+    for li in range(L.nlines):
+        if not box_overlap(L.lbox + 4 * li, b.x, b.y, b.x + dx * s_hi, b.y + dy * s_hi):
+            continue
+        for k in range(L.line_s0[li], L.line_s0[li + 1]):
+            if seg_hit(L, k, b.x, b.y, dx, dy, &s, &u) and s > s_lo and s <= s_hi:
+                r = <CrossingRec*> buf_push(&c.crossings)
+                if r == NULL:
+                    return RC_NOMEM
+                t = s * t1
+                vz = b.vz - c.p.g * t
+                x = b.x + dx * s
+                y = b.y + dy * s
+                zg = ground_z(&c.grid, x, y)
+                r.line = li
+                r.release = release
+                r.fragment = b.fragment
+                r.volume = b.volume
+                r.radius = b.radius
+                r.energy = 0.5 * mass * (b.vx * b.vx + b.vy * b.vy + vz * vz) + erot
+                r.height = (b.z + b.vz * t - 0.5 * c.p.g * t * t) - zg
+                r.vx = b.vx
+                r.vy = b.vy
+                r.vz = vz
+                r.chainage = L.seg_ch0[k] + u * L.seg_len[k]
+                r.time = b.t + t
+    return RC_OK
+
+
+cdef int push_deposit(Ctx* c, const Block* b, int64_t release, int status) noexcept nogil:
+    cdef DepositRec* d = <DepositRec*> buf_push(&c.deposits)
+    if d == NULL:
+        return RC_NOMEM
+    d.x = b.x
+    d.y = b.y
+    d.z = b.z
+    d.volume = b.volume
+    d.runout = sqrt((b.x - b.rx) * (b.x - b.rx) + (b.y - b.ry) * (b.y - b.ry))
+    d.release = release
+    d.fragment = b.fragment
+    d.parent = b.parent
+    d.generation = b.generation
+    d.status = status
+    return RC_OK
+
+
+cdef int push_tpt(Ctx* c, double x, double y, double z) noexcept nogil:
+    cdef double* p = <double*> buf_push(&c.tpts)
+    if p == NULL:
+        return RC_NOMEM
+    p[0] = x
+    p[1] = y
+    p[2] = z
+    return RC_OK
+
+
+cdef inline double vh_len(const Block* b) noexcept nogil:
+    return sqrt(b.vx * b.vx + b.vy * b.vy)
+
+
+cdef int fence_event(Ctx* c, Block* b, int64_t release, int64_t fence, double mass,
+                     double* erot, double h, int* status) noexcept nogil:
+    """The block is on fence ``fence`` at passing height h (m): overfly, stop or break
+    through (the capacity, J, is subtracted from its kinetic energy)."""
+    cdef FenceRec* r = <FenceRec*> buf_push(&c.fevents)
+    cdef double e, sc
+    if r == NULL:
+        return RC_NOMEM
+    e = 0.5 * mass * (b.vx * b.vx + b.vy * b.vy + b.vz * b.vz) + erot[0]
+    r.fence = fence
+    r.release = release
+    r.fragment = b.fragment
+    r.energy = e
+    r.height = h
+    if h > c.fe.height[fence]:
+        r.outcome = 2
+    elif e < c.fe.capacity[fence]:
+        r.outcome = 0
+        status[0] = ST_FENCE
+    else:
+        r.outcome = 1
+        sc = sqrt((e - c.fe.capacity[fence]) / e) if e > 0.0 else 0.0
+        b.vx *= sc
+        b.vy *= sc
+        b.vz *= sc
+        b.wx *= sc
+        b.wy *= sc
+        b.wz *= sc
+        erot[0] *= sc * sc
+    return RC_OK
+
+
+cdef int fly(Ctx* c, Block* b, Rng* rng, int64_t release, int32_t* next_id) noexcept nogil:
+    """Simulate one fragment until it ends (deposit row) or breaks (children pushed).
+    Returns RC_*."""
+    cdef const ParamsC* p = &c.p
+    cdef const Grid* g = &c.grid
+    cdef const MaterialC* m
+    cdef double nrm[3]
+    cdef double v[3]
+    cdef double w[3]
+    cdef double axis[3]
+    axis[0] = 0.0
+    axis[1] = 0.0
+    axis[2] = 1.0
+    cdef double d[3]
+    cdef double work[8]
+    cdef double mass, erot, h0, h1, tau, vh, a, disc, tsafe, x1, y1, z1, zg1, lo, hi
+    cdef double hlo, mid, xm, ym, zm, hm, sb, s_end, s_x, sk, u, e, sp, vnr, apex
+    cdef double hmax, tfx, tfy
+    cdef const double* tb
+    cdef double vnt, v_ref = 0.0, tc, fspeed, skip_eps = 0.0
+    cdef int contact, exit_flag, status = -1, rc, _it, tries, keep, fence_hit
+    cdef int64_t small = 0, k, _k, li, f_line = -1, cell, mark = release + 1, nfr, q
+    cdef Block* child
+    cdef double* fv
+    cdef double sf_cand, u_cand
+    keep = release < c.keep_upto
+    mass = p.density * b.volume
+    erot = 0.2 * mass * b.radius * b.radius * (b.wx * b.wx + b.wy * b.wy + b.wz * b.wz)
+    c.cnt.fragments += 1
+    h0 = b.z - ground_z(g, b.x, b.y)
+    cell = cell_of(g, b.x, b.y)
+    if keep:
+        q = <int64_t> c.tpts.n
+        fv = <double*> buf_push(&c.tidx)
+        if fv == NULL:
+            return RC_NOMEM
+        (<int64_t*> fv)[0] = release
+        (<int64_t*> fv)[1] = b.fragment
+        (<int64_t*> fv)[2] = q
+        if push_tpt(c, b.x, b.y, b.z) != RC_OK:
+            return RC_NOMEM
+    if not (h0 == h0) or cell < 0 or isnan(g.z[cell]):
+        status = ST_EXITED
+    else:
+        if h0 < 0.0:
+            b.z -= h0
+            h0 = 0.0
+        cell_visit(c, cell, mark, 0.5 * mass * (b.vx * b.vx + b.vy * b.vy + b.vz * b.vz) + erot, h0)
+    while status < 0:
+        if b.t >= p.max_time:
+            status = ST_LIMIT
+            break
+        # ---- step length: dt near the ground, a provably contact-free longer step above it.
+        tau = p.dt
+        if p.adaptive:
+            vh = sqrt(b.vx * b.vx + b.vy * b.vy)
+            hmax = INFINITY
+            a = g.grad_max * vh - b.vz
+            if g.tiles != NULL:
+                # directional bound: the ground rises along the path at most max(grad . v_h)
+                tfx = ((b.x - g.x0) * g.inv_cs - 0.5) / g.tile
+                tfy = ((g.y0 - b.y) * g.inv_cs - 0.5) / g.tile
+                if tfx >= 0.0 and tfy >= 0.0 and tfx < g.ntx and tfy < g.nty:
+                    tb = g.tiles + 4 * ((<int64_t> tfy) * g.ntx + <int64_t> tfx)
+                    a = (tb[1] * b.vx if b.vx > 0.0 else tb[0] * b.vx) + \
+                        (tb[3] * b.vy if b.vy > 0.0 else tb[2] * b.vy) - b.vz
+                    if vh > 0.0:
+                        hmax = g.tile_reach / vh
+            disc = a * a + 2.0 * p.g * h0
+            # root of h0 - a t - g t^2/2 = 0, the lower bound of height over the step
+            if a >= 0.0:
+                tsafe = 2.0 * h0 / (a + sqrt(disc))
+            else:
+                tsafe = (-a + sqrt(disc)) / p.g
+            tsafe *= 0.9
+            if tsafe > hmax:
+                tsafe = hmax
+            if tsafe > tau:
+                tau = tsafe if tsafe < p.max_step else p.max_step
+        if b.t + tau > p.max_time:
+            tau = p.max_time - b.t
+        c.cnt.steps += 1
+        x1 = b.x + b.vx * tau
+        y1 = b.y + b.vy * tau
+        z1 = b.z + b.vz * tau - 0.5 * p.g * tau * tau
+        zg1 = ground_z(g, x1, y1)
+        h1 = z1 - zg1
+        contact = 0
+        exit_flag = 0
+        if not (h1 >= 0.0):
+            # ---- bisection on time; "below ground" and "no ground" both go to hi.
+            lo = 0.0
+            hi = tau
+            hlo = h0
+            sb = sqrt(b.vx * b.vx + b.vy * b.vy + b.vz * b.vz) + p.g * tau
+            for _it in range(64):
+                c.cnt.bisections += 1
+                mid = 0.5 * (lo + hi)
+                xm = b.x + b.vx * mid
+                ym = b.y + b.vy * mid
+                zm = b.z + b.vz * mid - 0.5 * p.g * mid * mid
+                hm = zm - ground_z(g, xm, ym)
+                if hm >= 0.0:
+                    lo = mid
+                    hlo = hm
+                else:
+                    hi = mid
+                if (hi - lo) * sb < p.tol and hlo < p.tol:
+                    break
+            tau = lo
+            h1 = hlo
+            x1 = b.x + b.vx * tau
+            y1 = b.y + b.vy * tau
+            z1 = b.z + b.vz * tau - 0.5 * p.g * tau * tau
+            if h1 < p.tol:
+                contact = 1
+            else:
+                # converged onto the edge of the DEM / a nodata hole
+                hm = b.z + b.vz * hi - 0.5 * p.g * hi * hi - ground_z(
+                    g, b.x + b.vx * hi, b.y + b.vy * hi)
+                if hm != hm:
+                    exit_flag = 1
+                else:
+                    contact = 1
+        # ---- fences (earliest crossing in the step ends the step there)
+        s_end = 1.0
+        fence_hit = 0
+        if c.fe.nlines > 0 and box_overlap(c.fe.box, b.x, b.y, x1, y1):
+            vh = vh_len(b)
+            for li in range(c.fe.nlines):
+                if not box_overlap(c.fe.lbox + 4 * li, b.x, b.y, x1, y1):
+                    continue
+                for k in range(c.fe.line_s0[li], c.fe.line_s0[li + 1]):
+                    if seg_hit(&c.fe, k, b.x, b.y, b.vx * tau, b.vy * tau, &sf_cand, &u_cand):
+                        if sf_cand * tau * vh <= skip_eps:
+                            continue             # the fence the step started on
+                        if (not fence_hit) or sf_cand < s_end:
+                            s_end = sf_cand
+                            f_line = li
+                            fence_hit = 1
+        skip_eps = 0.0
+        # ---- rasters along the step (and "no ground" met on the way)
+        s_x = dda(c, b, tau, s_end, mark, mass, erot)
+        if s_x <= s_end:
+            s_end = s_x
+            fence_hit = 0
+            exit_flag = 2
+        if fence_hit or exit_flag == 2:
+            contact = 0
+        # ---- control lines
+        if c.cl.nlines > 0 and box_overlap(c.cl.box, b.x, b.y, x1, y1):
+            rc = record_crossings(c, b, tau, 0.0, s_end, release, mass, erot)
+            if rc != RC_OK:
+                return rc
+        # ---- advance the state to s_end * tau
+        if s_end < 1.0:
+            tc = s_end * tau
+            x1 = b.x + b.vx * tc
+            y1 = b.y + b.vy * tc
+            z1 = b.z + b.vz * tc - 0.5 * p.g * tc * tc
+            tau = tc
+            zg1 = ground_z(g, x1, y1)
+            h1 = z1 - zg1 if zg1 == zg1 else 0.0
+            if h1 < 0.0:
+                z1 -= h1
+                h1 = 0.0
+        b.x = x1
+        b.y = y1
+        b.z = z1
+        b.vz -= p.g * tau
+        b.t += tau
+        c.cnt.flight_time += tau
+        if exit_flag:
+            status = ST_EXITED               # left the terrain (edge of the DEM or nodata)
+            break
+        h0 = h1
+        e = 0.5 * mass * (b.vx * b.vx + b.vy * b.vy + b.vz * b.vz) + erot
+        cell_update(c, cell_of(g, b.x, b.y), e, h0)
+        if keep:
+            if push_tpt(c, b.x, b.y, b.z) != RC_OK:
+                return RC_NOMEM
+        if fence_hit:
+            rc = fence_event(c, b, release, f_line, mass, &erot, h0, &status)
+            if rc != RC_OK:
+                return rc
+            skip_eps = 1e-9
+            continue
+        if not contact:
+            continue
+        # ---- impact
+        c.cnt.impacts += 1
+        b.impacts += 1
+        if b.impacts > p.max_impacts:
+            status = ST_LIMIT
+            break
+        zg1 = ground_zn(g, b.x, b.y, nrm)
+        cell = cell_of(g, b.x, b.y)
+        m = c.mats
+        if g.mat != NULL and cell >= 0:
+            m = c.mats + g.mat[cell]
+        v[0] = b.vx
+        v[1] = b.vy
+        v[2] = b.vz
+        w[0] = b.wx
+        w[1] = b.wy
+        w[2] = b.wz
+        u = uni(rng)
+        sk = uni(rng)
+        vnr = rebound(v, w, nrm, b.radius, b.volume, m, u, sk, NULL)
+        b.vx = v[0]
+        b.vy = v[1]
+        b.vz = v[2]
+        b.wx = w[0]
+        b.wy = w[1]
+        b.wz = w[2]
+        erot = 0.2 * mass * b.radius * b.radius * (b.wx * b.wx + b.wy * b.wy + b.wz * b.wz)
+        sp = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+        # ---- fragmentation
+        if p.fragmentation:
+            rc = LAWS[m.law](b.volume, 0.5 * mass * vnr * vnr, m, p.v_min, work, &c.fvols)
+            if rc != RC_OK:
+                return rc
+            nfr = <int64_t> c.fvols.n
+            if nfr >= 2:
+                c.cnt.breaks += 1
+                fspeed = sp * m.speed_keep
+                if sp > 0.0:
+                    axis[0] = v[0] / sp
+                    axis[1] = v[1] / sp
+                    axis[2] = v[2] / sp
+                # children are pushed in reverse so the stack pops them in creation order
+                for _k in range(nfr):
+                    child = <Block*> buf_push(&c.stack)
+                    if child == NULL:
+                        return RC_NOMEM
+                fv = <double*> c.fvols.data
+                for k in range(nfr):
+                    child = (<Block*> c.stack.data) + (c.stack.n - 1 - k)
+                    child[0] = b[0]
+                    child.volume = fv[k]
+                    child.radius = pow(0.75 * fv[k] / M_PI, 1.0 / 3.0)
+                    child.fragment = next_id[0]
+                    next_id[0] += 1
+                    child.parent = b.fragment
+                    child.generation = b.generation + 1
+                    if sp > 0.0:
+                        tries = 0
+                        while True:
+                            u = uni(rng)           # two statements: C leaves the order
+                            sk = uni(rng)          # of argument evaluation unspecified
+                            cone_dir(axis, m.cos_half_cone, u, sk, d)
+                            tries += 1
+                            if d[0] * nrm[0] + d[1] * nrm[1] + d[2] * nrm[2] >= m.sin_limit:
+                                break
+                            if tries >= 64:
+                                d[0] = axis[0]
+                                d[1] = axis[1]
+                                d[2] = axis[2]
+                                break
+                        child.vx = fspeed * d[0]
+                        child.vy = fspeed * d[1]
+                        child.vz = fspeed * d[2]
+                    else:
+                        child.vx = 0.0
+                        child.vy = 0.0
+                        child.vz = 0.0
+                    child.wx = m.spin_factor * b.wx
+                    child.wy = m.spin_factor * b.wy
+                    child.wz = m.spin_factor * b.wz
+                status = ST_BROKEN
+                break
+        # ---- stopping
+        if sp < p.stop_speed:
+            status = ST_STOPPED
+            break
+        vnt = v[0] * nrm[0] + v[1] * nrm[1] + v[2] * nrm[2]
+        apex = vnt * vnt / (2.0 * p.g)
+        if apex < p.settle_height:
+            if small == 0:
+                v_ref = sp
+            small += 1
+            if small >= p.settle_hops:
+                if sp <= v_ref:
+                    status = ST_STOPPED
+                    break
+                small = 0
+        else:
+            small = 0
+    if status != ST_BROKEN:
+        if status == ST_STOPPED or status == ST_FENCE:
+            b.vx = 0.0
+            b.vy = 0.0
+            b.vz = 0.0
+        return push_deposit(c, b, release, status)
+    return RC_OK
+
+
+cdef int run_release(Ctx* c, int64_t release) noexcept nogil:
+    """All blocks of one release (an IBSD) and their fragments, depth first, one stream."""
+    cdef Rng rng
+    cdef Block blk
+    cdef Block* top
+    cdef int64_t k
+    cdef int rc
+    cdef int32_t next_id = 0
+    cdef double r, phi
+    cdef const double* sp
+    rr_seed(&rng.s0, c.seed, <uint64_t> release)
+    c.stack.n = 0
+    sp = c.src + 2 * (release % c.nsrc)
+    # Released blocks: one perturbation per block (8 draws each, always consumed).
+    for k in range(c.nvol):
+        r = c.jitter * sqrt(uni(&rng))
+        phi = 2.0 * M_PI * uni(&rng)
+        memset(&blk, 0, sizeof(Block))
+        blk.x = sp[0] + r * cos(phi)
+        blk.y = sp[1] + r * sin(phi)
+        blk.vx = c.v0[0] + c.speed_jitter * (2.0 * uni(&rng) - 1.0)
+        blk.vy = c.v0[1] + c.speed_jitter * (2.0 * uni(&rng) - 1.0)
+        blk.vz = c.v0[2] + c.speed_jitter * (2.0 * uni(&rng) - 1.0)
+        blk.wx = c.w0[0] + c.spin_jitter * (2.0 * uni(&rng) - 1.0)
+        blk.wy = c.w0[1] + c.spin_jitter * (2.0 * uni(&rng) - 1.0)
+        blk.wz = c.w0[2] + c.spin_jitter * (2.0 * uni(&rng) - 1.0)
+        blk.z = ground_z(&c.grid, blk.x, blk.y) + c.rel_height
+        blk.volume = c.vols[k]
+        blk.radius = pow(0.75 * blk.volume / M_PI, 1.0 / 3.0)
+        blk.rx = blk.x
+        blk.ry = blk.y
+        blk.fragment = next_id
+        next_id += 1
+        blk.parent = -1
+        blk.generation = 0
+        if isnan(blk.z):
+            # released over nodata / outside: an exited block (counted, not simulated)
+            blk.z = 0.0
+            c.cnt.fragments += 1
+            rc = push_deposit(c, &blk, release, ST_EXITED)
+            if rc != RC_OK:
+                return rc
+            continue
+        rc = fly(c, &blk, &rng, release, &next_id)
+        if rc != RC_OK:
+            return rc
+        while c.stack.n > 0:
+            top = (<Block*> c.stack.data) + (c.stack.n - 1)
+            blk = top[0]
+            c.stack.n -= 1
+            rc = fly(c, &blk, &rng, release, &next_id)
+            if rc != RC_OK:
+                return rc
+    return RC_OK
+
+
+DEPOSIT_RAW = np.dtype([("x", "f8"), ("y", "f8"), ("z", "f8"), ("volume", "f8"),
+                        ("runout", "f8"), ("release", "i8"), ("fragment", "i8"),
+                        ("parent", "i8"), ("generation", "i8"), ("status", "i8")])
+CROSSING_RAW = np.dtype([("volume", "f8"), ("radius", "f8"), ("energy", "f8"), ("height", "f8"),
+                         ("vx", "f8"), ("vy", "f8"), ("vz", "f8"), ("chainage", "f8"),
+                         ("time", "f8"), ("line", "i8"), ("release", "i8"), ("fragment", "i8")])
+FENCE_RAW = np.dtype([("energy", "f8"), ("height", "f8"), ("fence", "i8"), ("release", "i8"),
+                      ("fragment", "i8"), ("outcome", "i8")])
+
+
+cdef object buf_to_array(Buf* b, object dtype):
+    """Copy a buffer's records into a new array of ``dtype`` (itemsize == record size)."""
+    out = np.empty(b.n * b.rec, dtype=np.uint8).view(dtype)
+    if b.n:
+        memcpy(cnp.PyArray_DATA(out), b.data, b.n * b.rec)
+    return out
+
+
+cdef class Engine:
+    """One simulation run's kernel state: terrain, parameters, lines, buffers and rasters.
+
+    Built by :func:`simulator.simulate` from validated inputs; ``run(start, n)`` simulates
+    releases ``[start, start + n)`` (appending, in release order) under ``nogil``.
+    """
+    cdef Ctx c
+    cdef MaterialC* mats_c
+    cdef object _keep            # arrays whose memory the C pointers use
+    cdef public object passages, reach_count, max_energy, max_height
+
+    def __cinit__(self):
+        memset(&self.c, 0, sizeof(Ctx))
+
+    def __init__(self, const double[:, ::1] z, object mat_index, double x0, double y0, double cs,
+                 double grad_max, object tiles, int64_t tile, list materials, dict params,
+                 dict releases, dict lines, dict fences, uint64_t seed, int64_t keep_upto):
+        cdef Ctx* c = &self.c
+        cdef int64_t ny = z.shape[0]
+        cdef int64_t nx = z.shape[1]
+        cdef int rc = 0
+        self._keep = [z]
+        c.grid.z = &z[0, 0]
+        c.grid.nx = nx
+        c.grid.ny = ny
+        c.grid.x0 = x0
+        c.grid.y0 = y0
+        c.grid.cs = cs
+        c.grid.inv_cs = 1.0 / cs
+        c.grid.grad_max = grad_max
+        cdef const double[:, :, ::1] tv
+        if tiles is not None:
+            tv = tiles
+            self._keep.append(tiles)
+            c.grid.tiles = &tv[0, 0, 0]
+            c.grid.nty = tv.shape[0]
+            c.grid.ntx = tv.shape[1]
+            c.grid.tile = tile
+            c.grid.tile_reach = tile * cs
+        cdef const int32_t[:, ::1] mi
+        if mat_index is not None:
+            mi = mat_index
+            self._keep.append(mat_index)
+            c.grid.mat = &mi[0, 0]
+        self.mats_c = <MaterialC*> malloc(max(1, len(materials)) * sizeof(MaterialC))
+        if self.mats_c == NULL:
+            raise MemoryError
+        for k, md in enumerate(materials):
+            self.mats_c[k] = material_from_dict(md)
+        c.mats = self.mats_c
+        c.nmat = len(materials)
+        c.p.dt = params["dt"]
+        c.p.g = params["gravity"]
+        c.p.stop_speed = params["stop_speed"]
+        c.p.tol = params["contact_tolerance"]
+        c.p.v_min = params["min_fragment_volume"]
+        c.p.density = params["density"]
+        c.p.max_time = params["max_time"]
+        c.p.max_step = params["max_step"]
+        c.p.settle_height = params["settle_height"]
+        c.p.max_impacts = params["max_impacts"]
+        c.p.settle_hops = params["settle_hops"]
+        c.p.adaptive = params["adaptive"]
+        c.p.fragmentation = params["fragmentation"]
+        self._set_lines(&c.cl, lines)
+        self._set_lines(&c.fe, fences)
+        cdef const double[:, ::1] src = releases["points"]
+        cdef const double[::1] vols = releases["volumes"]
+        self._keep += [releases["points"], releases["volumes"]]
+        c.src = &src[0, 0]
+        c.nsrc = src.shape[0]
+        c.vols = &vols[0]
+        c.nvol = vols.shape[0]
+        c.rel_height = releases["height"]
+        c.jitter = releases["jitter"]
+        c.speed_jitter = releases["speed_jitter"]
+        c.spin_jitter = releases["spin_jitter"]
+        for k in range(3):
+            c.v0[k] = releases["velocity"][k]
+            c.w0[k] = releases["spin"][k]
+        c.seed = seed
+        c.keep_upto = keep_upto
+        self.passages = np.zeros((ny, nx), dtype=np.int64)
+        self.reach_count = np.zeros((ny, nx), dtype=np.int64)
+        self.max_energy = np.zeros((ny, nx), dtype=np.float64)
+        self.max_height = np.zeros((ny, nx), dtype=np.float64)
+        mark = np.zeros((ny, nx), dtype=np.int64)
+        self._keep.append(mark)
+        cdef int64_t[:, ::1] a1 = self.passages
+        cdef int64_t[:, ::1] a2 = self.reach_count
+        cdef double[:, ::1] a3 = self.max_energy
+        cdef double[:, ::1] a4 = self.max_height
+        cdef int64_t[:, ::1] a5 = mark
+        c.ras.passages = &a1[0, 0]
+        c.ras.reach = &a2[0, 0]
+        c.ras.max_e = &a3[0, 0]
+        c.ras.max_h = &a4[0, 0]
+        c.ras.mark = &a5[0, 0]
+        rc |= buf_init(&c.deposits, sizeof(DepositRec), 1024)
+        rc |= buf_init(&c.crossings, sizeof(CrossingRec), 256)
+        rc |= buf_init(&c.fevents, sizeof(FenceRec), 64)
+        rc |= buf_init(&c.stack, sizeof(Block), 256)
+        rc |= buf_init(&c.fvols, sizeof(double), 256)
+        rc |= buf_init(&c.tpts, 3 * sizeof(double), 256)
+        rc |= buf_init(&c.tidx, 3 * sizeof(int64_t), 16)
+        if rc != RC_OK:
+            raise MemoryError("cannot allocate the simulation buffers")
+
+    cdef void _set_lines(self, Lines* L, dict d):
+        L.nlines = d["nlines"]
+        L.nseg = d["nseg"]
+        if L.nlines == 0:
+            return
+        cdef const double[:, ::1] seg = d["seg"]
+        cdef const int64_t[::1] sl = d["seg_line"]
+        cdef const double[::1] ch = d["seg_ch0"]
+        cdef const double[::1] slen = d["seg_len"]
+        cdef const int64_t[::1] last = d["seg_last"]
+        cdef const int64_t[::1] s0 = d["line_s0"]
+        cdef const double[:, ::1] lbox = d["lbox"]
+        cdef const double[::1] hh = d["height"]
+        cdef const double[::1] cap = d["capacity"]
+        self._keep += [d[k] for k in ("seg", "seg_line", "seg_ch0", "seg_len", "seg_last",
+                                      "line_s0",
+                                      "lbox", "height", "capacity")]
+        L.seg = &seg[0, 0]
+        L.seg_line = &sl[0]
+        L.seg_ch0 = &ch[0]
+        L.seg_len = &slen[0]
+        L.seg_last = &last[0]
+        L.line_s0 = &s0[0]
+        L.lbox = &lbox[0, 0]
+        L.height = &hh[0]
+        L.capacity = &cap[0]
+        for k in range(4):
+            L.box[k] = d["box"][k]
+
+    def __dealloc__(self):
+        if self.mats_c != NULL:
+            free(self.mats_c)
+        buf_free(&self.c.deposits)
+        buf_free(&self.c.crossings)
+        buf_free(&self.c.fevents)
+        buf_free(&self.c.stack)
+        buf_free(&self.c.fvols)
+        buf_free(&self.c.tpts)
+        buf_free(&self.c.tidx)
+
+    def run(self, int64_t start, int64_t n):
+        """Simulate releases [start, start + n) (global indices)."""
+        cdef int64_t k
+        cdef int rc = RC_OK
+        with nogil:
+            for k in range(start, start + n):
+                rc = run_release(&self.c, k)
+                if rc != RC_OK:
+                    break
+        if rc == RC_NOMEM:
+            raise MemoryError("out of memory while recording simulation outputs")
+        elif rc != RC_OK:
+            raise RuntimeError(f"simulation kernel failed (code {rc})")
+
+    def counters(self):
+        """Work counters (steps, impacts, fragments, breaks, cell entries, bisections, flight
+        time in s) of everything run so far."""
+        cdef Counters* t = &self.c.cnt
+        return dict(steps=t.steps, impacts=t.impacts, fragments=t.fragments, breaks=t.breaks,
+                    cells=t.cells, bisections=t.bisections, flight_time=t.flight_time)
+
+    def collect(self):
+        """(deposits, crossings, fence_events, trajectory points (m, 3), trajectory index
+        (k, 3): release, fragment, first point) as raw numpy arrays."""
+        dep = buf_to_array(&self.c.deposits, DEPOSIT_RAW)
+        cro = buf_to_array(&self.c.crossings, CROSSING_RAW)
+        fen = buf_to_array(&self.c.fevents, FENCE_RAW)
+        pts = buf_to_array(&self.c.tpts, np.float64).reshape(-1, 3)
+        idx = buf_to_array(&self.c.tidx, np.int64).reshape(-1, 3)
+        return dep, cro, fen, pts, idx
+
+    def buffer_bytes(self):
+        """Bytes held by the growable output buffers (memory grows only with outputs kept)."""
+        cdef Ctx* c = &self.c
+        return int(c.deposits.cap * c.deposits.rec + c.crossings.cap * c.crossings.rec
+                   + c.fevents.cap * c.fevents.rec + c.stack.cap * c.stack.rec
+                   + c.fvols.cap * c.fvols.rec + c.tpts.cap * c.tpts.rec + c.tidx.cap * c.tidx.rec)

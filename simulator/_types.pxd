@@ -1,0 +1,113 @@
+# cython: language_level=3
+"""Shared C types of the simulator kernels, field by field with units.
+
+Everything here is plain C data: the hot path (``_trajectory.pyx``) runs under ``nogil`` on
+these structs and on typed memoryviews, never on Python objects. SI units throughout
+(m, s, kg, J, rad) unless a field says otherwise.
+"""
+
+from libc.stdint cimport int8_t, int16_t, int32_t, int64_t, uint64_t
+
+# Fragment end states (mirrored by simulator.STATUS_*).
+cdef enum:
+    ST_STOPPED = 0     # below the stop speed, or settled into small hops
+    ST_FENCE = 1       # stopped by a fence
+    ST_EXITED = 2      # left the DEM (outside the cell-centre hull, or over nodata)
+    ST_LIMIT = 3       # reached max_impacts or max_time
+    ST_BROKEN = 4      # internal only: the block broke; its fragments carry on
+
+# Kernel return codes (turned into exceptions at the Python edge).
+cdef enum:
+    RC_OK = 0
+    RC_NOMEM = 1       # malloc/realloc failed
+    RC_BAD_LAW = 2     # unknown fragmentation law id
+
+# Fragmentation laws (function-pointer table in _trajectory.pyx).
+cdef enum:
+    LAW_SCALE_INVARIANT = 0   # RockGIS reading: L_max = q, D_f = 3 + ln(1-q)/ln(b)
+    LAW_SCALE_VARIANT = 1     # L_max = q b^s, D_f = 3 + ln(b^s - L_max)/ln(b)
+
+
+cdef struct Grid:
+    const double* z          # (ny*nx) elevation, m, row 0 = north edge; NaN = nodata
+    const int32_t* mat       # (ny*nx) material index per cell, or NULL (material 0 everywhere)
+    int64_t nx, ny
+    double x0, y0            # m, top-left corner of cell (0, 0)
+    double cs, inv_cs        # m, 1/m: square cell size
+    double grad_max          # -, largest |grad z| over all bilinear patches (adaptive steps)
+    const double* tiles      # (nty*ntx*4) min/max dz/dx, dz/dy per tile and neighbours, or NULL
+    int64_t ntx, nty, tile   # tile grid; tile = patches per tile side
+    double tile_reach        # m, tile * cs: longest horizontal move under a tile bound
+
+
+cdef struct MaterialC:
+    double kna, knb          # K_n = kna * theta_deg^knb (Wyllie 2014: 19.5, -1.03)
+    double kn_max            # -, cap on K_n (authors: 2)
+    double et05              # m^3/s^2, E_t0.5 of K_t = et05 / (R v_N^2 + et05)
+    double slope_var         # rad, roughness: slope tilt = slope_var*exp(-0.05 V)*U(0,1)
+    double aspect_var        # rad, roughness: aspect tilt = aspect_var*U(-1,1)
+    double a1, a2            # N_a = a1 * Ek_n^a2 (m^2 from J)
+    double b1, b2            # b = b1 r + b2, clamped to b >= 1
+    double q1, q2            # q = q1 r + q2, clamped to [0, 1]
+    double break_ratio       # -, breaks when r = N_a/(I_a+N_a) exceeds it
+    double cos_half_cone     # -, cos(cone/2) of the ejection cone
+    double sin_limit         # -, sin of the minimum angle above ground of a fragment direction
+    double speed_keep        # -, fragment speed factor sqrt(1 - energy_loss)
+    double spin_factor       # -, fragment spin = spin_factor * rebound spin
+    double scale_exponent    # -, s of the scale-variant law (unused by the invariant law)
+    int law                  # LAW_*
+
+
+cdef struct ParamsC:
+    double dt                # s, base time step (near the ground)
+    double g                 # m/s^2, gravity (9.81)
+    double stop_speed        # m/s
+    double tol               # m, contact tolerance (block ends 0 <= h < tol)
+    double v_min             # m^3, minimum fragment volume
+    double density           # kg/m^3
+    double max_time          # s, since release
+    double max_step          # s, largest adaptive step
+    double settle_height     # m, a hop whose apex is below this is "small"
+    int64_t max_impacts      # per lineage (fragments inherit their parent's count)
+    int64_t settle_hops      # consecutive small non-accelerating hops that mean "stopped"
+    int adaptive             # 1: safe steps longer than dt high above ground
+    int fragmentation        # 1: blocks may break
+
+
+cdef struct Block:
+    double x, y, z           # m
+    double vx, vy, vz        # m/s
+    double wx, wy, wz        # rad/s
+    double volume            # m^3
+    double radius            # m, equivalent sphere (3V/4pi)^(1/3)
+    double t                 # s since release
+    double rx, ry            # m, release point (runout is measured from it)
+    int64_t impacts          # impacts so far in this lineage
+    int32_t fragment         # index within the release (creation order)
+    int32_t parent           # -1 for a released block
+    int32_t generation       # 0 for a released block
+
+
+# Output records: 8-byte fields only, so the numpy view needs no padding rules.
+cdef struct DepositRec:
+    double x, y, z, volume, runout
+    int64_t release, fragment, parent, generation, status
+
+cdef struct CrossingRec:
+    double volume, radius, energy, height, vx, vy, vz, chainage, time
+    int64_t line, release, fragment
+
+cdef struct FenceRec:
+    double energy, height
+    int64_t fence, release, fragment, outcome
+
+
+cdef struct Buf:
+    char* data
+    size_t n                 # records used
+    size_t cap               # records allocated
+    size_t rec               # bytes per record
+
+
+cdef struct Rng:
+    uint64_t s0, s1, s2, s3  # xoshiro256** state

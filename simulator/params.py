@@ -1,0 +1,355 @@
+"""Simulation inputs: materials, run parameters, releases, fences and control lines.
+
+Every value is checked on construction; a bad one raises :class:`ParameterError` naming the
+value and its unit. Units are SI (m, s, kg, J, rad) except where a name says otherwise
+(``cone_deg``, ``capacity_kj``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from simulator.errors import ParameterError
+
+__all__ = ["Material", "SimulationParams", "Releases", "Fence", "ControlLine"]
+
+
+def _num(name, value, lo=None, hi=None, lo_open=False, hi_open=False, unit=""):
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be a number{unit and ' (' + unit + ')'}, "
+                             f"got {value!r}") from None
+    if not math.isfinite(v):
+        raise ParameterError(f"{name} must be finite, got {value!r}")
+    u = f" {unit}" if unit else ""
+    if lo is not None and (v < lo or (lo_open and v == lo)):
+        raise ParameterError(f"{name} = {v}{u} must be {'>' if lo_open else '>='} {lo}{u}")
+    if hi is not None and (v > hi or (hi_open and v == hi)):
+        raise ParameterError(f"{name} = {v}{u} must be {'<' if hi_open else '<='} {hi}{u}")
+    return v
+
+
+@dataclass(frozen=True)
+class Material:
+    """Rebound and fragmentation parameters of one land-cover class.
+
+    Rebound (thesis Eq. 4.1-4.13; Gischig et al. 2015; Wyllie 2014)
+        kna, knb : K_n = kna * theta^knb, theta the incidence angle (deg) between the incident
+            velocity and the roughness-perturbed surface (Wyllie: 19.5, -1.03).
+        kn_max : cap on K_n (authors: 2). Where K_n > 1 would raise the kinetic energy
+            (grazing incidence) the outgoing normal speed is reduced so that the total kinetic
+            energy (translational + rotational) equals the incoming one.
+        et05 : E_t0.5 in K_t = E_t0.5 / (E_d + E_t0.5), E_d = R v_N^2 (m^3/s^2, as in the
+            authors' code: a "deformation energy" per unit mass and length, not J).
+        slope_var : rad; roughness slope tilt slope_var * exp(-0.05 V[m3]) * U(0,1) of the
+            normal about v x z (it always turns the surface towards the block).
+        aspect_var : rad; roughness aspect tilt aspect_var * U(-1,1) about the horizontal
+            direction of v.
+    Fragmentation (thesis 4.2.3-4.2.4, Eq. 4.14-4.20; RockGIS reading, see
+    ``docs/adr/0003-fragmentation-reading.md`` and :func:`simulator.physics.fragment_volumes`)
+        a1, a2 : N_a = a1 * Ek_n^a2, N_a in m^2, Ek_n in J.
+        b1, b2, q1, q2 : b = b1 r + b2 (>= 1), q = q1 r + q2 (in [0, 1]), r = N_a/(I_a + N_a).
+        break_ratio : the block breaks when r exceeds it (RockGIS MinAreaRatio, 0.25-0.7).
+        scale_exponent : None for the scale-invariant law (L_max = q); s for the scale-variant
+            one (L_max = q b^s).
+    Fragment ejection
+        cone_deg : aperture (full angle, deg) of the ejection cone around the rebound velocity.
+        cone_limit_deg : fragment directions within this angle (deg) of the ground plane, or
+            into it, are redrawn.
+        energy_loss : share of the kinetic energy lost at breakage: every fragment leaves at
+            the rebound speed times sqrt(1 - energy_loss) (Giacomini et al. 2009).
+        spin_factor : fragment spin = spin_factor * rebound spin.
+    """
+
+    kna: float = 19.5
+    knb: float = -1.03
+    kn_max: float = 2.0
+    et05: float = 22.6
+    slope_var: float = 0.15
+    aspect_var: float = 0.10
+    a1: float = 0.0031
+    a2: float = 0.7562
+    b1: float = -1.6125
+    b2: float = 2.4875
+    q1: float = -0.5125
+    q2: float = 1.0
+    break_ratio: float = 0.25
+    cone_deg: float = 83.0
+    cone_limit_deg: float = 5.0
+    energy_loss: float = 0.2
+    spin_factor: float = 0.5
+    scale_exponent: float | None = None
+
+    def __post_init__(self):
+        _num("Material.kna", self.kna, 0.0, lo_open=True)
+        _num("Material.knb", self.knb, -10.0, 10.0)
+        _num("Material.kn_max", self.kn_max, 0.0, 10.0, lo_open=True)
+        _num("Material.et05", self.et05, 0.0, lo_open=True, unit="m^3/s^2")
+        _num("Material.slope_var", self.slope_var, 0.0, math.pi / 2, unit="rad")
+        _num("Material.aspect_var", self.aspect_var, 0.0, math.pi / 2, unit="rad")
+        _num("Material.a1", self.a1, 0.0)
+        _num("Material.a2", self.a2, 0.0, 5.0)
+        for k in ("b1", "b2", "q1", "q2"):
+            _num(f"Material.{k}", getattr(self, k))
+        _num("Material.break_ratio", self.break_ratio, 0.0, 1.0, hi_open=True)
+        _num("Material.cone_deg", self.cone_deg, 0.0, 180.0, lo_open=True, unit="deg")
+        _num("Material.cone_limit_deg", self.cone_limit_deg, 0.0, 90.0, hi_open=True,
+             unit="deg")
+        _num("Material.energy_loss", self.energy_loss, 0.0, 1.0, hi_open=True)
+        _num("Material.spin_factor", self.spin_factor, 0.0, 1.0)
+        if self.scale_exponent is not None:
+            _num("Material.scale_exponent", self.scale_exponent, 0.0, 10.0)
+
+    def as_kernel_dict(self) -> dict:
+        """The plain dict the kernel reads."""
+        return asdict(self)
+
+
+@dataclass
+class SimulationParams:
+    """Run parameters.
+
+    Parameters
+    ----------
+    dt : float
+        Base time step, s (steps near the ground; ``adaptive`` takes provably contact-free
+        longer steps high above it, up to ``max_step``).
+    stop_speed : float
+        m/s; a block slower than this after an impact stops.
+    max_impacts : int
+        Impacts per lineage (fragments inherit their parent's count) before ``STATUS_LIMIT``.
+    max_time : float
+        s since release before ``STATUS_LIMIT``.
+    contact_tolerance : float
+        m; a contact ends with the block 0 <= h < tolerance above the ground.
+    min_fragment_volume : float
+        m3; no fragment smaller than this is generated (except a law's remainder).
+    density : float
+        kg/m3.
+    materials : dict[int, Material]
+        Land-cover class -> material; cells of other classes use ``default_material``.
+    default_material : Material
+    gravity : float
+        m/s2.
+    adaptive : bool
+        Take the longer safe steps (True) or always ``dt``.
+    max_step : float
+        s, longest adaptive step.
+    settle_height, settle_hops : float (m), int
+        A block whose last ``settle_hops`` rebounds all had an apex below ``settle_height``
+        above the local plane, without gaining speed over them, has settled (stopped).
+    """
+
+    dt: float = 0.01
+    stop_speed: float = 0.5
+    max_impacts: int = 2000
+    max_time: float = 300.0
+    contact_tolerance: float = 0.01
+    min_fragment_volume: float = 1e-4
+    density: float = 2650.0
+    materials: dict = field(default_factory=dict)
+    default_material: Material = field(default_factory=Material)
+    gravity: float = 9.81
+    adaptive: bool = True
+    max_step: float = 0.5
+    settle_height: float = 0.02
+    settle_hops: int = 10
+
+    def __post_init__(self):
+        self.validate()
+
+    def validate(self):
+        """Check every value (also called by :func:`simulate`, after any mutation)."""
+        _num("dt", self.dt, 1e-6, 1.0, unit="s")
+        _num("stop_speed", self.stop_speed, 0.0, unit="m/s")
+        if int(self.max_impacts) != self.max_impacts or self.max_impacts < 1:
+            raise ParameterError(f"max_impacts must be a positive integer, got {self.max_impacts}")
+        _num("max_time", self.max_time, 0.0, lo_open=True, unit="s")
+        _num("contact_tolerance", self.contact_tolerance, 1e-6, 1.0, unit="m")
+        _num("min_fragment_volume", self.min_fragment_volume, 0.0, lo_open=True, unit="m3")
+        _num("density", self.density, 100.0, 20000.0, unit="kg/m3")
+        _num("gravity", self.gravity, 0.0, lo_open=True, unit="m/s2")
+        _num("max_step", self.max_step, self.dt, 100.0, unit="s")
+        _num("settle_height", self.settle_height, 0.0, unit="m")
+        if int(self.settle_hops) != self.settle_hops or self.settle_hops < 1:
+            raise ParameterError(f"settle_hops must be a positive integer, got {self.settle_hops}")
+        if not isinstance(self.default_material, Material):
+            raise ParameterError("default_material must be a Material")
+        if not isinstance(self.materials, dict):
+            raise ParameterError("materials must be a dict {land-cover class: Material}")
+        for k, m in self.materials.items():
+            if int(k) != k:
+                raise ParameterError(f"material class {k!r} is not an integer")
+            if not isinstance(m, Material):
+                raise ParameterError(f"materials[{k}] must be a Material, got {type(m).__name__}")
+
+    def kernel_dict(self, fragmentation: bool) -> dict:
+        return dict(dt=float(self.dt), gravity=float(self.gravity),
+                    stop_speed=float(self.stop_speed),
+                    contact_tolerance=float(self.contact_tolerance),
+                    min_fragment_volume=float(self.min_fragment_volume),
+                    density=float(self.density), max_time=float(self.max_time),
+                    max_step=float(self.max_step), settle_height=float(self.settle_height),
+                    max_impacts=int(self.max_impacts), settle_hops=int(self.settle_hops),
+                    adaptive=int(bool(self.adaptive)), fragmentation=int(bool(fragmentation)))
+
+
+def _vec3(name, v, unit):
+    a = np.asarray(v, dtype=np.float64)
+    if a.shape != (3,) or not np.all(np.isfinite(a)):
+        raise ParameterError(f"{name} must be 3 finite numbers ({unit}), got {v!r}")
+    return tuple(float(x) for x in a)
+
+
+class Releases:
+    """Where and what is released.
+
+    Parameters
+    ----------
+    points : array_like of shape (n, 2)
+        Source points (x, y), m. Release ``k`` starts from ``points[k % n]``.
+    volumes : sequence of float
+        Volumes, m3, of the blocks released together in one release (an IBSD, disaggregated
+        at detachment: each block is simulated on its own, in this order).
+    height : float
+        m above the ground at release.
+    velocity, spin : 3 floats
+        Initial velocity (m/s) and angular velocity (rad/s).
+    jitter : float
+        m; each block starts uniformly in a disc of this radius around its source point.
+    speed_jitter : float
+        m/s; each velocity component is perturbed by U(-1, 1) * speed_jitter.
+    spin_jitter : float
+        rad/s; each spin component is perturbed by U(-1, 1) * spin_jitter.
+
+    All perturbations come from release k's own stream, keyed by (seed, k).
+    """
+
+    def __init__(self, points, volumes=(1.0,), height=1.0, velocity=(0.0, 0.0, 0.0),
+                 spin=(0.0, 0.0, 0.0), jitter=0.5, speed_jitter=0.2, spin_jitter=0.2):
+        pts = np.asarray(points, dtype=np.float64)
+        if pts.ndim == 1 and pts.shape == (2,):
+            pts = pts[None, :]
+        if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) == 0:
+            raise ParameterError(f"points must be an (n, 2) array of x, y in m, got shape "
+                                 f"{pts.shape}")
+        if not np.all(np.isfinite(pts)):
+            raise ParameterError("points must be finite (m)")
+        vols = np.atleast_1d(np.asarray(volumes, dtype=np.float64))
+        if vols.ndim != 1 or len(vols) == 0:
+            raise ParameterError("volumes must be a non-empty list of m3")
+        if not np.all(np.isfinite(vols)) or np.any(vols <= 0):
+            raise ParameterError(f"every block volume must be positive and finite (m3), got "
+                                 f"{vols.tolist()}")
+        self.points = np.ascontiguousarray(pts)
+        self.volumes = np.ascontiguousarray(vols)
+        self.height = _num("height", height, 0.0, unit="m")
+        self.velocity = _vec3("velocity", velocity, "m/s")
+        self.spin = _vec3("spin", spin, "rad/s")
+        self.jitter = _num("jitter", jitter, 0.0, unit="m")
+        self.speed_jitter = _num("speed_jitter", speed_jitter, 0.0, unit="m/s")
+        self.spin_jitter = _num("spin_jitter", spin_jitter, 0.0, unit="rad/s")
+
+    @classmethod
+    def from_area(cls, polygon, n_points: int, seed: int = 0, **kwargs) -> Releases:
+        """Source points spread uniformly over a polygon (m), deterministically from ``seed``.
+
+        Parameters
+        ----------
+        polygon : array_like of shape (k, 2)
+            Vertices (x, y), m, of a simple polygon.
+        n_points : int
+            Number of source points.
+        """
+        poly = np.asarray(polygon, dtype=np.float64)
+        if poly.ndim != 2 or poly.shape[1] != 2 or len(poly) < 3:
+            raise ParameterError("polygon must be a (k >= 3, 2) array of vertices in m")
+        if n_points < 1:
+            raise ParameterError("n_points must be >= 1")
+        rng = np.random.default_rng(seed)      # input preparation only, not the inner loop
+        lo, hi = poly.min(axis=0), poly.max(axis=0)
+        out = []
+        tries = 0
+        while sum(len(o) for o in out) < n_points:
+            cand = rng.uniform(lo, hi, size=(max(64, 2 * n_points), 2))
+            out.append(cand[_inside(cand, poly)])
+            tries += 1
+            if tries > 1000:
+                raise ParameterError("the source polygon has (almost) no area")
+        pts = np.concatenate(out)[:n_points]
+        return cls(pts, **kwargs)
+
+    def kernel_dict(self) -> dict:
+        return dict(points=self.points, volumes=self.volumes, height=self.height,
+                    velocity=self.velocity, spin=self.spin, jitter=self.jitter,
+                    speed_jitter=self.speed_jitter, spin_jitter=self.spin_jitter)
+
+    def __repr__(self):
+        return (f"Releases({len(self.points)} points, volumes={self.volumes.tolist()}, "
+                f"height={self.height} m)")
+
+
+def _inside(p, poly):
+    """Even-odd point-in-polygon test for points p (n, 2)."""
+    x, y = p[:, 0], p[:, 1]
+    inside = np.zeros(len(p), dtype=bool)
+    xj, yj = poly[-1]
+    for xi, yi in poly:
+        cond = (yi > y) != (yj > y)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            xint = (xj - xi) * (y - yi) / (yj - yi) + xi
+        inside ^= cond & (x < xint)
+        xj, yj = xi, yi
+    return inside
+
+
+def _polyline(name, coords):
+    c = np.asarray(coords, dtype=np.float64)
+    if c.ndim != 2 or c.shape[1] != 2 or len(c) < 2:
+        raise ParameterError(f"{name} coords must be an (n >= 2, 2) array of x, y in m, "
+                             f"got shape {c.shape}")
+    if not np.all(np.isfinite(c)):
+        raise ParameterError(f"{name} coords must be finite (m)")
+    if np.any(np.all(np.diff(c, axis=0) == 0, axis=1)):
+        raise ParameterError(f"{name} has a zero-length segment (repeated vertex)")
+    return np.ascontiguousarray(c)
+
+
+class Fence:
+    """A rockfall fence: a polyline (m) with a height (m) and an energy capacity (kJ).
+
+    A block crossing it below ``height`` with kinetic energy (translational + rotational)
+    under the capacity stops there; at or above the capacity it loses the capacity and goes on
+    (broken through); above ``height`` it passes over. ``enabled=False`` switches it off.
+    """
+
+    def __init__(self, coords, height=3.0, capacity_kj=500.0, enabled=True, name=None):
+        self.coords = _polyline("Fence", coords)
+        self.height = _num("Fence.height", height, 0.0, lo_open=True, unit="m")
+        self.capacity_kj = _num("Fence.capacity_kj", capacity_kj, 0.0, unit="kJ")
+        self.enabled = bool(enabled)
+        self.name = name
+
+    def __repr__(self):
+        return (f"Fence({len(self.coords)} vertices, height={self.height} m, "
+                f"capacity={self.capacity_kj} kJ{'' if self.enabled else ', disabled'})")
+
+
+class ControlLine:
+    """A control line (e.g. a trail section): a polyline (m); every crossing is recorded."""
+
+    def __init__(self, coords, name=None):
+        self.coords = _polyline("ControlLine", coords)
+        self.name = name
+
+    @property
+    def length(self) -> float:
+        """m."""
+        return float(np.sum(np.hypot(*np.diff(self.coords, axis=0).T)))
+
+    def __repr__(self):
+        return f"ControlLine({len(self.coords)} vertices, {self.length:.1f} m)"

@@ -1,0 +1,413 @@
+"""A small pure-Python reference of the kernel's step, impact and release (no fences, lines or
+rasters), written for clarity and checked against ``simulator._trajectory`` in the tests.
+
+It follows the same algorithm and draw order as the kernel, so on small cases the two agree to
+rounding. It is ~100-1000x slower: ``scripts/bench_simulator.py`` measures the ratio.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+M64 = (1 << 64) - 1
+
+
+# ---- random streams -------------------------------------------------------------------------
+class Stream:
+    """splitmix64-seeded xoshiro256** keyed by (seed, release), as the kernel."""
+
+    def __init__(self, seed: int, release: int):
+        x = seed & M64
+        x, h = self._splitmix(x)
+        x = h ^ ((release * 0xD2B74407B1CE6E93) & M64)
+        s = []
+        for _ in range(4):
+            x, v = self._splitmix(x)
+            s.append(v)
+        self.s = s
+
+    @staticmethod
+    def _splitmix(x):
+        x = (x + 0x9E3779B97F4A7C15) & M64
+        z = x
+        z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & M64
+        z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & M64
+        return x, z ^ (z >> 31)
+
+    def next(self):
+        s = self.s
+        rotl = lambda x, k: ((x << k) | (x >> (64 - k))) & M64  # noqa: E731
+        result = (rotl((s[1] * 5) & M64, 7) * 9) & M64
+        t = (s[1] << 17) & M64
+        s[2] ^= s[0]
+        s[3] ^= s[1]
+        s[1] ^= s[2]
+        s[0] ^= s[3]
+        s[2] ^= t
+        s[3] = rotl(s[3], 45)
+        return result
+
+    def uniform(self):
+        return (self.next() >> 11) * 2.0**-53
+
+
+# ---- terrain --------------------------------------------------------------------------------
+class Ground:
+    def __init__(self, z, x0, y0, cs):
+        self.z = np.asarray(z, dtype=float)
+        self.x0, self.y0, self.cs = x0, y0, cs
+        self.inv = 1.0 / cs
+        self.ny, self.nx = self.z.shape
+
+    def _patch(self, x, y):
+        fx = (x - self.x0) * self.inv - 0.5
+        fy = (self.y0 - y) * self.inv - 0.5
+        j, i = math.floor(fx) if fx == fx else -1, math.floor(fy) if fy == fy else -1
+        if j < 0 or i < 0:
+            return None
+        if j >= self.nx - 1:
+            if j == self.nx - 1 and fx == j:
+                j -= 1
+            else:
+                return None
+        if i >= self.ny - 1:
+            if i == self.ny - 1 and fy == i:
+                i -= 1
+            else:
+                return None
+        return i, j, fx - j, fy - i
+
+    def height(self, x, y):
+        p = self._patch(x, y)
+        if p is None:
+            return math.nan
+        i, j, u, w = p
+        z = self.z
+        z00, z01, z10, z11 = z[i, j], z[i, j + 1], z[i + 1, j], z[i + 1, j + 1]
+        return z00 + u * (z01 - z00) + w * ((z10 - z00) + u * (z00 - z01 - z10 + z11))
+
+    def normal(self, x, y):
+        p = self._patch(x, y)
+        if p is None:
+            return (0.0, 0.0, 1.0)
+        i, j, u, w = p
+        z = self.z
+        z00, z01, z10, z11 = z[i, j], z[i, j + 1], z[i + 1, j], z[i + 1, j + 1]
+        b, c, d = z01 - z00, z10 - z00, z00 - z01 - z10 + z11
+        dzdx = (b + d * w) * self.inv
+        dzdy = -(c + d * u) * self.inv
+        inv = 1.0 / math.sqrt(dzdx * dzdx + dzdy * dzdy + 1.0)
+        return (-dzdx * inv, -dzdy * inv, inv)
+
+
+# ---- vectors --------------------------------------------------------------------------------
+def dot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def cross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def rotate(v, k, ang):
+    c, s = math.cos(ang), math.sin(ang)
+    kv = dot(k, v)
+    kx = cross(k, v)
+    return tuple(v[i] * c + kx[i] * s + k[i] * kv * (1.0 - c) for i in range(3))
+
+
+def unit(v):
+    n = math.sqrt(dot(v, v))
+    return tuple(x / n for x in v) if n > 0 else tuple(v)
+
+
+# ---- rebound --------------------------------------------------------------------------------
+def rebound(v, w, n, R, V, m, u_slope, u_aspect):
+    """Same reading as the kernel; returns (v_out, w_out, vNr, kn, kt, theta_deg)."""
+    speed2 = dot(v, v)
+    speed = math.sqrt(speed2)
+    nn = tuple(n)
+    h = math.hypot(v[0], v[1])
+    if h > 1e-12:
+        alpha = m["slope_var"] * math.exp(-0.05 * V) * u_slope
+        if alpha != 0.0:
+            nn = rotate(nn, (v[1] / h, -v[0] / h, 0.0), alpha)
+        beta = m["aspect_var"] * (2.0 * u_aspect - 1.0)
+        if beta != 0.0:
+            nn = rotate(nn, (v[0] / h, v[1] / h, 0.0), beta)
+        nn = unit(nn)
+    vn = dot(v, nn)
+    if vn >= 0.0:
+        nn = tuple(n)
+        vn = min(dot(v, nn), 0.0)
+    t = tuple(v[i] - vn * nn[i] for i in range(3))
+    vL = math.sqrt(dot(t, t))
+    if vL > 1e-12:
+        eL = tuple(x / vL for x in t)
+    else:
+        vL = 0.0
+        if abs(nn[0]) < 0.9:
+            eL = unit((1.0 - nn[0] * nn[0], -nn[0] * nn[1], -nn[0] * nn[2]))
+        else:
+            eL = unit((-nn[1] * nn[0], 1.0 - nn[1] * nn[1], -nn[1] * nn[2]))
+    eT = cross(nn, eL)
+    wL, wT = dot(w, eL), dot(w, eT)
+    theta = math.degrees(math.asin(min(1.0, -vn / speed))) if speed > 0 else 0.0
+    if theta > 1e-9:
+        kn = min(m["kna"] * theta ** m["knb"], m["kn_max"])
+    else:
+        kn = m["kn_max"]
+    kn = max(kn, 0.0)
+    kt = m["et05"] / (R * vn * vn + m["et05"])
+    vTr = kt * (-(2.0 / 7.0) * R * wL)
+    RwLr = -vTr
+    vLr = kt * ((5.0 / 7.0) * vL + (2.0 / 7.0) * R * wT)
+    RwTr = vLr
+    vNr = -kn * vn
+    e_in = 0.5 * speed2 + 0.2 * R * R * dot(w, w)
+    e_tan = 0.5 * (vLr * vLr + vTr * vTr) + 0.2 * (RwLr * RwLr + RwTr * RwTr)
+    if e_tan + 0.5 * vNr * vNr > e_in:
+        nd = 2.0 * (e_in - e_tan) * (1.0 - 1e-14)
+        vNr = math.sqrt(nd) if nd > 0 else 0.0
+    vo = [vLr * eL[i] + vTr * eT[i] + vNr * nn[i] for i in range(3)]
+    wo = [(RwLr * eL[i] + RwTr * eT[i]) / R for i in range(3)] if R > 0 else list(w)
+    vt = dot(vo, n)
+    if vt < 0:
+        vo = [vo[i] - 2.0 * vt * n[i] for i in range(3)]
+    return tuple(vo), tuple(wo), vNr, kn, kt, theta
+
+
+# ---- fragmentation (RockGIS reading) ----------------------------------------------------------
+def fragment_volumes(V, ekn, m, v_min):
+    ia = 6.0 * V ** (2.0 / 3.0)
+    na = m["a1"] * ekn ** m["a2"] if ekn > 0 else 0.0
+    r = na / (ia + na) if ia + na > 0 else 0.0
+    b = max(m["b1"] * r + m["b2"], 1.0)
+    q = min(max(m["q1"] * r + m["q2"], 0.0), 1.0)
+    if not r > m["break_ratio"]:
+        return []
+    s = m.get("scale_exponent")
+    if s is None:
+        lmax = q
+        df = 3.0 + math.log(1.0 - q) / math.log(b) if (b > 1.0 and q < 1.0) else -math.inf
+    else:
+        bs = b**s
+        lmax = min(q * bs, 1.0)
+        arg = bs - lmax
+        df = 3.0 + math.log(arg) / math.log(b) if (b > 1.0 and arg > 0) else -math.inf
+    if not lmax > 0.0 or lmax >= 1.0 or V * lmax < v_min:
+        return []
+    expo = -1.0 / df if (df > 0 and math.isfinite(df)) else -math.inf
+    out, total, k = [], 0.0, 1
+    while True:
+        if k == 1:
+            vn = V * lmax
+        elif expo == -math.inf:
+            break
+        else:
+            vn = V * lmax * float(k) ** expo
+        if not vn >= v_min or total + vn >= V:
+            break
+        out.append(vn)
+        total += vn
+        k += 1
+    rem = V - total
+    if rem >= v_min and rem > 1e-12 * V:
+        out.append(rem)
+    elif rem > 0:
+        out[0] += rem
+    return out if len(out) >= 2 else []
+
+
+def cone_dir(a, cos_half, u1, u2):
+    z = 1.0 - (1.0 - cos_half) * u1
+    s = math.sqrt(max(0.0, 1.0 - z * z))
+    phi = 2.0 * math.pi * u2
+    cx, cy = s * math.cos(phi), s * math.sin(phi)
+    sign = 1.0 if a[2] >= 0 else -1.0
+    aa = -1.0 / (sign + a[2])
+    bb = a[0] * a[1] * aa
+    e1 = (1.0 + sign * a[0] * a[0] * aa, sign * bb, -sign * a[0])
+    e2 = (bb, sign + a[1] * a[1] * aa, -a[1])
+    return tuple(cx * e1[i] + cy * e2[i] + z * a[i] for i in range(3))
+
+
+# ---- one fragment and one release -------------------------------------------------------------
+def fly(gr, b, rng, P, m, grad_max, stack, next_id, out, tiles=None, tile=8):
+    """Mirror of the kernel's ``fly`` without fences, lines and rasters."""
+    g = P["gravity"]
+    mass = P["density"] * b["volume"]
+    h0 = b["z"] - gr.height(b["x"], b["y"])
+    status = None
+    small, v_ref = 0, 0.0
+    if not h0 == h0:
+        status = 2
+    elif h0 < 0:
+        b["z"] -= h0
+        h0 = 0.0
+    steps = 0
+    while status is None:
+        if b["t"] >= P["max_time"]:
+            status = 3
+            break
+        tau = P["dt"]
+        if P["adaptive"]:
+            vh = math.hypot(b["vx"], b["vy"])
+            hmax = math.inf
+            a = grad_max * vh - b["vz"]
+            if tiles is not None:
+                tfx = math.floor(((b["x"] - gr.x0) * gr.inv - 0.5) / tile)
+                tfy = math.floor(((gr.y0 - b["y"]) * gr.inv - 0.5) / tile)
+                if 0 <= tfx < tiles.shape[1] and 0 <= tfy < tiles.shape[0]:
+                    tb = tiles[tfy, tfx]
+                    a = ((tb[1] * b["vx"] if b["vx"] > 0 else tb[0] * b["vx"])
+                         + (tb[3] * b["vy"] if b["vy"] > 0 else tb[2] * b["vy"]) - b["vz"])
+                    if vh > 0:
+                        hmax = tile * gr.cs / vh
+            disc = a * a + 2.0 * g * h0
+            tsafe = 2.0 * h0 / (a + math.sqrt(disc)) if a >= 0 else (-a + math.sqrt(disc)) / g
+            tsafe *= 0.9
+            tsafe = min(tsafe, hmax)
+            if tsafe > tau:
+                tau = min(tsafe, P["max_step"])
+        if b["t"] + tau > P["max_time"]:
+            tau = P["max_time"] - b["t"]
+        steps += 1
+        x1 = b["x"] + b["vx"] * tau
+        y1 = b["y"] + b["vy"] * tau
+        z1 = b["z"] + b["vz"] * tau - 0.5 * g * tau * tau
+        h1 = z1 - gr.height(x1, y1)
+        contact = exit_flag = False
+        if not h1 >= 0.0:
+            lo, hi, hlo = 0.0, tau, h0
+            sb = math.sqrt(b["vx"] ** 2 + b["vy"] ** 2 + b["vz"] ** 2) + g * tau
+            for _ in range(64):
+                mid = 0.5 * (lo + hi)
+                hm = (b["z"] + b["vz"] * mid - 0.5 * g * mid * mid) - gr.height(
+                    b["x"] + b["vx"] * mid, b["y"] + b["vy"] * mid)
+                if hm >= 0.0:
+                    lo, hlo = mid, hm
+                else:
+                    hi = mid
+                if (hi - lo) * sb < P["contact_tolerance"] and hlo < P["contact_tolerance"]:
+                    break
+            tau, h1 = lo, hlo
+            x1 = b["x"] + b["vx"] * tau
+            y1 = b["y"] + b["vy"] * tau
+            z1 = b["z"] + b["vz"] * tau - 0.5 * g * tau * tau
+            if h1 < P["contact_tolerance"]:
+                contact = True
+            else:
+                hm = (b["z"] + b["vz"] * hi - 0.5 * g * hi * hi) - gr.height(
+                    b["x"] + b["vx"] * hi, b["y"] + b["vy"] * hi)
+                exit_flag = hm != hm
+                contact = not exit_flag
+        b["x"], b["y"], b["z"] = x1, y1, z1
+        b["vz"] -= g * tau
+        b["t"] += tau
+        if exit_flag:
+            status = 2
+            break
+        h0 = h1
+        if not contact:
+            continue
+        b["impacts"] += 1
+        if b["impacts"] > P["max_impacts"]:
+            status = 3
+            break
+        nrm = gr.normal(b["x"], b["y"])
+        u1 = rng.uniform()
+        u2 = rng.uniform()
+        v, w, vnr, *_ = rebound((b["vx"], b["vy"], b["vz"]), (b["wx"], b["wy"], b["wz"]), nrm,
+                                b["radius"], b["volume"], m, u1, u2)
+        b["vx"], b["vy"], b["vz"] = v
+        b["wx"], b["wy"], b["wz"] = w
+        sp = math.sqrt(dot(v, v))
+        if P["fragmentation"]:
+            vols = fragment_volumes(b["volume"], 0.5 * mass * vnr * vnr, m,
+                                    P["min_fragment_volume"])
+            if len(vols) >= 2:
+                fs = sp * math.sqrt(1.0 - m["energy_loss"])
+                axis = tuple(x / sp for x in v) if sp > 0 else (0.0, 0.0, 1.0)
+                ch = math.cos(0.5 * math.radians(m["cone_deg"]))
+                sl = math.sin(math.radians(m["cone_limit_deg"]))
+                kids = []
+                for vol in vols:
+                    c = dict(b)
+                    c["volume"] = vol
+                    c["radius"] = (0.75 * vol / math.pi) ** (1.0 / 3.0)
+                    c["fragment"] = next_id[0]
+                    next_id[0] += 1
+                    c["parent"] = b["fragment"]
+                    c["generation"] = b["generation"] + 1
+                    if sp > 0:
+                        tries = 0
+                        while True:
+                            d = cone_dir(axis, ch, rng.uniform(), rng.uniform())
+                            tries += 1
+                            if dot(d, nrm) >= sl:
+                                break
+                            if tries >= 64:
+                                d = axis
+                                break
+                        c["vx"], c["vy"], c["vz"] = (fs * d[0], fs * d[1], fs * d[2])
+                    else:
+                        c["vx"] = c["vy"] = c["vz"] = 0.0
+                    c["wx"], c["wy"], c["wz"] = (m["spin_factor"] * b["wx"],
+                                                 m["spin_factor"] * b["wy"],
+                                                 m["spin_factor"] * b["wz"])
+                    kids.append(c)
+                stack.extend(reversed(kids))
+                return steps
+        if sp < P["stop_speed"]:
+            status = 0
+            break
+        vnt = dot(v, nrm)
+        if vnt * vnt / (2.0 * g) < P["settle_height"]:
+            if small == 0:
+                v_ref = sp
+            small += 1
+            if small >= P["settle_hops"]:
+                if sp <= v_ref:
+                    status = 0
+                    break
+                small = 0
+        else:
+            small = 0
+    out.append((b["x"], b["y"], b["z"], b["volume"], b["fragment"], b["parent"],
+                b["generation"], status))
+    return steps
+
+
+def simulate_release(z, x0, y0, cs, grad_max, points, volumes, height, v0, w0, jitter,
+                     speed_jitter, spin_jitter, P, m, seed, release, tiles=None, tile=8):
+    """Deposits [(x, y, z, volume, fragment, parent, generation, status), ...] of one release
+    and the number of flight steps."""
+    gr = Ground(z, x0, y0, cs)
+    rng = Stream(seed, release)
+    sp = points[release % len(points)]
+    out, next_id, steps = [], [0], 0
+    for vol in volumes:
+        r = jitter * math.sqrt(rng.uniform())
+        phi = 2.0 * math.pi * rng.uniform()
+        b = dict(x=sp[0] + r * math.cos(phi), y=sp[1] + r * math.sin(phi), t=0.0, impacts=0)
+        b["vx"] = v0[0] + speed_jitter * (2.0 * rng.uniform() - 1.0)
+        b["vy"] = v0[1] + speed_jitter * (2.0 * rng.uniform() - 1.0)
+        b["vz"] = v0[2] + speed_jitter * (2.0 * rng.uniform() - 1.0)
+        b["wx"] = w0[0] + spin_jitter * (2.0 * rng.uniform() - 1.0)
+        b["wy"] = w0[1] + spin_jitter * (2.0 * rng.uniform() - 1.0)
+        b["wz"] = w0[2] + spin_jitter * (2.0 * rng.uniform() - 1.0)
+        b["z"] = gr.height(b["x"], b["y"]) + height
+        b["volume"] = vol
+        b["radius"] = (0.75 * vol / math.pi) ** (1.0 / 3.0)
+        b["fragment"] = next_id[0]
+        next_id[0] += 1
+        b["parent"] = -1
+        b["generation"] = 0
+        stack = []
+        steps += fly(gr, b, rng, P, m, grad_max, stack, next_id, out, tiles, tile)
+        while stack:
+            steps += fly(gr, stack.pop(), rng, P, m, grad_max, stack, next_id, out, tiles, tile)
+    return out, steps

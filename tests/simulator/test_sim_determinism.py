@@ -1,0 +1,77 @@
+"""Same seed, same bits, whatever the split into chunks."""
+
+import pytest
+from sim_scenes import profile
+
+from simulator import ControlLine, Fence, Releases, SimulationParams, merge_results, simulate
+
+
+def _scene():
+    t = profile(40.0, 50.0, 50.0, ny=40)
+    rel = Releases([[3.0, 15.0], [4.0, 25.0], [2.5, 20.0]], volumes=[0.8, 1.5], height=2.0,
+                   velocity=(1.0, 0.0, 0.0))
+    lines = [ControlLine([[30.0, 0.5], [30.0, 39.5]]), ControlLine([[60.0, 0.5], [60.0, 39.5]])]
+    fences = [Fence([[70.0, 0.5], [70.0, 39.5]], height=2.0, capacity_kj=100.0)]
+    p = SimulationParams(min_fragment_volume=1e-3)
+    return t, rel, p, lines, fences
+
+
+def _assert_same(a, b):
+    for name in ("deposits", "crossings", "fence_events"):
+        x, y = getattr(a, name), getattr(b, name)
+        assert x.dtype == y.dtype and len(x) == len(y), name
+        assert x.tobytes() == y.tobytes(), name
+    assert a.rasters.keys() == b.rasters.keys()
+    for k in a.rasters:
+        assert a.rasters[k].dtype == b.rasters[k].dtype
+        assert a.rasters[k].tobytes() == b.rasters[k].tobytes(), k
+    assert a.n_releases == b.n_releases and a.release_start == b.release_start
+    assert a.summary()["runout_m"] == b.summary()["runout_m"]
+
+
+@pytest.mark.parametrize("split", [[7], [1, 6], [3, 2, 2]])
+def test_chunked_equals_unchunked(split):
+    t, rel, p, lines, fences = _scene()
+    kw = dict(fences=fences, control_lines=lines, fragmentation=True, seed=2024)
+    full = simulate(t, rel, p, release_start=0, n_releases=7, **kw)
+    assert full.stats["breaks"] > 0 and len(full.crossings) > 0
+    parts, start = [], 0
+    for n in split:
+        parts.append(simulate(t, rel, p, release_start=start, n_releases=n, **kw))
+        start += n
+    merged = merge_results(parts[::-1])          # any order
+    _assert_same(full, merged)
+
+
+def test_same_seed_same_bits_different_seed_differs():
+    t, rel, p, lines, fences = _scene()
+    a = simulate(t, rel, p, control_lines=lines, seed=9, n_releases=4)
+    b = simulate(t, rel, p, control_lines=lines, seed=9, n_releases=4)
+    c = simulate(t, rel, p, control_lines=lines, seed=10, n_releases=4)
+    _assert_same(a, b)
+    assert a.deposits.tobytes() != c.deposits.tobytes()
+
+
+def test_a_release_does_not_depend_on_its_neighbours():
+    t, rel, p, lines, fences = _scene()
+    whole = simulate(t, rel, p, seed=5, n_releases=6)
+    alone = simulate(t, rel, p, seed=5, release_start=4, n_releases=1)
+    d = whole.deposits[whole.deposits["release"] == 4]
+    assert d.tobytes() == alone.deposits.tobytes()
+
+
+def test_merge_rejects_gaps():
+    t, rel, p, lines, fences = _scene()
+    a = simulate(t, rel, p, seed=5, release_start=0, n_releases=1)
+    b = simulate(t, rel, p, seed=5, release_start=2, n_releases=1)
+    with pytest.raises(ValueError, match="adjacent"):
+        merge_results([a, b])
+
+
+def test_trajectories_do_not_change_results():
+    t, rel, p, lines, fences = _scene()
+    a = simulate(t, rel, p, seed=5, n_releases=3)
+    b = simulate(t, rel, p, seed=5, n_releases=3, keep_trajectories=3)
+    assert a.deposits.tobytes() == b.deposits.tobytes()
+    assert len(b.trajectories) == len(b.trajectory_ids) > 0
+    assert all(tr.shape[1] == 3 and len(tr) >= 1 for tr in b.trajectories)
