@@ -41,7 +41,13 @@ logger = logging.getLogger(__name__)
 #: Deposits are stored as points for the releases with a global index below this (per
 #: scenario): enough for the map and the RBSD/runout charts without storing every fragment
 #: of every release. The rasters hold the deposits of all releases.
-DEPOSIT_SAMPLE_RELEASES = 100
+DEPOSIT_SAMPLE_RELEASES = 25
+
+#: Trajectories (every fragment) of the first releases of chunk 0 of each scenario are kept
+#: for display, as a JSON file next to the rasters.
+TRAJECTORY_SAMPLE_RELEASES = 8
+#: A kept polyline is thinned to at most this many vertices.
+TRAJECTORY_MAX_VERTICES = 400
 
 RASTER_KINDS = {
     # kind: (array in SimulationResult.rasters, unit shown, scale from SI)
@@ -215,6 +221,7 @@ def chunk_run(*, chunk_id: int) -> str:
             terrain, releases, params, fences=fences, control_lines=lines,
             fragmentation=scenario.fragmentation, seed=scenario.seed,
             release_start=chunk.release_start, n_releases=chunk.n_releases,
+            keep_trajectories=TRAJECTORY_SAMPLE_RELEASES if chunk.index == 0 else 0,
         )
     except Exception as exc:
         _chunk_failed(chunk, scenario, exc)
@@ -226,6 +233,8 @@ def chunk_run(*, chunk_id: int) -> str:
     tmp = raster_path.with_name(raster_path.stem + f".{socket.gethostname()}.tmp.npz")
     np.savez_compressed(tmp, **result.rasters)
     tmp.replace(raster_path)  # atomic; a duplicate run writes identical content
+    if chunk.index == 0:
+        _write_trajectories(result, scenario)
 
     with transaction.atomic():
         locked = Chunk.objects.select_for_update().get(pk=chunk.pk)
@@ -251,6 +260,31 @@ def chunk_run(*, chunk_id: int) -> str:
         Scenario.objects.filter(pk=scenario.pk).update(chunks_done=F("chunks_done") + 1)
     scenario_finalize_if_complete(scenario_id=scenario.pk)
     return "stored"
+
+
+def trajectories_path(scenario_id: int) -> Path:
+    """Where a scenario's sample of trajectories is stored (JSON, site CRS, m)."""
+    return Path(settings.MEDIA_ROOT) / "scenarios" / str(scenario_id) / "trajectories.json"
+
+
+def _write_trajectories(result, scenario) -> None:
+    import json
+
+    lines = []
+    for polyline, (release, fragment) in zip(result.trajectories, result.trajectory_ids):
+        step = max(1, int(np.ceil(len(polyline) / TRAJECTORY_MAX_VERTICES)))
+        thinned = polyline[::step]
+        if len(thinned) and not np.array_equal(thinned[-1], polyline[-1]):
+            thinned = np.vstack([thinned, polyline[-1]])
+        if len(thinned) < 2:
+            continue
+        lines.append({"release": int(release), "fragment": int(fragment),
+                      "coords": np.round(thinned[:, :3], 3).tolist()})
+    path = trajectories_path(scenario.pk)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f"trajectories.{socket.gethostname()}.tmp")
+    tmp.write_text(json.dumps({"srid": scenario.site.srid, "lines": lines}))
+    tmp.replace(path)
 
 
 def _deposit_rows(result, scenario, chunk) -> list[Deposit]:

@@ -466,6 +466,86 @@ def deposits(
     return queryset.select_related("scenario__volume_class").order_by("id")[:limit]
 
 
+def deposits_feature_collection(
+    *,
+    site: Site,
+    fragmentation: bool,
+    fences: bool,
+    volume_class: int | None = None,
+    limit: int = 20_000,
+) -> dict:
+    """The deposits of :func:`deposits` as a GeoJSON FeatureCollection in EPSG:4326.
+
+    PostGIS transforms and rounds the points (``ST_AsGeoJSON(ST_Transform(geom, 4326), 7)``,
+    about 1 cm); no GEOS object is built per row, so tens of thousands of points take well
+    under a second.
+    """
+    import json
+
+    from django.contrib.gis.db.models.functions import AsGeoJSON, Transform
+
+    rows = (
+        deposits(site=site, fragmentation=fragmentation, fences=fences,
+                 volume_class=volume_class, limit=limit)
+        .annotate(geojson=AsGeoJSON(Transform("geom", 4326), precision=7))
+        .values("id", "geojson", "volume_m3", "release", "generation", "status", "runout_m",
+                "scenario__volume_class_id")
+    )
+    features = [
+        {
+            "type": "Feature",
+            "geometry": json.loads(row["geojson"]),
+            "properties": {
+                "id": row["id"], "volume_m3": row["volume_m3"], "release": row["release"],
+                "generation": row["generation"], "status": row["status"],
+                "runout_m": row["runout_m"], "volume_class": row["scenario__volume_class_id"],
+            },
+        }
+        for row in rows
+    ]
+    return {"type": "FeatureCollection", "features": features}
+
+
+def trajectories_feature_collection(
+    *, site: Site, fragmentation: bool, fences: bool, volume_class: int | None = None
+) -> dict:
+    """The kept sample of trajectories of the latest done analysis in one configuration, as
+    GeoJSON LineStrings in EPSG:4326 (x, y; the height is dropped), one per fragment."""
+    import json
+
+    from django.contrib.gis.gdal import CoordTransform, SpatialReference
+
+    from .pipeline import trajectories_path
+
+    analysis = latest_done_analysis(site=site)
+    features: list[dict] = []
+    if analysis is None:
+        return {"type": "FeatureCollection", "features": features}
+    scenarios = analysis.scenarios.filter(fragmentation=fragmentation, fences=fences)
+    if volume_class is not None:
+        scenarios = scenarios.filter(volume_class_id=volume_class)
+    transform = CoordTransform(SpatialReference(site.srid), SpatialReference(4326))
+    from django.contrib.gis.geos import LineString
+
+    for scenario in scenarios.select_related("volume_class").order_by("volume_class__order"):
+        path = trajectories_path(scenario.pk)
+        if not path.exists():
+            continue
+        data = json.loads(path.read_text())
+        for line in data["lines"]:
+            geom = LineString([(x, y) for x, y, _z in line["coords"]], srid=site.srid)
+            geom.transform(transform)
+            features.append({
+                "type": "Feature",
+                "geometry": {"type": "LineString", "coordinates": [
+                    [round(x, 7), round(y, 7)] for x, y in geom.coords]},
+                "properties": {"volume_class": scenario.volume_class_id,
+                               "volume_class_label": scenario.volume_class.label,
+                               "release": line["release"], "fragment": line["fragment"]},
+            })
+    return {"type": "FeatureCollection", "features": features}
+
+
 def chunks_of(*, scenario: Scenario) -> QuerySet[Chunk]:
     return scenario.chunks.order_by("index")
 
@@ -474,6 +554,8 @@ __all__ = [
     "analyses_with_progress",
     "chunks_of",
     "deposits",
+    "deposits_feature_collection",
+    "trajectories_feature_collection",
     "fence_reduction",
     "latest_done_analysis",
     "progress_of",

@@ -8,6 +8,9 @@ Scenes
      releases
   c  the Foj quarry scene (simulator/scenes/foj.yaml), 21 blocks per event
   d  (only with ROCKRISK_REAL_DEM=/path/avaGar_5m.tif) releases on the real DEM's cliffs
+  e  (on request: --scenes e) the synthetic demo site (risk.demo_terrain, 2 m cells), 2 m3
+     blocks from the three cliff sources, rolling friction mu_r 0.45 (rolling_hop 1 m),
+     fragmentation off
 
 Prints a table and writes JSON (default bench-results/simulator.json): releases/s,
 impacts/s, fragment trajectories/s, ns per kernel flight step and per dt-equivalent step,
@@ -79,6 +82,23 @@ def scene_d():
     return t, rel, SimulationParams(min_fragment_volume=1e-3), False
 
 
+def scene_e():
+    import numpy as np
+
+    from risk.demo_terrain import demo_dem, demo_sources
+    from simulator import Material, Releases, SimulationParams, Terrain
+
+    dem = demo_dem(cell_size=2.0)
+    t = Terrain.from_array(dem.elevation, origin_x=dem.origin_x, origin_y=dem.origin_y,
+                           cell_size=dem.cell_size, crs=dem.crs)
+    pts = np.concatenate([Releases.from_area(np.asarray(s.coords), 200, seed=i).points
+                          for i, s in enumerate(demo_sources())])
+    rel = Releases(pts, volumes=[2.0], height=1.0, jitter=0.5)
+    m = Material(slope_var=0.15, aspect_var=0.10, break_ratio=0.4, rolling_friction=0.45,
+                 rolling_hop=1.0)
+    return t, rel, SimulationParams(min_fragment_volume=2e-3, default_material=m), False
+
+
 SCENES = {
     "a": dict(build=lambda: scene_ab(False), n=20000, n_quick=3000, n_ref=3,
               label="a: 40deg slope, no fragmentation"),
@@ -86,6 +106,7 @@ SCENES = {
               label="b: same, fragmentation (0.25, 1e-4 m3)"),
     "c": dict(build=scene_c, n=200, n_quick=30, n_ref=1, label="c: Foj quarry (21 blocks/event)"),
     "d": dict(build=scene_d, n=5000, n_quick=500, n_ref=2, label="d: real DEM cliffs (avaGar)"),
+    "e": dict(build=scene_e, n=6000, n_quick=600, n_ref=2, label="e: demo site, rolling mu_r 0.45"),
 }
 
 
@@ -178,7 +199,7 @@ def main() -> int:
               f"{r['peak_rss_mb']:>8.0f}{sp:>10}")
     targets = {"a": "target >= 25000 releases/s, <= 50 ns/step",
                "b": "target >= 15000 fragment trajectories/s, RSS < 1024 MB",
-               "c": "-", "d": "-"}
+               "c": "-", "d": "-", "e": "-"}
     for r in results:
         print(f"  {r['scene']}: {targets.get(r['scene'], '')}; {r['fragments']} trajectories, "
               f"{r['steps_per_release']:.0f} steps/release, buffers {r['buffer_mb']:.1f} MB")

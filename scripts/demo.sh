@@ -48,7 +48,10 @@ echo $! >"$RUN/beat.pid"
 echo "==> analyse the demo site (every volume class x fragmentation on/off x fences on/off)"
 "$PY" manage.py analyse_site --site demo --wait
 
+SITE_ID=$("$PY" manage.py shell -c "from risk.models import Site; print(Site.objects.get(slug='demo').pk)")
 echo
-echo "==> RockRisk is running at http://127.0.0.1:8000/  (admin: http://127.0.0.1:8000/admin/)"
+echo "==> RockRisk is running at http://127.0.0.1:8000/"
+echo "    the demo site's risk map: http://127.0.0.1:8000/sites/$SITE_ID/  (log in as admin)"
+echo "    admin: http://127.0.0.1:8000/admin/   API: http://127.0.0.1:8000/api/docs/"
 echo "    workers and beat keep running in the background; 'make stop' ends them."
 exec "$PY" manage.py runserver 127.0.0.1:8000 --noreload

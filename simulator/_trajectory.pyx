@@ -365,6 +365,43 @@ cdef double rebound(double* v, double* w, const double* n, double R, double V,
 
 
 # --------------------------------------------------------------------------------------------
+# Rolling resistance (RockRisk extension, off by default; docs/adr/0006-rolling-resistance.md).
+# --------------------------------------------------------------------------------------------
+cdef inline double rolling_factor(const double* v, const double* w, const double* n, double R,
+                                  double dist, const MaterialC* m, double g) noexcept nogil:
+    """Common factor (0..1) on the INCOMING velocity and spin for the work of rolling friction
+    over the hop that ends in this impact (applied before the rebound).
+
+    ``v`` (m/s), ``w`` (rad/s) are the incoming velocity and spin (IN, 3), ``n`` (IN, 3) the
+    true (untilted) unit ground normal at the impact, ``R`` (m) the radius, ``dist`` (m) the
+    straight distance from the previous impact (or from the start of the fragment), ``g``
+    (m/s^2).
+
+    The hop is contact-like (the rolling regime) when its apex normal to the local plane,
+    ``H = v_N^2 / (2 g cos(beta))`` with v_N the incoming normal speed, is at most
+    ``rolling_hop`` (m). Along it the rolling friction ``mu_r m g cos(beta)`` has done the work
+    ``W_f = mu_r m g cos(beta) dist`` (J); with ``E_k`` the incoming kinetic energy
+    (translational + rotational, I = 2/5 m R^2) the factor is ``sqrt(1 - W_f / E_k)``, and 0
+    when ``W_f >= E_k`` (the block stops). Outside the regime, or with ``mu_r = 0``: 1.
+    On a plane a rolling block gains ``m g dist sin(beta)`` per hop and loses ``W_f`` (plus the
+    rebound's losses): it decelerates where ``tan(beta) < mu_r``.
+    """
+    cdef double vni, cosb, wf, ek
+    if not (m.rolling_friction > 0.0):
+        return 1.0
+    cosb = n[2]
+    vni = v[0] * n[0] + v[1] * n[1] + v[2] * n[2]
+    if vni * vni > 2.0 * g * cosb * m.rolling_hop:
+        return 1.0
+    ek = 0.5 * (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]) + \
+        0.2 * R * R * (w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
+    wf = m.rolling_friction * g * cosb * dist
+    if not (wf < ek):
+        return 0.0
+    return sqrt(1.0 - wf / ek)
+
+
+# --------------------------------------------------------------------------------------------
 # Fragmentation laws: a table of swappable functions with one signature.
 # --------------------------------------------------------------------------------------------
 ctypedef int (*law_fn)(double V, double ekn, const MaterialC* m, double v_min,
@@ -543,6 +580,21 @@ def _rebound(double[::1] v, double[::1] w, double[::1] n, double R, double V, di
             bool(info[3]))
 
 
+def _rolling_factor(double[::1] v, double[::1] w, double[::1] n, double R, double dist,
+                    dict mat, double g=9.81):
+    """Test hook: the rolling-resistance factor of one impact (see ``rolling_factor``)."""
+    cdef MaterialC m = material_from_dict(mat)
+    cdef double vv[3]
+    cdef double ww[3]
+    cdef double nn[3]
+    cdef int k
+    for k in range(3):
+        vv[k] = v[k]
+        ww[k] = w[k]
+        nn[k] = n[k]
+    return rolling_factor(vv, ww, nn, R, dist, &m, g)
+
+
 def _fragment_volumes(double V, double ekn, dict mat, double v_min):
     """Test hook: the fragment volumes (m3) of one impact by the material's law, and
     (r, b, q, N_a, I_a, L_max, D_f)."""
@@ -644,6 +696,8 @@ cdef MaterialC material_from_dict(dict d) except *:
     se = d.get("scale_exponent")
     m.scale_exponent = 0.0 if se is None else se
     m.law = LAW_SCALE_INVARIANT if se is None else LAW_SCALE_VARIANT
+    m.rolling_friction = d.get("rolling_friction", 0.0)
+    m.rolling_hop = d.get("rolling_hop", 0.5)
     return m
 
 
@@ -674,6 +728,7 @@ cdef struct Rasters:
 
 cdef struct Counters:
     int64_t steps, impacts, fragments, breaks, cells, bisections
+    int64_t rolled           # fragments stopped by the rolling friction (energy used up)
     double flight_time
 
 
@@ -953,7 +1008,11 @@ cdef int fly(Ctx* c, Block* b, Rng* rng, int64_t release, int32_t* next_id) noex
     cdef Block* child
     cdef double* fv
     cdef double sf_cand, u_cand
+    cdef double rf, px, py, pz       # rolling factor; previous contact point (m)
     keep = release < c.keep_upto
+    px = b.x
+    py = b.y
+    pz = b.z
     mass = p.density * b.volume
     erot = 0.2 * mass * b.radius * b.radius * (b.wx * b.wx + b.wy * b.wy + b.wz * b.wz)
     c.cnt.fragments += 1
@@ -1134,6 +1193,22 @@ cdef int fly(Ctx* c, Block* b, Rng* rng, int64_t release, int32_t* next_id) noex
         w[0] = b.wx
         w[1] = b.wy
         w[2] = b.wz
+        # ---- rolling resistance: the work over the hop that ends here, off the incoming state
+        if m.rolling_friction > 0.0:
+            rf = rolling_factor(v, w, nrm, b.radius, sqrt(
+                (b.x - px) * (b.x - px) + (b.y - py) * (b.y - py) + (b.z - pz) * (b.z - pz)),
+                m, p.g)
+            if rf == 0.0:
+                c.cnt.rolled += 1
+                status = ST_STOPPED          # the rolling friction used up the kinetic energy
+                break
+            if rf < 1.0:
+                for k in range(3):
+                    v[k] *= rf
+                    w[k] *= rf
+        px = b.x                             # every impact (materials may change on the way)
+        py = b.y
+        pz = b.z
         u = uni(rng)
         sk = uni(rng)
         vnr = rebound(v, w, nrm, b.radius, b.volume, m, u, sk, NULL)
@@ -1463,10 +1538,11 @@ cdef class Engine:
 
     def counters(self):
         """Work counters (steps, impacts, fragments, breaks, cell entries, bisections, flight
-        time in s) of everything run so far."""
+        time in s, fragments stopped by the rolling friction) of everything run so far."""
         cdef Counters* t = &self.c.cnt
         return dict(steps=t.steps, impacts=t.impacts, fragments=t.fragments, breaks=t.breaks,
-                    cells=t.cells, bisections=t.bisections, flight_time=t.flight_time)
+                    cells=t.cells, bisections=t.bisections, flight_time=t.flight_time,
+                    rolling_stops=t.rolled)
 
     def collect(self):
         """(deposits, crossings, fence_events, trajectory points (m, 3), trajectory index

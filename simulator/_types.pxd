@@ -55,6 +55,8 @@ cdef struct MaterialC:
     double speed_keep        # -, fragment speed factor sqrt(1 - energy_loss)
     double spin_factor       # -, fragment spin = spin_factor * rebound spin
     double scale_exponent    # -, s of the scale-variant law (unused by the invariant law)
+    double rolling_friction  # -, mu_r = tan(phi_r) of the rolling resistance (0 = off)
+    double rolling_hop       # m, rolling regime: apex of the incoming hop <= rolling_hop
     int law                  # LAW_*
 
 

@@ -63,6 +63,24 @@ class Material:
         energy_loss : share of the kinetic energy lost at breakage: every fragment leaves at
             the rebound speed times sqrt(1 - energy_loss) (Giacomini et al. 2009).
         spin_factor : fragment spin = spin_factor * rebound spin.
+    Rolling resistance (RockRisk extension, not in the thesis; off by default; see
+    ``docs/adr/0006-rolling-resistance.md``)
+        rolling_friction : mu_r = tan(phi_r), dimensionless, 0 <= mu_r <= 2; 0 switches it off
+            (the thesis/RockGIS behaviour). At an impact that ends a hop in the rolling regime,
+            the work of the rolling friction along that hop, W_f = mu_r m g cos(beta) d (J; m
+            the mass, kg; g, m/s2; beta the local slope, from the true ground normal at the
+            impact; d, m, the straight distance from the previous impact, or from the
+            fragment's start), is taken from the incoming kinetic energy E_k (translational +
+            rotational) before the rebound: velocity AND spin are both scaled by
+            sqrt(1 - W_f / E_k) (a rolling block stays rolling; energy never rises). When
+            W_f >= E_k the block stops there (STATUS_STOPPED). On a plane a rolling block gains
+            m g d sin(beta) per hop: it decelerates where tan(beta) < mu_r and keeps going
+            where tan(beta) > mu_r (less the rebound's own losses).
+        rolling_hop : m, >= 0; the rolling (contact-like, small-hop) regime: the hop ending in
+            the impact rose at most rolling_hop above the local plane,
+            H = v_N^2 / (2 g cos(beta)) <= rolling_hop, v_N (m/s) the incoming speed along the
+            true ground normal. Think of it as the height of the asperities a block rolls over.
+            Higher hops are flight: no rolling friction.
     """
 
     kna: float = 19.5
@@ -83,6 +101,8 @@ class Material:
     energy_loss: float = 0.2
     spin_factor: float = 0.5
     scale_exponent: float | None = None
+    rolling_friction: float = 0.0
+    rolling_hop: float = 0.5
 
     def __post_init__(self):
         _num("Material.kna", self.kna, 0.0, lo_open=True)
@@ -103,6 +123,8 @@ class Material:
         _num("Material.spin_factor", self.spin_factor, 0.0, 1.0)
         if self.scale_exponent is not None:
             _num("Material.scale_exponent", self.scale_exponent, 0.0, 10.0)
+        _num("Material.rolling_friction", self.rolling_friction, 0.0, 2.0)   # tan(phi_r)
+        _num("Material.rolling_hop", self.rolling_hop, 0.0, 100.0, unit="m")
 
     def as_kernel_dict(self) -> dict:
         """The plain dict the kernel reads."""

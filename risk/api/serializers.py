@@ -115,8 +115,16 @@ class SiteDetailSerializer(SiteSerializer):
             "parameters",
             "created",
             "updated",
+            "trajectories_url",
         ]
         read_only_fields = fields
+
+    trajectories_url = serializers.SerializerMethodField(
+        help_text="GeoJSON sample of simulated trajectories (takes ?fragmentation=&fences=)."
+    )
+
+    def get_trajectories_url(self, site: Site) -> str:
+        return f"/api/sites/{site.pk}/trajectories/"
 
     @extend_schema_field({"type": "array", "items": {"type": "array", "items": {"type": "number"}}})
     def get_bounds_wgs84(self, site: Site):

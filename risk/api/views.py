@@ -183,6 +183,23 @@ class SiteViewSet(viewsets.ReadOnlyModelViewSet):
         )
 
     @extend_schema(
+        summary="A sample of simulated trajectories (GeoJSON lines, EPSG:4326)",
+        parameters=CONFIGURATION_PARAMETERS + [OpenApiParameter("volume_class", OpenApiTypes.INT)],
+        responses={200: OpenApiTypes.OBJECT},
+    )
+    @action(detail=True)
+    def trajectories(self, request, pk=None):
+        site = self.get_object()
+        return Response(
+            selectors.trajectories_feature_collection(
+                site=site,
+                fragmentation=flag(request, "fragmentation", True),
+                fences=flag(request, "fences", False),
+                volume_class=integer(request, "volume_class"),
+            )
+        )
+
+    @extend_schema(
         summary="Deposits of the latest analysis (GeoJSON points, EPSG:4326)",
         parameters=CONFIGURATION_PARAMETERS + [OpenApiParameter("volume_class", OpenApiTypes.INT)],
         responses=serializers.DepositSerializer(many=True),
@@ -190,13 +207,14 @@ class SiteViewSet(viewsets.ReadOnlyModelViewSet):
     @action(detail=True)
     def deposits(self, request, pk=None):
         site = self.get_object()
-        queryset = selectors.deposits(
-            site=site,
-            fragmentation=flag(request, "fragmentation", True),
-            fences=flag(request, "fences", False),
-            volume_class=integer(request, "volume_class"),
+        return Response(
+            selectors.deposits_feature_collection(
+                site=site,
+                fragmentation=flag(request, "fragmentation", True),
+                fences=flag(request, "fences", False),
+                volume_class=integer(request, "volume_class"),
+            )
         )
-        return feature_collection(serializers.DepositSerializer, queryset)
 
 
 class _SiteFeatureViewSet(viewsets.ModelViewSet):

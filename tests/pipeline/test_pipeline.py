@@ -166,3 +166,29 @@ def test_a_worker_killed_mid_analysis_resumes_to_identical_results(start_worker,
     assert snapshot(analysis) == reference
     attempts = Chunk.objects.filter(scenario__analysis=analysis).values_list("attempts", flat=True)
     assert max(attempts) >= 1
+
+
+def test_trajectory_sample_and_deposits_are_served_as_geojson(start_worker, media, tmp_path):
+    from django.contrib.auth import get_user_model
+    from django.test import Client
+
+    site = build_site(tmp_path)
+    start_worker()
+    wait_done(run_analysis(site))
+    client = Client()
+    client.force_login(get_user_model().objects.create_user("engineer", password="x"))
+    detail = client.get(f"/api/sites/{site.pk}/").json()
+    trajectories = client.get(detail["trajectories_url"], {"fragmentation": 1, "fences": 0}).json()
+    features = trajectories["features"]
+    assert features, "chunk 0 keeps a sample of trajectories"
+    (south, west), (north, east) = detail["bounds_wgs84"]
+    for feature in features:
+        assert feature["geometry"]["type"] == "LineString"
+        for lon, lat in feature["geometry"]["coordinates"]:
+            assert west - 1e-6 <= lon <= east + 1e-6 and south - 1e-6 <= lat <= north + 1e-6
+    releases = {f["properties"]["release"] for f in features}
+    assert releases <= set(range(8))
+    deposits = client.get(f"/api/sites/{site.pk}/deposits/", {"fragmentation": 1, "fences": 0}).json()
+    assert len(deposits["features"]) == Deposit.objects.filter(
+        scenario__analysis__site=site, scenario__fragmentation=True, scenario__fences=False
+    ).count() > 0

@@ -179,6 +179,26 @@ def rebound(v, w, n, R, V, m, u_slope, u_aspect):
     return tuple(vo), tuple(wo), vNr, kn, kt, theta
 
 
+# ---- rolling resistance ---------------------------------------------------------------------
+def rolling_factor(v, w, n, R, dist, m, g):
+    """Factor (0..1) on the incoming velocity and spin for the work of rolling friction over
+    the hop ending at this impact: in the rolling regime (hop apex v_N^2 / (2 g cos beta) <=
+    rolling_hop, m) the incoming kinetic energy per unit mass loses mu_r g cos(beta) dist;
+    0 when that uses it all up."""
+    mu = m.get("rolling_friction", 0.0)
+    if not mu > 0.0:
+        return 1.0
+    cosb = n[2]
+    vni = dot(v, n)
+    if vni * vni > 2.0 * g * cosb * m.get("rolling_hop", 0.5):
+        return 1.0
+    ek = 0.5 * dot(v, v) + 0.2 * R * R * dot(w, w)
+    wf = mu * g * cosb * dist
+    if not wf < ek:
+        return 0.0
+    return math.sqrt(1.0 - wf / ek)
+
+
 # ---- fragmentation (RockGIS reading) ----------------------------------------------------------
 def fragment_volumes(V, ekn, m, v_min):
     ia = 6.0 * V ** (2.0 / 3.0)
@@ -242,6 +262,7 @@ def fly(gr, b, rng, P, m, grad_max, stack, next_id, out, tiles=None, tile=8):
     h0 = b["z"] - gr.height(b["x"], b["y"])
     status = None
     small, v_ref = 0, 0.0
+    prev = (b["x"], b["y"], b["z"])          # previous contact point (m), for rolling friction
     if not h0 == h0:
         status = 2
     elif h0 < 0:
@@ -318,10 +339,22 @@ def fly(gr, b, rng, P, m, grad_max, stack, next_id, out, tiles=None, tile=8):
             status = 3
             break
         nrm = gr.normal(b["x"], b["y"])
+        vin = (b["vx"], b["vy"], b["vz"])
+        win = (b["wx"], b["wy"], b["wz"])
+        if m.get("rolling_friction", 0.0) > 0.0:
+            dx, dy, dz = b["x"] - prev[0], b["y"] - prev[1], b["z"] - prev[2]
+            f = rolling_factor(vin, win, nrm, b["radius"], math.sqrt(dx * dx + dy * dy + dz * dz),
+                               m, g)
+            if f == 0.0:
+                status = 0
+                break
+            if f < 1.0:
+                vin = tuple(f * x for x in vin)
+                win = tuple(f * x for x in win)
+        prev = (b["x"], b["y"], b["z"])
         u1 = rng.uniform()
         u2 = rng.uniform()
-        v, w, vnr, *_ = rebound((b["vx"], b["vy"], b["vz"]), (b["wx"], b["wy"], b["wz"]), nrm,
-                                b["radius"], b["volume"], m, u1, u2)
+        v, w, vnr, *_ = rebound(vin, win, nrm, b["radius"], b["volume"], m, u1, u2)
         b["vx"], b["vy"], b["vz"] = v
         b["wx"], b["wy"], b["wz"] = w
         sp = math.sqrt(dot(v, v))

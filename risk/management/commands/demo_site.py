@@ -18,13 +18,20 @@ from risk.models import Site
 SLUG = "demo"
 
 #: Simulation parameters of the demo (documented in the site's parameters JSON).
+#: The material is calibrated on the synthetic terrain (docs/adr/0006-rolling-resistance.md),
+#: not on field data: rolling friction 0.45 (phi_r = 24 degrees) stops rolling blocks on the
+#: 12-degree west bench and lets them pass on the 30-degree east slope; breakage threshold 0.4.
 DEMO_PARAMETERS = {
-    "n_releases": 200,
-    "chunk_size": 25,
+    "n_releases": 1000,
+    "chunk_size": 100,
     "seed": 2020,
     "stop_speed": 0.5,
     "min_fragment_volume": 1e-3,
     "min_fragment_fraction": 1e-3,
+    "default_material": {
+        "rolling_friction": 0.45, "rolling_hop": 1.0, "slope_var": 0.15, "aspect_var": 0.10,
+        "break_ratio": 0.4,
+    },
     "releases": {"height": 1.0, "jitter": 1.0},
 }
 

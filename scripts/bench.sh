@@ -1,0 +1,22 @@
+#!/usr/bin/env bash
+# `make bench`: the simulator benchmark (scenes a, b, c and the pure-Python reference ratio),
+# then the pipeline benchmark (the demo site's analysis with 1 and 2 workers, the QRA endpoint
+# for a site with 100 trail sections). Tables on stdout, JSON in bench-results/.
+# ROCKRISK_REAL_DEM=/path/to/dem.tif adds a run on real terrain.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PY=${VENV:-.venv}/bin/python
+mkdir -p bench-results
+echo "==> simulator benchmark"
+"$PY" scripts/bench_simulator.py --out bench-results/simulator.json
+echo "==> pipeline benchmark (database rockrisk_bench)"
+BENCH_DB=rockrisk_bench
+psql -h 127.0.0.1 -U postgres -qtA -d postgres -c "DROP DATABASE IF EXISTS $BENCH_DB" >/dev/null
+psql -h 127.0.0.1 -U postgres -qtA -d postgres -c "CREATE DATABASE $BENCH_DB" >/dev/null
+psql -h 127.0.0.1 -U postgres -qtA -d "$BENCH_DB" -c "CREATE EXTENSION postgis" >/dev/null
+export DATABASE_URL="postgis://postgres@127.0.0.1:5432/$BENCH_DB"
+export CELERY_BROKER_URL="redis://127.0.0.1:6379/14"
+export MEDIA_ROOT="$PWD/var/bench-media"
+export DJANGO_SETTINGS_MODULE=rockrisk.settings.local
+"$PY" manage.py migrate --noinput -v0
+"$PY" scripts/bench_pipeline.py --out bench-results/pipeline.json
