@@ -643,3 +643,9 @@ class ScenarioRaster(models.Model):
     @property
     def unit(self) -> str:
         return RASTER_UNITS.get(self.kind, "")
+
+
+# Inventories and magnitude-frequency fits, calibration runs (issue 6): their own modules,
+# imported here so that Django sees one models module.
+from .models_inventory import *  # noqa: E402, F401, F403
+from .models_calibration import *  # noqa: E402, F401, F403
