@@ -4,7 +4,7 @@ RUN apt-get update && apt-get install -y --no-install-recommends \
     && rm -rf /var/lib/apt/lists/*
 WORKDIR /app
 COPY . .
-RUN pip install --no-cache-dir "Cython>=3,<4" "numpy>=1.26,<3" "setuptools>=69" wheel \
+RUN pip install --no-cache-dir "Cython>=3,<4" "numpy>=1.26,<3" "setuptools>=77" wheel \
     && pip install --no-cache-dir --no-build-isolation -e . \
     && if [ -f frontend/package.json ]; then cd frontend && npm ci && npm run build; fi
 EXPOSE 8000

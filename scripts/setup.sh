@@ -101,7 +101,7 @@ step "Python virtual environment ($VENV)"
 if [ ! -x "$VENV/bin/python" ]; then
   "$PYTHON" -m venv "$VENV" || { apt_install python3-venv python3-dev; "$PYTHON" -m venv "$VENV"; }
 fi
-"$VENV/bin/python" -m pip install -q --upgrade pip wheel "setuptools>=69" "Cython>=3,<4" "numpy>=1.26,<3"
+"$VENV/bin/python" -m pip install -q --upgrade pip wheel "setuptools>=77" "Cython>=3,<4" "numpy>=1.26,<3"
 
 step "Install RockRisk and compile the simulator (pip install -e .)"
 "$VENV/bin/python" -m pip install -q --no-build-isolation -e ".[dev]"
