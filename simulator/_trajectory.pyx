@@ -385,8 +385,12 @@ cdef inline double rolling_factor(const double* v, const double* w, const double
     when ``W_f >= E_k`` (the block stops). Outside the regime, or with ``mu_r = 0``: 1.
     On a plane a rolling block gains ``m g dist sin(beta)`` per hop and loses ``W_f`` (plus the
     rebound's losses): it decelerates where ``tan(beta) < mu_r``.
+
+    Size dependence: ``mu_r`` is ``rolling_friction + rolling_roughness / R`` (``rolling_roughness``
+    in m, the height of the ground's irregularities): a block small against the ground's
+    roughness is trapped sooner, the relative-roughness reading of rolling resistance.
     """
-    cdef double vni, cosb, wf, ek
+    cdef double vni, cosb, wf, ek, mu
     if not (m.rolling_friction > 0.0):
         return 1.0
     cosb = n[2]
@@ -395,7 +399,8 @@ cdef inline double rolling_factor(const double* v, const double* w, const double
         return 1.0
     ek = 0.5 * (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]) + \
         0.2 * R * R * (w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
-    wf = m.rolling_friction * g * cosb * dist
+    mu = m.rolling_friction + m.rolling_roughness / R
+    wf = mu * g * cosb * dist
     if not (wf < ek):
         return 0.0
     return sqrt(1.0 - wf / ek)
@@ -698,6 +703,7 @@ cdef MaterialC material_from_dict(dict d) except *:
     m.law = LAW_SCALE_INVARIANT if se is None else LAW_SCALE_VARIANT
     m.rolling_friction = d.get("rolling_friction", 0.0)
     m.rolling_hop = d.get("rolling_hop", 0.5)
+    m.rolling_roughness = d.get("rolling_roughness", 0.0)
     return m
 
 

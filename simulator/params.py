@@ -81,6 +81,10 @@ class Material:
             H = v_N^2 / (2 g cos(beta)) <= rolling_hop, v_N (m/s) the incoming speed along the
             true ground normal. Think of it as the height of the asperities a block rolls over.
             Higher hops are flight: no rolling friction.
+        rolling_roughness : m, >= 0; the height of the ground's irregularities that trap small
+            blocks: the rolling coefficient is rolling_friction + rolling_roughness / R (R the
+            block's equivalent radius, m), so a 0.06 m fragment on ground with 5 cm
+            irregularities feels +0.8 and a 1 m block +0.05. Only acts with rolling_friction > 0.
     """
 
     kna: float = 19.5
@@ -103,6 +107,7 @@ class Material:
     scale_exponent: float | None = None
     rolling_friction: float = 0.0
     rolling_hop: float = 0.5
+    rolling_roughness: float = 0.0
 
     def __post_init__(self):
         _num("Material.kna", self.kna, 0.0, lo_open=True)
@@ -125,6 +130,7 @@ class Material:
             _num("Material.scale_exponent", self.scale_exponent, 0.0, 10.0)
         _num("Material.rolling_friction", self.rolling_friction, 0.0, 2.0)   # tan(phi_r)
         _num("Material.rolling_hop", self.rolling_hop, 0.0, 100.0, unit="m")
+        _num("Material.rolling_roughness", self.rolling_roughness, 0.0, 10.0, unit="m")
 
     def as_kernel_dict(self) -> dict:
         """The plain dict the kernel reads."""

@@ -193,7 +193,7 @@ def rolling_factor(v, w, n, R, dist, m, g):
     if vni * vni > 2.0 * g * cosb * m.get("rolling_hop", 0.5):
         return 1.0
     ek = 0.5 * dot(v, v) + 0.2 * R * R * dot(w, w)
-    wf = mu * g * cosb * dist
+    wf = (mu + m.get("rolling_roughness", 0.0) / R) * g * cosb * dist
     if not wf < ek:
         return 0.0
     return math.sqrt(1.0 - wf / ek)

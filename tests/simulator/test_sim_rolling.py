@@ -235,3 +235,43 @@ def test_reference_rough_terrain_with_rolling_stops():
                          default_material=Material(rolling_friction=0.6, rolling_hop=1.0))
     r = _compare(t, rel, p, True, 11, 4)
     assert r.stats["rolling_stops"] > 0                     # the "energy used up" branch ran
+
+
+# ---- size dependence: rolling_roughness ------------------------------------------------------
+def test_roughness_adds_over_radius_by_hand():
+    v = np.array([3.0, 0.0, -0.5])
+    n = np.array([0.0, 0.0, 1.0])
+    for R in (0.05, 0.5, 2.0):
+        w = np.array([0.0, 3.0 / R, 0.0])
+        m = Material(rolling_friction=0.3, rolling_hop=0.5, rolling_roughness=0.05).as_kernel_dict()
+        ek = 0.5 * (v @ v) + 0.2 * R * R * (w @ w)
+        mu = 0.3 + 0.05 / R
+        f = K._rolling_factor(v, w, n, R, 0.5, m, G)
+        expected = math.sqrt(max(0.0, 1.0 - mu * G * 0.5 / ek))
+        assert f == pytest.approx(expected, rel=1e-14, abs=1e-300)
+        assert f == ref.rolling_factor(tuple(v), tuple(w), tuple(n), R, 0.5, m, G)
+
+
+def test_small_blocks_stop_sooner_than_large_ones_on_rough_ground():
+    """On a 20-degree plane (tan = 0.36 < 0.4 + roughness / R) both stop, the small one first."""
+    t = plane(20.0, nx=240, ny=40)
+    p = SimulationParams(default_material=_mat(rolling_friction=0.4, rolling_roughness=0.05))
+    runouts = {}
+    for volume in (0.001, 8.0):
+        rel = Releases([[5.0, 20.0]], volumes=[volume], height=1.0, jitter=0.5)
+        d = simulate(t, rel, p, fragmentation=False, seed=3, n_releases=12).deposits
+        assert np.all(d["status"] == STATUS_STOPPED)
+        runouts[volume] = np.median(d["runout"])
+    assert runouts[0.001] < runouts[8.0]
+
+
+def test_reference_plane_with_rolling_roughness():
+    t = plane(14.0, nx=80, ny=20)
+    rel = Releases([[4.0, 10.0]], volumes=[1.0, 0.01], height=1.0, jitter=0.5)
+    p = SimulationParams(default_material=Material(rolling_friction=0.2, rolling_roughness=0.05))
+    _compare(t, rel, p, False, 5, 3)
+
+
+def test_bad_rolling_roughness():
+    with pytest.raises(ParameterError, match="rolling_roughness"):
+        Material(rolling_roughness=-0.1)

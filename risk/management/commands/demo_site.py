@@ -19,18 +19,21 @@ SLUG = "demo"
 
 #: Simulation parameters of the demo (documented in the site's parameters JSON).
 #: The material is calibrated on the synthetic terrain (docs/adr/0006-rolling-resistance.md),
-#: not on field data: rolling friction 0.45 (phi_r = 24 degrees) stops rolling blocks on the
-#: 12-degree west bench and lets them pass on the 30-degree east slope; breakage threshold 0.4.
+#: not on field data: rolling friction 0.45 (phi_r = 24 degrees) plus 5 cm of ground roughness
+#: over the radius stops rolling blocks on the 12-degree west bench and lets large ones pass on
+#: the 30-degree east slope; breakage threshold 0.4; breakage dissipates 75 % of the kinetic
+#: energy (Giacomini et al. 2009 report large losses), so the fragments of small blocks stop
+#: short of the trail while the cone of fragments of large blocks widens the strip they hit.
 DEMO_PARAMETERS = {
-    "n_releases": 1000,
-    "chunk_size": 100,
+    "n_releases": 3000,
+    "chunk_size": 250,
     "seed": 2020,
     "stop_speed": 0.5,
     "min_fragment_volume": 1e-3,
     "min_fragment_fraction": 1e-3,
     "default_material": {
-        "rolling_friction": 0.45, "rolling_hop": 1.0, "slope_var": 0.15, "aspect_var": 0.10,
-        "break_ratio": 0.4,
+        "rolling_friction": 0.45, "rolling_hop": 1.0, "rolling_roughness": 0.05,
+        "slope_var": 0.15, "aspect_var": 0.10, "break_ratio": 0.4, "energy_loss": 0.75,
     },
     "releases": {"height": 1.0, "jitter": 1.0},
 }

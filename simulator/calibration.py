@@ -1,0 +1,611 @@
+"""Calibration of simulator parameters against a deposit (thesis 4.3, 5.4; Matas et al. 2020).
+
+Pure (NumPy only, no Django). The pieces:
+
+- **Distributions of a deposit** (:func:`deposit_distributions`): the RBSD (percentage of the
+  fragments, by number, with volume <= V, against log10 V in m3), the runout distribution
+  (percentage of the fragments with runout <= r, against r in m) and the cumulative volume
+  against runout (percentage of the deposited volume with runout <= r, against r in m). Each
+  is a piecewise-linear curve ``(x, y)`` through the deposit's sorted values.
+- **The mean over repetitions** (:func:`mean_curve`): one curve per stochastic repetition
+  (seed / release stream), interpolated on a common grid of ``n`` points and averaged, as the
+  thesis averages its 1000 simulations per parameter set.
+- **epsilon** (:func:`epsilon`, thesis Eq. 4.21): ``(1/n) sum (O_i - E_i)^2 / E_i`` on ``n``
+  = 1000 checkpoints spread evenly between the smallest and the largest x of *both* curves,
+  each curve linearly interpolated there (constant beyond its ends). O is the simulation, E the
+  field (target). A checkpoint with E_i = 0 cannot carry a relative error and is left out of
+  the sum (the curves built here never have one: their first point is 100/m %).
+- **Centre of gravity** of the deposit (volume-weighted x, y; m) and **number of fragments**
+  (mean per event): errors ``cog_m`` (horizontal distance, m) and ``fragments_rel``
+  (|N_sim - N_target| / N_target).
+- **The search** (:class:`SearchPlan`): a seeded Latin hypercube over the parameter ranges,
+  then batches of a compass (pattern) search around the best set (each batch: +- step along
+  every axis; step halved when a batch does not improve), then a one-at-a-time sensitivity
+  batch around the best set (thesis Fig. 5.15). The plan is a pure function of its settings
+  and the completed evaluations (in index order), so the same seed gives the same evaluations
+  and the same best set whoever evaluates them, in any order, on any number of workers.
+  :func:`calibrate` runs it in-process; ``risk.calibration`` runs every evaluation as a
+  Celery task.
+
+Parameters are named by :class:`simulator.Material` fields (``a1, a2, b1, b2, q1, q2, kna,
+knb, et05, cone_deg, break_ratio, ...``; applied to the default material and every land-cover
+material) or by scalar :class:`simulator.SimulationParams` fields (``stop_speed``, ...).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import html
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from simulator.errors import ParameterError
+from simulator.params import Material, SimulationParams
+
+__all__ = [
+    "CHECKPOINTS", "CRITERIA", "EPSILON_CRITERIA", "Target", "ParameterSpace", "SearchSettings",
+    "SearchPlan", "Batch", "epsilon", "ecdf_curve", "deposit_distributions", "mean_curve",
+    "centre_of_gravity", "split_events", "target_from_deposits", "score", "apply_parameters",
+    "scene_evaluator", "latin_hypercube", "calibrate", "sensitivity_table", "sensitivity_svg",
+]
+
+#: Checkpoints of Eq. 4.21 (thesis: n = 1000).
+CHECKPOINTS = 1000
+#: The three distributions compared by epsilon.
+EPSILON_CRITERIA = ("rbsd", "runout", "cumulative_volume")
+#: Every error of an evaluation (the three epsilons, then the deposit's centre of gravity, m,
+#: and the relative error of the number of fragments).
+CRITERIA = EPSILON_CRITERIA + ("cog_m", "fragments_rel")
+DEFAULT_WEIGHTS = {"rbsd": 1.0, "runout": 1.0, "cumulative_volume": 1.0, "cog_m": 0.0,
+                   "fragments_rel": 0.0}
+
+_MATERIAL_FIELDS = {f.name for f in dataclasses.fields(Material)}
+_PARAM_FIELDS = {f.name for f in dataclasses.fields(SimulationParams)} - {
+    "materials", "default_material"}
+
+Curve = tuple  # (x: ndarray (m,), y: ndarray (m,)), x strictly increasing
+
+
+# --------------------------------------------------------------------------------------------
+# epsilon and the distributions
+# --------------------------------------------------------------------------------------------
+def epsilon(observed: Curve, expected: Curve, n: int = CHECKPOINTS) -> float:
+    """Thesis Eq. 4.21 between two piecewise-linear curves on ``n`` checkpoints.
+
+    Parameters
+    ----------
+    observed, expected : (x, y) pairs of 1-D float arrays
+        O (simulation) and E (field / target); x strictly increasing.
+    n : int
+        Checkpoints, evenly spaced from min(x_O[0], x_E[0]) to max(x_O[-1], x_E[-1]).
+
+    Returns
+    -------
+    float
+        ``sum((O_i - E_i)^2 / E_i) / n`` over the checkpoints with E_i > 0.
+    """
+    xo, yo = (np.asarray(a, dtype=np.float64) for a in observed)
+    xe, ye = (np.asarray(a, dtype=np.float64) for a in expected)
+    if n < 1:
+        raise ParameterError(f"epsilon needs n >= 1 checkpoints, got {n}")
+    if len(xo) == 0 or len(xe) == 0:
+        raise ParameterError("epsilon needs two non-empty distributions")
+    lo, hi = min(xo[0], xe[0]), max(xo[-1], xe[-1])
+    checkpoints = np.linspace(lo, hi, n)
+    o = np.interp(checkpoints, xo, yo)
+    e = np.interp(checkpoints, xe, ye)
+    keep = e > 0
+    return float(np.sum((o[keep] - e[keep]) ** 2 / e[keep]) / n)
+
+
+def ecdf_curve(values, weights=None) -> Curve:
+    """Cumulative percentage (0-100] of ``weights`` (default: counts) at values <= x.
+
+    Points at the sorted distinct values; ties take the cumulative value after the last of
+    them. Returns (x, y) float64 arrays.
+    """
+    v = np.asarray(values, dtype=np.float64)
+    if v.size == 0:
+        raise ParameterError("a distribution needs at least one fragment")
+    w = np.ones_like(v) if weights is None else np.asarray(weights, dtype=np.float64)
+    order = np.argsort(v, kind="stable")
+    v, w = v[order], w[order]
+    cum = np.cumsum(w)
+    total = cum[-1]
+    if not total > 0:
+        raise ParameterError("a distribution needs a positive total weight")
+    last = np.r_[v[1:] != v[:-1], True]  # the last row of each run of equal values
+    return v[last], 100.0 * cum[last] / total
+
+
+def deposit_distributions(volume, runout) -> dict:
+    """The three distributions of one deposit.
+
+    Parameters
+    ----------
+    volume : array_like (m,)
+        Fragment volumes, m3 (> 0).
+    runout : array_like (m,)
+        Horizontal distance of each fragment from the release point, m.
+
+    Returns
+    -------
+    dict
+        ``rbsd``: (log10 V [log10 m3], % of fragments with volume <= V);
+        ``runout``: (r [m], % of fragments with runout <= r);
+        ``cumulative_volume``: (r [m], % of the deposited volume with runout <= r).
+    """
+    volume = np.asarray(volume, dtype=np.float64)
+    runout = np.asarray(runout, dtype=np.float64)
+    if np.any(volume <= 0):
+        raise ParameterError("fragment volumes must be > 0 m3")
+    return {"rbsd": ecdf_curve(np.log10(volume)), "runout": ecdf_curve(runout),
+            "cumulative_volume": ecdf_curve(runout, volume)}
+
+
+def mean_curve(curves: Sequence[Curve], n: int = CHECKPOINTS) -> Curve:
+    """Mean of several curves: each interpolated on ``n`` points spanning all of them.
+
+    One curve is returned as it is.
+    """
+    curves = list(curves)
+    if not curves:
+        raise ParameterError("mean_curve needs at least one curve")
+    if len(curves) == 1:
+        x, y = curves[0]
+        return np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
+    lo = min(float(c[0][0]) for c in curves)
+    hi = max(float(c[0][-1]) for c in curves)
+    if hi <= lo:
+        return np.array([lo]), np.array([float(np.mean([c[1][-1] for c in curves]))])
+    grid = np.linspace(lo, hi, n)
+    total = np.zeros(n)
+    for x, y in curves:
+        total += np.interp(grid, x, y)
+    return grid, total / len(curves)
+
+
+def centre_of_gravity(x, y, volume) -> tuple[float, float]:
+    """Volume-weighted centre (x, y) of a deposit, m."""
+    v = np.asarray(volume, dtype=np.float64)
+    w = v / v.sum()
+    return float(np.sum(w * np.asarray(x))), float(np.sum(w * np.asarray(y)))
+
+
+def split_events(deposits: np.ndarray) -> list[np.ndarray]:
+    """Deposit rows (simulator DEPOSIT_DTYPE) split per release (one event each), in order."""
+    if len(deposits) == 0:
+        return []
+    rel = deposits["release"]
+    order = np.argsort(rel, kind="stable")
+    d = deposits[order]
+    cuts = np.flatnonzero(np.diff(d["release"])) + 1
+    return np.split(d, cuts)
+
+
+@dataclass
+class Target:
+    """What a calibration reproduces: the mean distributions of one or more deposits.
+
+    ``curves``: {criterion: (x, y)}, ``cog``: (x, y) m, ``fragments``: mean fragments per
+    event, ``n_events``: number of deposits averaged (1 for a field deposit).
+    """
+
+    curves: dict
+    cog: tuple
+    fragments: float
+    n_events: int = 1
+    description: str = ""
+
+    def to_json(self) -> dict:
+        return {"curves": {k: [np.asarray(c[0]).tolist(), np.asarray(c[1]).tolist()]
+                           for k, c in self.curves.items()},
+                "cog": [float(self.cog[0]), float(self.cog[1])],
+                "fragments": float(self.fragments), "n_events": int(self.n_events),
+                "description": self.description}
+
+    @classmethod
+    def from_json(cls, d: dict) -> Target:
+        try:
+            curves = {k: (np.asarray(d["curves"][k][0], dtype=np.float64),
+                          np.asarray(d["curves"][k][1], dtype=np.float64))
+                      for k in EPSILON_CRITERIA}
+            return cls(curves=curves, cog=(float(d["cog"][0]), float(d["cog"][1])),
+                       fragments=float(d["fragments"]), n_events=int(d.get("n_events", 1)),
+                       description=str(d.get("description", "")))
+        except (KeyError, IndexError, TypeError, ValueError) as exc:
+            raise ParameterError(f"a calibration target needs curves {EPSILON_CRITERIA}, cog "
+                                 f"and fragments: {exc!r}") from None
+
+    @classmethod
+    def from_fragments(cls, x, y, volume, release_point, description="") -> Target:
+        """A field deposit: fragment positions (m), volumes (m3), the release point (m)."""
+        x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
+        runout = np.hypot(x - release_point[0], y - release_point[1])
+        return cls(curves=deposit_distributions(volume, runout),
+                   cog=centre_of_gravity(x, y, volume), fragments=float(len(x)), n_events=1,
+                   description=description)
+
+
+def _summarise(events: list[np.ndarray], n: int) -> Target:
+    if not events:
+        raise ParameterError("no deposits to summarise")
+    per = [deposit_distributions(e["volume"], e["runout"]) for e in events]
+    curves = {k: mean_curve([p[k] for p in per], n) for k in EPSILON_CRITERIA}
+    allrows = np.concatenate(events)
+    return Target(curves=curves, cog=centre_of_gravity(allrows["x"], allrows["y"],
+                                                       allrows["volume"]),
+                  fragments=float(len(allrows)) / len(events), n_events=len(events))
+
+
+def target_from_deposits(deposits: np.ndarray, n: int = CHECKPOINTS, description="") -> Target:
+    """The mean target of simulated events (deposit rows, one event per release)."""
+    t = _summarise(split_events(deposits), n)
+    t.description = description
+    return t
+
+
+def score(deposits: np.ndarray, target: Target, weights: dict | None = None,
+          n: int = CHECKPOINTS, n_events: int | None = None) -> dict:
+    """Errors of simulated events (deposit rows, one event per release) against ``target``.
+
+    Returns {rbsd, runout, cumulative_volume (the epsilons), cog_m (m), fragments_rel,
+    objective (the weighted sum; default: the sum of the three epsilons, as the thesis),
+    fragments (mean per event)}. ``n_events`` counts releases that left no deposit.
+    """
+    events = split_events(deposits)
+    sim = _summarise(events, n)
+    if n_events is not None and n_events > len(events):
+        sim.fragments = float(len(deposits)) / n_events
+    out = {k: epsilon(sim.curves[k], target.curves[k], n) for k in EPSILON_CRITERIA}
+    out["cog_m"] = float(math.hypot(sim.cog[0] - target.cog[0], sim.cog[1] - target.cog[1]))
+    out["fragments_rel"] = float(abs(sim.fragments - target.fragments) / target.fragments)
+    w = dict(DEFAULT_WEIGHTS, **(weights or {}))
+    out["objective"] = float(sum(w[k] * out[k] for k in CRITERIA))
+    out["fragments"] = sim.fragments
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# Parameter sets on a scene
+# --------------------------------------------------------------------------------------------
+def apply_parameters(params: SimulationParams, values: dict) -> SimulationParams:
+    """A copy of ``params`` with ``values`` set (Material fields on every material)."""
+    mat = {k: float(v) for k, v in values.items() if k in _MATERIAL_FIELDS}
+    top = {k: v for k, v in values.items() if k in _PARAM_FIELDS}
+    unknown = set(values) - set(mat) - set(top)
+    if unknown:
+        raise ParameterError(f"unknown calibration parameters {sorted(unknown)}: use Material "
+                             f"or SimulationParams field names")
+    return dataclasses.replace(
+        params, default_material=dataclasses.replace(params.default_material, **mat),
+        materials={k: dataclasses.replace(m, **mat) for k, m in params.materials.items()},
+        **top)
+
+
+def scene_evaluator(scene, target: Target, *, repetitions: int, seed: int,
+                    weights: dict | None = None, n: int = CHECKPOINTS,
+                    fragmentation: bool = True) -> Callable[[dict], dict]:
+    """``evaluate(values) -> errors``: the scene run with ``values`` over ``repetitions``
+    events (releases 0..repetitions-1 of ``seed``: every parameter set sees the same random
+    streams) and scored against ``target``."""
+    from simulator.core import simulate
+
+    def evaluate(values: dict) -> dict:
+        params = apply_parameters(scene.params, values)
+        res = simulate(scene.terrain, scene.releases, params, fences=scene.fences,
+                       control_lines=scene.control_lines, fragmentation=fragmentation,
+                       seed=seed, release_start=0, n_releases=repetitions)
+        return score(res.deposits, target, weights, n, n_events=repetitions)
+
+    return evaluate
+
+
+# --------------------------------------------------------------------------------------------
+# The search
+# --------------------------------------------------------------------------------------------
+def latin_hypercube(n: int, d: int, seed: int) -> np.ndarray:
+    """``n`` points in [0, 1)^d, exactly one in each of the ``n`` strata of every dimension.
+
+    Deterministic given ``seed`` (numpy's PCG64).
+    """
+    if n < 1 or d < 1:
+        raise ParameterError(f"a Latin hypercube needs n >= 1 and d >= 1, got {n}, {d}")
+    rng = np.random.default_rng(seed)
+    u = rng.random((n, d))
+    out = np.empty((n, d))
+    for j in range(d):
+        out[:, j] = (rng.permutation(n) + u[:, j]) / n
+    return out
+
+
+class ParameterSpace:
+    """Named ranges ``{name: (low, high)}``, sorted by name (JSON objects keep no order)."""
+
+    def __init__(self, ranges: dict):
+        if not ranges:
+            raise ParameterError("a calibration needs at least one parameter range")
+        self.names = sorted(ranges)
+        lo, hi = [], []
+        for k in self.names:
+            try:
+                a, b = (float(v) for v in ranges[k])
+            except (TypeError, ValueError):
+                raise ParameterError(f"range of {k} must be [low, high], got "
+                                     f"{ranges[k]!r}") from None
+            if not (math.isfinite(a) and math.isfinite(b) and a < b):
+                raise ParameterError(f"range of {k} must have low < high, got [{a}, {b}]")
+            lo.append(a)
+            hi.append(b)
+        bad = set(self.names) - _MATERIAL_FIELDS - _PARAM_FIELDS
+        if bad:
+            raise ParameterError(f"unknown calibration parameters {sorted(bad)}")
+        self.low, self.high = np.array(lo), np.array(hi)
+
+    @property
+    def dim(self) -> int:
+        return len(self.names)
+
+    def values(self, unit) -> dict:
+        """Parameter values ({name: float}) of a point of the unit cube."""
+        u = np.asarray(unit, dtype=np.float64)
+        v = self.low + u * (self.high - self.low)
+        return {k: float(x) for k, x in zip(self.names, v, strict=True)}
+
+    def unit(self, values: dict) -> np.ndarray:
+        v = np.array([float(values[k]) for k in self.names])
+        return (v - self.low) / (self.high - self.low)
+
+    def to_json(self) -> dict:
+        return {k: [float(a), float(b)] for k, a, b in zip(self.names, self.low, self.high,
+                                                             strict=True)}
+
+
+@dataclass(frozen=True)
+class SearchSettings:
+    """How the search spends its evaluations.
+
+    n_lhs : Latin-hypercube sets (one batch).
+    refine_batches : compass-search batches after it (each 2 x dim sets at most).
+    initial_step, min_step : compass step, as a fraction of each range; halved after a batch
+        without improvement; the refinement stops below ``min_step``.
+    sensitivity_points : values per parameter of the one-at-a-time sensitivity (0: none),
+        evenly spread over ``sensitivity_span`` (fraction of the range) centred on the best
+        value and clipped to the range.
+    seed : the Latin hypercube's seed.
+    """
+
+    n_lhs: int = 20
+    refine_batches: int = 6
+    initial_step: float = 0.25
+    min_step: float = 0.02
+    sensitivity_points: int = 5
+    sensitivity_span: float = 1.0
+    seed: int = 0
+
+    def __post_init__(self):
+        if self.n_lhs < 1:
+            raise ParameterError(f"n_lhs must be >= 1, got {self.n_lhs}")
+        if self.refine_batches < 0 or self.sensitivity_points < 0:
+            raise ParameterError("refine_batches and sensitivity_points must be >= 0")
+        if not 0 < self.min_step <= self.initial_step <= 1:
+            raise ParameterError("need 0 < min_step <= initial_step <= 1 (fractions of ranges)")
+        if not 0 < self.sensitivity_span <= 1:
+            raise ParameterError("sensitivity_span must be in (0, 1]")
+
+    @classmethod
+    def from_json(cls, d: dict | None) -> SearchSettings:
+        names = {f.name for f in dataclasses.fields(cls)}
+        d = dict(d or {})
+        unknown = set(d) - names
+        if unknown:
+            raise ParameterError(f"unknown search settings {sorted(unknown)}")
+        return cls(**d)
+
+
+@dataclass
+class Batch:
+    """The next sets to evaluate: ``stage`` (lhs, refine, sensitivity), ``batch`` number and
+    unit-cube points (k, dim)."""
+
+    stage: str
+    batch: int
+    points: list = field(default_factory=list)
+
+
+def _objective(h) -> float:
+    o = h.get("objective")
+    return float(o) if o is not None and math.isfinite(float(o)) else math.inf
+
+
+class SearchPlan:
+    """The deterministic plan: ``next_batch(history)`` from the completed evaluations.
+
+    ``history``: dicts {index, stage, batch, unit (list), objective (float or None for a failed
+    evaluation)}, every evaluation proposed so far, completed.
+    """
+
+    def __init__(self, dim: int, settings: SearchSettings):
+        self.dim = dim
+        self.settings = settings
+
+    def _replay(self, history):
+        """(centre evaluation, step, refine batches done) after the completed batches."""
+        s = self.settings
+        hist = sorted(history, key=lambda h: h["index"])
+        pool = [h for h in hist if h["stage"] == "lhs"]
+        centre = min(pool, key=lambda h: (_objective(h), h["index"]))
+        step = s.initial_step
+        refine = [h for h in hist if h["stage"] == "refine"]
+        batches = sorted({h["batch"] for h in refine})
+        for b in batches:
+            members = [h for h in refine if h["batch"] == b]
+            best = min(members, key=lambda h: (_objective(h), h["index"]))
+            if _objective(best) < _objective(centre):
+                centre = best
+            else:
+                step /= 2.0
+        return centre, step, len(batches)
+
+    def best(self, history) -> dict:
+        """The best evaluation of the search stages (the lowest objective, then the index)."""
+        return self._replay(history)[0]
+
+    def next_batch(self, history) -> Batch | None:
+        s = self.settings
+        if not any(h["stage"] == "lhs" for h in history):
+            return Batch("lhs", 0, latin_hypercube(s.n_lhs, self.dim, s.seed).tolist())
+        centre, step, done = self._replay(history)
+        c = np.asarray(centre["unit"], dtype=np.float64)
+        if done < s.refine_batches and step >= s.min_step:
+            pts = []
+            for j in range(self.dim):
+                for sign in (1.0, -1.0):
+                    p = c.copy()
+                    p[j] = min(1.0, max(0.0, p[j] + sign * step))
+                    if p[j] != c[j] and not any(np.array_equal(p, q) for q in pts):
+                        pts.append(p)
+            if pts:
+                return Batch("refine", done + 1, [p.tolist() for p in pts])
+        if s.sensitivity_points and not any(h["stage"] == "sensitivity" for h in history):
+            pts = []
+            k = s.sensitivity_points
+            for j in range(self.dim):
+                lo = min(max(c[j] - s.sensitivity_span / 2, 0.0), 1.0 - s.sensitivity_span)
+                for v in np.linspace(lo, lo + s.sensitivity_span, k):
+                    p = c.copy()
+                    p[j] = float(v)
+                    pts.append(p.tolist())
+            return Batch("sensitivity", 0, pts)
+        return None
+
+
+def sensitivity_table(space: ParameterSpace, history, best: dict) -> dict:
+    """{name: {values, best, rbsd, runout, cumulative_volume, objective}} of the
+    one-at-a-time evaluations (and the best set itself), sorted by value."""
+    c = np.asarray(best["unit"], dtype=np.float64)
+    sens = [h for h in history if h["stage"] == "sensitivity"]
+    out = {}
+    for j, name in enumerate(space.names):
+        rows = [best] + [h for h in sens
+                         if np.all(np.delete(np.asarray(h["unit"]), j) == np.delete(c, j))
+                         and h["unit"][j] != c[j]]
+        rows.sort(key=lambda h: h["unit"][j])
+        entry = {"values": [space.values(h["unit"])[name] for h in rows],
+                 "best": space.values(c)[name]}
+        for k in EPSILON_CRITERIA + ("objective",):
+            entry[k] = [None if (h.get("epsilons") or {}).get(k) is None
+                        else float(h["epsilons"][k]) for h in rows]
+        out[name] = entry
+    return out
+
+
+def calibrate(evaluate: Callable[[dict], dict], ranges: dict, settings: SearchSettings,
+              progress: Callable[[int, dict], None] | None = None) -> dict:
+    """Run the whole search in this process.
+
+    ``evaluate(values) -> errors`` (as :func:`scene_evaluator`'s; must contain
+    ``objective``). Returns {best_parameters, best_epsilons, n_evaluations, wall_time_s,
+    history, sensitivity, ranges}.
+    """
+    space = ParameterSpace(ranges)
+    plan = SearchPlan(space.dim, settings)
+    history: list[dict] = []
+    t0 = time.perf_counter()
+    while (batch := plan.next_batch(history)) is not None:
+        for u in batch.points:
+            values = space.values(u)
+            try:
+                errs = evaluate(values)
+                obj = errs["objective"]
+            except ParameterError as exc:
+                errs, obj = {"error": str(exc)}, None
+            h = dict(index=len(history), stage=batch.stage, batch=batch.batch, unit=list(u),
+                     parameters=values, epsilons=errs, objective=obj)
+            history.append(h)
+            if progress is not None:
+                progress(len(history), h)
+    best = plan.best(history)
+    return dict(best_parameters=space.values(best["unit"]), best_epsilons=best["epsilons"],
+                best_index=best["index"], n_evaluations=len(history),
+                wall_time_s=time.perf_counter() - t0, history=history,
+                sensitivity=sensitivity_table(space, history, best), ranges=space.to_json())
+
+
+# --------------------------------------------------------------------------------------------
+# The sensitivity plot (inline SVG, no plotting library)
+# --------------------------------------------------------------------------------------------
+_COLOURS = {"rbsd": "#1f77b4", "runout": "#d62728", "cumulative_volume": "#2ca02c"}
+_LABELS = {"rbsd": "RBSD", "runout": "runout", "cumulative_volume": "cum. volume"}
+
+
+def sensitivity_svg(sensitivity: dict, *, columns: int = 5, panel_w: int = 190,
+                    panel_h: int = 150) -> str:
+    """Small multiples (thesis Fig. 5.15): per parameter, the three epsilons (log scale)
+    against its value, the best value dashed. Returns an ``<svg>`` string."""
+    names = list(sensitivity)
+    if not names:
+        return '<svg xmlns="http://www.w3.org/2000/svg" width="10" height="10"></svg>'
+    rows = math.ceil(len(names) / columns)
+    width, height = columns * panel_w, rows * panel_h + 24
+    ml, mr, mt, mb = 38, 8, 18, 26
+    vals = [v for s in sensitivity.values() for k in EPSILON_CRITERIA for v in s[k]
+            if v is not None and v > 0]
+    ymin = math.floor(math.log10(min(vals))) if vals else -3
+    ymax = math.ceil(math.log10(max(vals))) if vals else 0
+    if ymax <= ymin:
+        ymax = ymin + 1
+    out = [f'<svg xmlns="http://www.w3.org/2000/svg" width="{width}" height="{height}" '
+           f'font-family="sans-serif" font-size="10">']
+    for i, name in enumerate(names):
+        s = sensitivity[name]
+        ox, oy = (i % columns) * panel_w, (i // columns) * panel_h
+        x0, x1 = ox + ml, ox + panel_w - mr
+        y0, y1 = oy + panel_h - mb, oy + mt
+        xs = s["values"]
+        lo, hi = min(xs + [s["best"]]), max(xs + [s["best"]])
+        if hi <= lo:
+            hi = lo + 1.0
+
+        def px(v, lo=lo, hi=hi, x0=x0, x1=x1):
+            return x0 + (v - lo) / (hi - lo) * (x1 - x0)
+
+        def py(e, y0=y0, y1=y1):
+            le = math.log10(max(e, 10.0 ** ymin))
+            return y0 - (le - ymin) / (ymax - ymin) * (y0 - y1)
+
+        out.append(f'<rect x="{x0}" y="{y1}" width="{x1 - x0}" height="{y0 - y1}" '
+                   f'fill="none" stroke="#999"/>')
+        out.append(f'<text x="{(x0 + x1) / 2:.1f}" y="{oy + 12}" text-anchor="middle" '
+                   f'font-weight="bold">{html.escape(name)}</text>')
+        out.append(f'<text x="{x0}" y="{y0 + 12}">{lo:.4g}</text>')
+        out.append(f'<text x="{x1}" y="{y0 + 12}" text-anchor="end">{hi:.4g}</text>')
+        for e in (ymin, ymax):
+            out.append(f'<text x="{x0 - 3}" y="{py(10.0 ** e) + 3:.1f}" text-anchor="end">'
+                       f'1e{e}</text>')
+        bx = px(s["best"])
+        out.append(f'<line x1="{bx:.1f}" y1="{y0}" x2="{bx:.1f}" y2="{y1}" stroke="#555" '
+                   f'stroke-dasharray="4,3"/>')
+        for k in EPSILON_CRITERIA:
+            pts = [(px(x), py(e)) for x, e in zip(xs, s[k], strict=True) if e is not None]
+            if pts:
+                path = " ".join(f"{a:.1f},{b:.1f}" for a, b in pts)
+                out.append(f'<polyline points="{path}" fill="none" stroke="{_COLOURS[k]}" '
+                           f'stroke-width="1.5"/>')
+                for a, b in pts:
+                    out.append(f'<circle cx="{a:.1f}" cy="{b:.1f}" r="2" '
+                               f'fill="{_COLOURS[k]}"/>')
+    ly = rows * panel_h + 14
+    for j, k in enumerate(EPSILON_CRITERIA):
+        lx = 10 + j * 130
+        out.append(f'<line x1="{lx}" y1="{ly}" x2="{lx + 20}" y2="{ly}" '
+                   f'stroke="{_COLOURS[k]}" stroke-width="2"/>')
+        out.append(f'<text x="{lx + 24}" y="{ly + 3}">epsilon {_LABELS[k]}</text>')
+    out.append(f'<text x="{width - 10}" y="{ly + 3}" text-anchor="end">dashed: best set'
+               f'</text>')
+    out.append("</svg>")
+    return "".join(out)
