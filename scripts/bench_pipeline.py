@@ -36,9 +36,23 @@ def start_workers(n: int) -> list[subprocess.Popen]:
     for i in range(n):
         procs.append(
             subprocess.Popen(
-                [sys.executable, "-m", "celery", "-A", "rockrisk", "worker", "--concurrency=1",
-                 "-n", f"bench{i}@%h", "--without-mingle", "--without-gossip", "-l", "warning"],
-                cwd=ROOT, start_new_session=True,
+                [
+                    sys.executable,
+                    "-m",
+                    "celery",
+                    "-A",
+                    "rockrisk",
+                    "worker",
+                    "--concurrency=1",
+                    "-n",
+                    f"bench{i}@%h",
+                    "--without-mingle",
+                    "--without-gossip",
+                    "-l",
+                    "warning",
+                ],
+                cwd=ROOT,
+                start_new_session=True,
             )
         )
     deadline = time.monotonic() + 60
@@ -104,7 +118,9 @@ def bench_qra_endpoint(n_sections: int = 100, repeats: int = 30) -> dict:
     for k in range(n_sections - existing):
         x0 = xmin + 10 + k * step
         services.trail_section_create(
-            site=site, name=f"Bench {k:03d}", visitors_per_day=500.0,
+            site=site,
+            name=f"Bench {k:03d}",
+            visitors_per_day=500.0,
             geom=LineString((x0, y), (x0 + step, y), srid=site.srid),
         )
     site.parameters = dict(site.parameters, n_releases=50, chunk_size=25)
@@ -127,8 +143,10 @@ def bench_qra_endpoint(n_sections: int = 100, repeats: int = 30) -> dict:
         assert response.status_code == 200, response.content[:200]
     sections = len(response.json()["sections"])
     median = statistics.median(times)
-    print(f"    QRA endpoint, {sections} sections: median {median:.1f} ms, "
-          f"p90 {sorted(times)[int(0.9 * len(times))]:.1f} ms (target < 200 ms)")
+    print(
+        f"    QRA endpoint, {sections} sections: median {median:.1f} ms, "
+        f"p90 {sorted(times)[int(0.9 * len(times))]:.1f} ms (target < 200 ms)"
+    )
     return {"sections": sections, "median_ms": median, "all_ms": times}
 
 

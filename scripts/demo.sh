@@ -48,7 +48,7 @@ echo $! >"$RUN/beat.pid"
 echo "==> analyse the demo site (every volume class x fragmentation on/off x fences on/off)"
 "$PY" manage.py analyse_site --site demo --wait
 
-SITE_ID=$("$PY" manage.py shell -c "from risk.models import Site; print(Site.objects.get(slug='demo').pk)")
+SITE_ID=$("$PY" manage.py shell -v 0 -c "from risk.models import Site; print(Site.objects.get(slug='demo').pk)")
 echo
 echo "==> RockRisk is running at http://127.0.0.1:8000/"
 echo "    the demo site's risk map: http://127.0.0.1:8000/sites/$SITE_ID/  (log in as admin)"

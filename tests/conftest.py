@@ -31,11 +31,25 @@ class WorkerProcess:
         self._log = open(self.log_path, "w")  # noqa: SIM115 - closed in stop()
         self.process = subprocess.Popen(
             [
-                sys.executable, "-m", "celery", "-A", "rockrisk", "worker",
-                f"--pool={pool}", f"--concurrency={concurrency}", "-n", f"{name}@%h",
-                "--without-mingle", "--without-gossip", "-l", "info",
+                sys.executable,
+                "-m",
+                "celery",
+                "-A",
+                "rockrisk",
+                "worker",
+                f"--pool={pool}",
+                f"--concurrency={concurrency}",
+                "-n",
+                f"{name}@%h",
+                "--without-mingle",
+                "--without-gossip",
+                "-l",
+                "info",
             ],
-            cwd=ROOT, env=env, stdout=self._log, stderr=subprocess.STDOUT,
+            cwd=ROOT,
+            env=env,
+            stdout=self._log,
+            stderr=subprocess.STDOUT,
             start_new_session=True,
         )
 
@@ -80,7 +94,9 @@ def worker_env(django_db_setup):
     env = dict(os.environ)
     env.update(
         DJANGO_SETTINGS_MODULE="rockrisk.settings.test",
-        DATABASE_URL=f"postgis://{db['USER']}@{db['HOST'] or '127.0.0.1'}:{db['PORT'] or 5432}/{db['NAME']}",
+        DATABASE_URL=(
+            f"postgis://{db['USER']}@{db['HOST'] or '127.0.0.1'}:{db['PORT'] or 5432}/{db['NAME']}"
+        ),
         CELERY_BROKER_URL=settings.CELERY_BROKER_URL,
         CELERY_RESULT_BACKEND=settings.CELERY_RESULT_BACKEND,
         MEDIA_ROOT=str(settings.MEDIA_ROOT),

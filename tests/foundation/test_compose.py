@@ -33,8 +33,15 @@ def test_compose_has_the_services_of_the_design():
 def test_compose_variables_are_the_ones_the_settings_read():
     compose = yaml.safe_load((ROOT / "docker-compose.yml").read_text())
     read = _settings_variables()
-    assert {"DATABASE_URL", "CELERY_BROKER_URL", "REDIS_URL", "SECRET_KEY", "DEBUG",
-            "ALLOWED_HOSTS", "MEDIA_ROOT"} <= read
+    assert {
+        "DATABASE_URL",
+        "CELERY_BROKER_URL",
+        "REDIS_URL",
+        "SECRET_KEY",
+        "DEBUG",
+        "ALLOWED_HOSTS",
+        "MEDIA_ROOT",
+    } <= read
     for name in ("web", "worker", "beat"):
         env = compose["services"][name]["environment"]
         unknown = set(env) - read - {"DJANGO_SETTINGS_MODULE"}

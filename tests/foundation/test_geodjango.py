@@ -49,11 +49,15 @@ def test_postgis_evaluates_spatial_queries_in_metres(probe_table):
         name="far", geom=LineString((2600000.0, 1200500.0), (2600100.0, 1200500.0), srid=2056)
     )
     point = Point(2600050.0, 1200010.0, srid=2056)
-    within_20m = probe_table.objects.filter(geom__dwithin=(point, 20.0)).values_list("name", flat=True)
+    within_20m = probe_table.objects.filter(geom__dwithin=(point, 20.0)).values_list(
+        "name", flat=True
+    )
     assert list(within_20m) == ["near"]
     box = Polygon.from_bbox((2600040.0, 1200400.0, 2600060.0, 1200600.0))
     box.srid = 2056
-    assert list(probe_table.objects.filter(geom__intersects=box).values_list("name", flat=True)) == ["far"]
+    assert list(
+        probe_table.objects.filter(geom__intersects=box).values_list("name", flat=True)
+    ) == ["far"]
 
 
 def test_fixed_srid_column_transforms_on_the_way_in(probe_table):

@@ -12,7 +12,6 @@ import pytest
 
 from risk import pipeline, services
 from risk.models import Chunk, Deposit, Scenario, SectionChunkResult, SectionReach, Status
-
 from tests.pipeline.scene import build_site
 
 pytestmark = [pytest.mark.celery_worker, pytest.mark.django_db(transaction=True)]
@@ -80,9 +79,17 @@ def test_small_site_end_to_end_matches_the_simulator_run_directly(start_worker, 
     # one scenario recomputed here, in this process, in one call: same P_f(X/D) and W_f
     scenario = scenarios.get(volume_class__order=1, fragmentation=True, fences=False)
     terrain, releases, params, fences, lines, sections = pipeline.scenario_inputs(scenario)
-    direct = simulate(terrain, releases, params, fences=fences, control_lines=lines,
-                      fragmentation=True, seed=scenario.seed, release_start=0,
-                      n_releases=scenario.n_releases)
+    direct = simulate(
+        terrain,
+        releases,
+        params,
+        fences=fences,
+        control_lines=lines,
+        fragmentation=True,
+        seed=scenario.seed,
+        release_start=0,
+        n_releases=scenario.n_releases,
+    )
     reached_any = False
     for index, section in enumerate(sections):
         counts, widths = reach.section_reach_counts(direct.crossings, index, 0, scenario.n_releases)
@@ -98,7 +105,9 @@ def test_small_site_end_to_end_matches_the_simulator_run_directly(start_worker, 
     raster = scenario.rasters.get(kind="max_energy_kj")
     with rasterio.open(raster.file.path) as src:
         stored_energy = src.read(1)
-    np.testing.assert_allclose(stored_energy, (direct.rasters["max_energy"] * 1e-3).astype("float32"))
+    np.testing.assert_allclose(
+        stored_energy, (direct.rasters["max_energy"] * 1e-3).astype("float32")
+    )
     # fences change the outcome of the unfragmented scenario of the large class
     free = scenarios.get(volume_class__order=1, fragmentation=False, fences=False)
     fenced = scenarios.get(volume_class__order=1, fragmentation=False, fences=True)
@@ -161,7 +170,8 @@ def test_a_worker_killed_mid_analysis_resumes_to_identical_results(start_worker,
     victim.kill()  # SIGKILL, mid-analysis
     done_at_kill = Chunk.objects.filter(scenario__analysis=analysis, status=Status.DONE).count()
     assert 0 < done_at_kill < total, "the kill must land mid-analysis"
-    start_worker()  # a new worker picks up the queue and, after the visibility timeout, the lost chunk
+    # a new worker picks up the queue and, after the visibility timeout, the lost chunk
+    start_worker()
     wait_done(analysis, timeout=300)
     assert snapshot(analysis) == reference
     attempts = Chunk.objects.filter(scenario__analysis=analysis).values_list("attempts", flat=True)
@@ -188,7 +198,13 @@ def test_trajectory_sample_and_deposits_are_served_as_geojson(start_worker, medi
             assert west - 1e-6 <= lon <= east + 1e-6 and south - 1e-6 <= lat <= north + 1e-6
     releases = {f["properties"]["release"] for f in features}
     assert releases <= set(range(8))
-    deposits = client.get(f"/api/sites/{site.pk}/deposits/", {"fragmentation": 1, "fences": 0}).json()
-    assert len(deposits["features"]) == Deposit.objects.filter(
-        scenario__analysis__site=site, scenario__fragmentation=True, scenario__fences=False
-    ).count() > 0
+    deposits = client.get(
+        f"/api/sites/{site.pk}/deposits/", {"fragmentation": 1, "fences": 0}
+    ).json()
+    assert (
+        len(deposits["features"])
+        == Deposit.objects.filter(
+            scenario__analysis__site=site, scenario__fragmentation=True, scenario__fences=False
+        ).count()
+        > 0
+    )

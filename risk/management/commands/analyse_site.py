@@ -63,6 +63,8 @@ class Command(BaseCommand):
                 )
                 worst = max(qra["sections"], key=lambda s: s["total_risk"], default=None)
                 worst_text = (
-                    f"; worst section {worst['name']}: {worst['total_risk']:.2e}/yr" if worst else ""
+                    f"; worst section {worst['name']}: {worst['total_risk']:.2e}/yr"
+                    if worst
+                    else ""
                 )
                 self.stdout.write(f"    {label}: {len(qra['sections'])} sections{worst_text}")
