@@ -83,6 +83,12 @@ class Site(models.Model):
         help_text="True when sources, sections, fences or volume classes changed since the "
         "last analysis was requested (its results no longer describe the site).",
     )
+    stale_reasons = models.JSONField(
+        default=list,
+        blank=True,
+        help_text="Why the site is stale: [{'reason': text, 'at': ISO time}], oldest first; "
+        "set by services.site_mark_stale, emptied when an analysis is requested.",
+    )
     created = models.DateTimeField(auto_now_add=True)
     updated = models.DateTimeField(auto_now=True)
 
@@ -407,6 +413,22 @@ class Analysis(models.Model):
         related_name="+",
         help_text="The magnitude-frequency version active when requested.",
     )
+    vulnerability_version = models.CharField(
+        max_length=64,
+        blank=True,
+        help_text="Fingerprint (sha256) of the site's vulnerability rows when requested.",
+    )
+    trigger = models.CharField(
+        max_length=10,
+        choices=[("manual", "Manual"), ("scheduled", "Scheduled re-run")],
+        default="manual",
+        help_text="Who started it: an admin, or the periodic re-run of stale sites.",
+    )
+    reasons = models.JSONField(
+        default=list,
+        blank=True,
+        help_text="The site's stale reasons when it was requested (see Site.stale_reasons).",
+    )
     created = models.DateTimeField(auto_now_add=True)
     started = models.DateTimeField(null=True, blank=True)
     finished = models.DateTimeField(null=True, blank=True)
@@ -451,6 +473,22 @@ class Scenario(models.Model):
     error = models.TextField(blank=True)
     elapsed_s = models.FloatField(
         null=True, blank=True, help_text="Sum of the chunks' compute times (s)."
+    )
+    input_fingerprint = models.CharField(
+        max_length=64,
+        blank=True,
+        db_index=True,
+        help_text="sha256 of everything the simulation of this scenario depends on "
+        "(risk.reruns.scenario_fingerprint): equal fingerprints give identical results.",
+    )
+    reused_from = models.ForeignKey(
+        "self",
+        null=True,
+        blank=True,
+        on_delete=models.SET_NULL,
+        related_name="+",
+        help_text="The earlier scenario with the same fingerprint whose results were copied "
+        "instead of simulating again (a scheduled re-run); empty = simulated.",
     )
 
     class Meta:
@@ -643,6 +681,59 @@ class ScenarioRaster(models.Model):
     @property
     def unit(self) -> str:
         return RASTER_UNITS.get(self.kind, "")
+
+
+# --------------------------------------------------------------------------------------------
+# Risk history: the QRA as it was, with the versions of the inputs it came from
+# --------------------------------------------------------------------------------------------
+
+
+class RiskSnapshot(models.Model):
+    """A section's risk in one configuration at one time, and the versions it came from.
+
+    Written when an analysis finishes and when a scheduled re-run recomputes the risk after a
+    magnitude-frequency or vulnerability change (risk.reruns.risk_snapshots_write), so that
+    engineers can compare a section's risk before and after.
+    """
+
+    site = models.ForeignKey(Site, on_delete=models.CASCADE, related_name="risk_snapshots")
+    section = models.ForeignKey(
+        TrailSection, on_delete=models.CASCADE, related_name="risk_snapshots"
+    )
+    fragmentation = models.BooleanField()
+    fences = models.BooleanField()
+    analysis = models.ForeignKey(
+        Analysis, null=True, blank=True, on_delete=models.SET_NULL, related_name="+",
+        help_text="The done analysis whose reach probabilities were used.",
+    )
+    mf_table = models.ForeignKey(
+        MagnitudeFrequencyTable, null=True, blank=True, on_delete=models.SET_NULL,
+        related_name="+",
+    )
+    mf_table_version = models.PositiveIntegerField(
+        null=True, blank=True, help_text="Version of the magnitude-frequency table used."
+    )
+    vulnerability_version = models.CharField(max_length=64, blank=True)
+    scenario_fingerprints = models.JSONField(
+        default=dict,
+        blank=True,
+        help_text="{scenario id: input fingerprint} of the scenarios used.",
+    )
+    total_risk = models.FloatField(help_text="Annual probability of loss of life (1/yr).")
+    ci_low = models.FloatField(null=True, blank=True, help_text="95 % CI, low (1/yr).")
+    ci_high = models.FloatField(null=True, blank=True, help_text="95 % CI, high (1/yr).")
+    breakdown = models.JSONField(
+        default=list, blank=True, help_text="Per volume class, as in the QRA response."
+    )
+    reason = models.CharField(max_length=200, blank=True, help_text="Why it was written.")
+    created = models.DateTimeField(auto_now_add=True)
+
+    class Meta:
+        ordering = ["section", "created", "id"]
+        indexes = [models.Index(fields=["section", "created"], name="risk_snapshot_section")]
+
+    def __str__(self) -> str:
+        return f"{self.section} risk {self.total_risk:.3g}/yr ({self.created:%Y-%m-%d %H:%M})"
 
 
 # Inventories and magnitude-frequency fits, calibration runs (issue 6): their own modules,

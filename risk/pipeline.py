@@ -43,6 +43,9 @@ logger = logging.getLogger(__name__)
 #: of every release. The rasters hold the deposits of all releases.
 DEPOSIT_SAMPLE_RELEASES = 25
 
+#: Seed of the fixed permutation of release points (see ``source_points``).
+SOURCE_ORDER_SEED = 20201
+
 #: Trajectories (every fragment) of the first releases of chunk 0 of each scenario are kept
 #: for display, as a JSON file next to the rasters.
 TRAJECTORY_SAMPLE_RELEASES = 8
@@ -104,7 +107,7 @@ def site_terrain(site):
 
 def source_points(site, terrain) -> np.ndarray:
     """Release points (n, 2) in m: source points as they are, source areas sampled at the
-    centres of the DEM cells they contain, in a fixed order (by y, then x)."""
+    centres of the DEM cells they contain, in a fixed pseudo-random order."""
     from django.contrib.gis.geos import Point
     from django.contrib.gis.geos.prepared import PreparedGeometry  # noqa: F401 - doc
 
@@ -132,7 +135,9 @@ def source_points(site, terrain) -> np.ndarray:
     if not points:
         raise ValueError(f"site {site.name!r} has no release points: add a source area")
     array = np.array(sorted(set(points), key=lambda p: (p[1], p[0])), dtype=np.float64)
-    return array
+    # Release k starts from point k % n: a fixed permutation spreads any run of consecutive
+    # releases (a chunk, or a scenario of fewer releases than points) over all source cells.
+    return array[np.random.default_rng(SOURCE_ORDER_SEED).permutation(len(array))]
 
 
 #: Risk-level keys of a site's parameters that are not SimulationParams fields.
@@ -417,7 +422,20 @@ def analysis_finalize_if_complete(*, analysis_id: int) -> bool:
         analysis.status = Status.DONE
         analysis.finished = timezone.now()
         analysis.save(update_fields=["status", "finished"])
+    _risk_snapshots_after(analysis)
     return True
+
+
+def _risk_snapshots_after(analysis: Analysis) -> None:
+    """Store the new QRA with its versions (the risk history). A failure here is logged: the
+    analysis is done either way, and the next re-run writes the snapshots."""
+    from .reruns import risk_snapshots_write
+
+    try:
+        with transaction.atomic():
+            risk_snapshots_write(site=analysis.site, reason=f"analysis {analysis.pk} finished")
+    except Exception:
+        logger.exception("risk snapshots of analysis %s not written", analysis.pk)
 
 
 def analysis_progress(analysis: Analysis) -> dict:

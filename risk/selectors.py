@@ -154,7 +154,8 @@ class _QraInputs:
                 for row in MagnitudeFrequencyRow.objects.filter(table=self.table)
             }
         vulnerability_rows: dict[int, list[Vulnerability]] = defaultdict(list)
-        for row in Vulnerability.objects.filter(site=site):
+        self.vulnerability_rows = list(Vulnerability.objects.filter(site=site))
+        for row in self.vulnerability_rows:
             vulnerability_rows[row.volume_class_id].append(row)
         self.vulnerability = {
             vc.pk: _vulnerability_function(vulnerability_rows.get(vc.pk, [])) for vc in self.classes
@@ -352,7 +353,35 @@ def _header(inputs: _QraInputs) -> dict[str, Any]:
         "mf_table": {"id": inputs.table.pk, "version": inputs.table.version}
         if inputs.table
         else None,
+        "versions": _versions(inputs),
         "unit": "annual probability of loss of life (1/yr)",
+    }
+
+
+def _versions(inputs: _QraInputs) -> dict[str, Any]:
+    """The versions of the inputs this QRA came from (no extra query): the analysis, the MF
+    table version, the vulnerability fingerprint and the scenarios' input fingerprints."""
+    from .reruns import vulnerability_version
+
+    scenarios = {reach.scenario.pk: reach.scenario for reach in inputs.reaches.values()}
+    return {
+        "analysis_id": inputs.analysis.pk if inputs.analysis else None,
+        "mf_table_version": inputs.table.version if inputs.table else None,
+        "vulnerability_version": vulnerability_version(rows=inputs.vulnerability_rows),
+        "scenarios": [
+            {
+                "id": s.pk,
+                "volume_class": s.volume_class_id,
+                "fragmentation": s.fragmentation,
+                "fences": s.fences,
+                "input_fingerprint": s.input_fingerprint,
+                "reused_from": s.reused_from_id,
+            }
+            for s in sorted(
+                scenarios.values(),
+                key=lambda s: (s.volume_class_id, s.fragmentation, s.fences, s.pk),
+            )
+        ],
     }
 
 
@@ -550,6 +579,42 @@ def chunks_of(*, scenario: Scenario) -> QuerySet[Chunk]:
     return scenario.chunks.order_by("index")
 
 
+# --------------------------------------------------------------------------------------------
+# Risk history (RiskSnapshot rows, written by risk.reruns.risk_snapshots_write)
+# --------------------------------------------------------------------------------------------
+
+
+def section_risk_history(
+    *, section: TrailSection, fragmentation: bool | None = None, fences: bool | None = None
+) -> list[dict[str, Any]]:
+    """A section's stored risk over time, oldest first, each with the versions it came from
+    (analysis, MF table version, vulnerability fingerprint, scenario fingerprints). One query."""
+    from .models import RiskSnapshot
+
+    queryset = RiskSnapshot.objects.filter(section=section)
+    if fragmentation is not None:
+        queryset = queryset.filter(fragmentation=fragmentation)
+    if fences is not None:
+        queryset = queryset.filter(fences=fences)
+    return [
+        {
+            "id": s.pk,
+            "created": s.created,
+            "configuration": {"fragmentation": s.fragmentation, "fences": s.fences},
+            "analysis_id": s.analysis_id,
+            "mf_table": {"id": s.mf_table_id, "version": s.mf_table_version},
+            "vulnerability_version": s.vulnerability_version,
+            "scenario_fingerprints": s.scenario_fingerprints,
+            "total_risk": s.total_risk,
+            "ci_low": s.ci_low,
+            "ci_high": s.ci_high,
+            "classes": s.breakdown,
+            "reason": s.reason,
+        }
+        for s in queryset.order_by("created", "id")
+    ]
+
+
 __all__ = [
     "analyses_with_progress",
     "chunks_of",
@@ -561,6 +626,7 @@ __all__ = [
     "progress_of",
     "scenarios_of",
     "section_qra",
+    "section_risk_history",
     "site_detail",
     "site_list",
     "site_qra",

@@ -142,9 +142,9 @@ def site_landcover_set(*, site: Site, landcover_path: str | Path | None) -> Site
             rasters.read_landcover_metadata(default_storage.path(stored), meta)
         with transaction.atomic():
             site.landcover = stored
-            site.stale = True
             site.full_clean()
-            site.save()
+            site.save(update_fields=_site_fields_except_staleness())
+            site_mark_stale(site, "land cover replaced" if stored else "land cover removed")
     except BaseException:
         _delete_stored(stored)
         raise
@@ -160,18 +160,56 @@ def site_update(*, site: Site, **fields: Any) -> Site:
     if unknown:
         raise ValidationError(f"These site fields cannot be changed: {sorted(unknown)}.")
     with transaction.atomic():
+        parameters_before = Site.objects.filter(pk=site.pk).values_list("parameters", flat=True)
+        parameters_before = parameters_before.first()
         for key, value in fields.items():
             setattr(site, key, value)
-        if "parameters" in fields:
-            site.stale = True
         site.full_clean()
-        site.save()
+        site.save(update_fields=_site_fields_except_staleness())
+        if "parameters" in fields and fields["parameters"] != parameters_before:
+            site_mark_stale(site, "site parameters changed")
     return site
 
 
-def _mark_stale(site: Site) -> None:
-    Site.objects.filter(pk=site.pk).update(stale=True)
+def _site_fields_except_staleness() -> list[str]:
+    """A site's fields that its own ``save()`` writes: every one except the staleness, which
+    only ``site_mark_stale`` and the analyses change (so a save never drops a reason)."""
+    return [
+        f.name
+        for f in Site._meta.concrete_fields
+        if not f.primary_key and f.name not in ("stale", "stale_reasons")
+    ]
+
+
+#: Reasons kept per site (the oldest are dropped).
+STALE_REASONS_KEPT = 50
+
+
+def site_mark_stale(site: Site, reason: str) -> Site:
+    """Mark ``site`` stale: its results no longer describe its inputs.
+
+    The one entry point for every change that calls for a re-run: new inventory accepted, a
+    magnitude-frequency version activated, sources, sections, fences, volume classes,
+    vulnerability, parameters or land cover changed. ``reason`` (short text) is appended to
+    ``Site.stale_reasons``; the periodic task ``risk.rerun_stale_sites`` re-runs stale sites
+    (``risk.reruns.site_rerun``: only the scenarios whose inputs changed).
+    """
+    from django.utils import timezone
+
+    with transaction.atomic():
+        locked = Site.objects.select_for_update().only("pk", "stale_reasons").get(pk=site.pk)
+        reasons = list(locked.stale_reasons or [])
+        reasons.append({"reason": str(reason)[:500], "at": timezone.now().isoformat()})
+        reasons = reasons[-STALE_REASONS_KEPT:]
+        Site.objects.filter(pk=site.pk).update(stale=True, stale_reasons=reasons)
     site.stale = True
+    site.stale_reasons = reasons
+    return site
+
+
+def _mark_stale(site: Site, reason: str = "site inputs changed") -> Site:
+    """Kept for existing callers; use :func:`site_mark_stale`."""
+    return site_mark_stale(site, reason)
 
 
 def _save(instance, *, validate_constraints: bool = True):
@@ -195,7 +233,7 @@ def source_area_create(*, site: Site, name: str, geom, weight: float = 1.0) -> S
     geom = validators.site_geometry(site=site, geom=geom, kinds=validators.SOURCE_KINDS)
     source = SourceArea(site=site, name=name, geom=geom, weight=weight)
     _save(source)
-    _mark_stale(site)
+    site_mark_stale(site, f"source {name!r} added")
     return source
 
 
@@ -220,7 +258,7 @@ def trail_section_create(
         walking_speed_kmh=walking_speed_kmh,
     )
     _save(section)
-    _mark_stale(site)
+    site_mark_stale(site, f"trail section {name!r} added")
     return section
 
 
@@ -236,7 +274,7 @@ def fence_create(*, site: Site, name: str, geom, height_m: float, capacity_kj: f
         capacity_kj=capacity_kj,
     )
     _save(fence)
-    _mark_stale(site)
+    site_mark_stale(site, f"fence {name!r} added")
     return fence
 
 
@@ -262,16 +300,19 @@ def site_feature_update(*, instance: SourceArea | TrailSection | Fence, **fields
             value = validators.site_geometry(site=instance.site, geom=value, kinds=kinds)
         setattr(instance, key, value)
     _save(instance)
-    if set(fields) & _SIMULATED[type(instance)]:
-        _mark_stale(instance.site)
+    changed = sorted(set(fields) & _SIMULATED[type(instance)])
+    if changed:
+        label = instance._meta.verbose_name
+        site_mark_stale(instance.site, f"{label} {instance.name!r} changed ({', '.join(changed)})")
     return instance
 
 
 @transaction.atomic
 def site_feature_delete(*, instance: SourceArea | TrailSection | Fence) -> None:
     site = instance.site
+    label, name = instance._meta.verbose_name, instance.name
     instance.delete()
-    _mark_stale(site)
+    site_mark_stale(site, f"{label} {name!r} deleted")
 
 
 # --------------------------------------------------------------------------------------------
@@ -352,7 +393,7 @@ def volume_classes_replace(
         vc.representative_volumes = [float(v) for v in data["representative_volumes"]]
         _save(vc)
         result.append(vc)
-    _mark_stale(site)
+    site_mark_stale(site, "volume classes replaced")
     return result
 
 
@@ -424,11 +465,15 @@ def mf_table_create(
 def mf_table_activate(*, table: MagnitudeFrequencyTable) -> MagnitudeFrequencyTable:
     """Make ``table`` the one version of its site's magnitude-frequency table the QRA uses."""
     list(MagnitudeFrequencyTable.objects.select_for_update().filter(site_id=table.site_id))
+    was_active = MagnitudeFrequencyTable.objects.filter(pk=table.pk, is_active=True).exists()
     MagnitudeFrequencyTable.objects.filter(site_id=table.site_id, is_active=True).exclude(
         pk=table.pk
     ).update(is_active=False)
     table.is_active = True
     _save(table)
+    if not was_active:
+        # the risk changes, the simulation does not: a re-run only recomputes the QRA
+        site_mark_stale(table.site, f"magnitude-frequency table v{table.version} activated")
     return table
 
 
@@ -446,9 +491,16 @@ def vulnerability_set(
     ).first() or Vulnerability(
         site_id=volume_class.site_id, volume_class=volume_class, fragments_min=fragments_min
     )
+    before = (row.pk, row.fragments_max, row.value)
     row.fragments_max = fragments_max
     row.value = value
-    return _save(row)
+    _save(row)
+    if before != (row.pk, fragments_max, value):
+        site_mark_stale(
+            volume_class.site,
+            f"vulnerability of {volume_class.label!r} (f >= {fragments_min}) set to {value:g}",
+        )
+    return row
 
 
 # --------------------------------------------------------------------------------------------
@@ -468,21 +520,15 @@ def scenario_seed(*, site: Site, volume_class: VolumeClass, base_seed: int = 0) 
     return int.from_bytes(hashlib.blake2b(text.encode(), digest_size=8).digest(), "big") >> 2
 
 
-@transaction.atomic
-def analysis_request(*, site: Site, user=None) -> Analysis:
-    """Create an analysis of ``site`` with its scenario matrix and chunks (queued).
+def scenario_matrix(*, site: Site) -> list[Scenario]:
+    """The scenarios (unsaved, without analysis) an analysis of ``site`` would run now.
 
-    Every volume class x fragmentation on/off x fences on/off is one scenario of
-    ``parameters['n_releases']`` releases split into chunks of ``parameters['chunk_size']``.
-    Nothing is enqueued here: ``risk.pipeline.analysis_enqueue`` sends the chunks after commit.
+    Every volume class x fragmentation on/off x fences on/off, each with its
+    ``input_fingerprint`` (``risk.reruns.scenario_fingerprint``): a scheduled re-run compares
+    them with the latest done analysis to re-simulate only what changed.
     """
-    site = Site.objects.select_for_update().get(pk=site.pk)
-    busy = site.analyses.filter(status__in=[Status.QUEUED, Status.RUNNING]).first()
-    if busy is not None:
-        raise ValidationError(
-            f"Analysis {busy.pk} of site {site.name!r} is still {busy.status}; wait for it to "
-            f"finish."
-        )
+    from .reruns import scenario_fingerprint, site_inputs
+
     classes = list(site.volume_classes.order_by("order"))
     if not classes:
         raise ValidationError(f"Site {site.name!r} has no volume classes to simulate.")
@@ -494,14 +540,7 @@ def analysis_request(*, site: Site, user=None) -> Analysis:
     chunk_size = min(int(parameters.get("chunk_size", DEFAULT_CHUNK_SIZE)), n_releases)
     base_seed = int(parameters.get("seed", 0))
     simulation = {k: v for k, v in parameters.items() if k not in MATRIX_KEYS}
-
-    analysis = Analysis(
-        site=site,
-        status=Status.QUEUED,
-        requested_by=user if getattr(user, "is_authenticated", False) else None,
-        mf_table=site.mf_tables.filter(is_active=True).first(),
-    )
-    _save(analysis)
+    inputs = site_inputs(site)
     n_chunks = math.ceil(n_releases / chunk_size)
     scenarios = []
     for vc in classes:
@@ -509,7 +548,6 @@ def analysis_request(*, site: Site, user=None) -> Analysis:
         for fragmentation in (False, True):
             for fences in (False, True):
                 scenario = Scenario(
-                    analysis=analysis,
                     site=site,
                     volume_class=vc,
                     fragmentation=fragmentation,
@@ -521,25 +559,70 @@ def analysis_request(*, site: Site, user=None) -> Analysis:
                     status=Status.QUEUED,
                     chunks_total=n_chunks,
                 )
-                # the matrix is unique by construction; the database enforces it anyway
-                scenario.full_clean(validate_constraints=False)
+                scenario.input_fingerprint = scenario_fingerprint(
+                    inputs=inputs,
+                    volume_class=vc,
+                    fragmentation=fragmentation,
+                    fences=fences,
+                    parameters=simulation,
+                    n_releases=n_releases,
+                    chunk_size=chunk_size,
+                    seed=seed,
+                )
                 scenarios.append(scenario)
+    return scenarios
+
+
+@transaction.atomic
+def analysis_request(*, site: Site, user=None, trigger: str = "manual") -> Analysis:
+    """Create an analysis of ``site`` with its scenario matrix and chunks (queued).
+
+    Every volume class x fragmentation on/off x fences on/off is one scenario of
+    ``parameters['n_releases']`` releases split into chunks of ``parameters['chunk_size']``.
+    Nothing is enqueued here: ``risk.pipeline.analysis_enqueue`` sends the chunks after commit.
+    Clears the site's staleness (its reasons are kept on the analysis).
+    """
+    from .reruns import vulnerability_version
+
+    site = Site.objects.select_for_update().get(pk=site.pk)
+    busy = site.analyses.filter(status__in=[Status.QUEUED, Status.RUNNING]).first()
+    if busy is not None:
+        raise ValidationError(
+            f"Analysis {busy.pk} of site {site.name!r} is still {busy.status}; wait for it to "
+            f"finish."
+        )
+    scenarios = scenario_matrix(site=site)
+    analysis = Analysis(
+        site=site,
+        status=Status.QUEUED,
+        requested_by=user if getattr(user, "is_authenticated", False) else None,
+        mf_table=site.mf_tables.filter(is_active=True).first(),
+        vulnerability_version=vulnerability_version(site=site),
+        trigger=trigger,
+        reasons=list(site.stale_reasons or []),
+    )
+    _save(analysis)
+    for scenario in scenarios:
+        scenario.analysis = analysis
+        # the matrix is unique by construction; the database enforces it anyway
+        scenario.full_clean(validate_constraints=False)
     Scenario.objects.bulk_create(scenarios)
     chunks = []
     for scenario in scenarios:
-        for index in range(n_chunks):
-            start = index * chunk_size
+        for index in range(scenario.chunks_total):
+            start = index * scenario.chunk_size
             chunk = Chunk(
                 scenario=scenario,
                 index=index,
                 release_start=start,
-                n_releases=min(chunk_size, n_releases - start),
+                n_releases=min(scenario.chunk_size, scenario.n_releases - start),
                 status=Status.QUEUED,
             )
             chunk.full_clean(validate_constraints=False)
             chunks.append(chunk)
     Chunk.objects.bulk_create(chunks, batch_size=2000)
-    Site.objects.filter(pk=site.pk).update(stale=False)
+    Site.objects.filter(pk=site.pk).update(stale=False, stale_reasons=[])
+    site.stale, site.stale_reasons = False, []
     return analysis
 
 
@@ -570,5 +653,5 @@ def features_bulk_create(*, instances: Iterable[SourceArea | TrailSection | Fenc
         for instance in instances:
             saved.append(_save(instance))
         for site in {i.site for i in saved}:
-            _mark_stale(site)
+            site_mark_stale(site, f"{len(saved)} features imported")
     return saved

@@ -5,10 +5,34 @@ Delivery is at least once (acks late, re-queued when a worker dies); every task 
 
 from celery import shared_task
 
-from . import pipeline
+from . import pipeline, reruns
 
 
 @shared_task(name="risk.run_chunk", acks_late=True, reject_on_worker_lost=True)
 def run_chunk(chunk_id: int) -> str:
     """Simulate one chunk of releases of a scenario and store its result once."""
     return pipeline.chunk_run(chunk_id=chunk_id)
+
+
+@shared_task(name="risk.rerun_stale_sites", acks_late=True, reject_on_worker_lost=True)
+def rerun_stale_sites() -> dict:
+    """Periodic (celery beat, ``CELERY_BEAT_SCHEDULE``): re-run the stale sites, only the
+    scenarios whose inputs changed. Idempotent: each site is re-checked under a row lock."""
+    return reruns.stale_sites_rerun()
+
+
+@shared_task(name="risk.calibration_evaluate", acks_late=True, reject_on_worker_lost=True)
+def calibration_evaluate(evaluation_id: int) -> str:
+    """Score one parameter set of a calibration run, store it once, and, when its batch is
+    complete, plan and send the next batch (``risk.calibration``)."""
+    from . import calibration
+
+    return calibration.evaluation_run(evaluation_id=evaluation_id)
+
+
+@shared_task(name="risk.calibration_advance", acks_late=True, reject_on_worker_lost=True)
+def calibration_advance(run_id: int) -> int:
+    """Resume a calibration run: re-send its pending evaluations or plan the next batch."""
+    from . import calibration
+
+    return calibration.calibration_enqueue(run_id=run_id)

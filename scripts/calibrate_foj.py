@@ -45,9 +45,18 @@ def main(argv=None) -> int:
     ap.add_argument("--eval-seed", type=int, default=2)
     ap.add_argument("--spread", type=float, default=0.25, help="+- fraction of each value")
     ap.add_argument("--n-lhs", type=int, default=40)
-    ap.add_argument("--refine-batches", type=int, default=20)
-    ap.add_argument("--initial-step", type=float, default=0.25)
-    ap.add_argument("--min-step", type=float, default=0.004)
+    ap.add_argument("--refine", default="cmaes", choices=["cmaes", "compass"])
+    ap.add_argument("--refine-batches", type=int, default=40)
+    ap.add_argument("--population", type=int, default=0)
+    ap.add_argument("--polish-batches", type=int, default=0)
+    ap.add_argument("--combine", default="sum", choices=["sum", "product"])
+    ap.add_argument("--weight-fragments", type=float, default=1.0,
+                    help="weight of the fragment-count error in the objective (thesis "
+                    "criterion 7); the three epsilons weigh 1")
+    ap.add_argument("--weight-cog", type=float, default=0.0,
+                    help="weight of the centre-of-gravity error (m) in the objective")
+    ap.add_argument("--initial-step", type=float, default=0.2)
+    ap.add_argument("--min-step", type=float, default=0.002)
     ap.add_argument("--sensitivity-points", type=int, default=5)
     ap.add_argument("--sensitivity-span", type=float, default=0.2)
     ap.add_argument("--seed", type=int, default=0, help="the search's seed")
@@ -67,9 +76,14 @@ def main(argv=None) -> int:
     t_target = time.perf_counter() - t0
 
     evaluate = cal.scene_evaluator(scene, target, repetitions=args.repetitions,
-                                   seed=args.eval_seed)
+                                   seed=args.eval_seed, combine=args.combine,
+                                   weights={"fragments_rel": args.weight_fragments,
+                                            "cog_m": args.weight_cog})
     article = evaluate(ARTICLE)
-    settings = cal.SearchSettings(n_lhs=args.n_lhs, refine_batches=args.refine_batches,
+    settings = cal.SearchSettings(n_lhs=args.n_lhs, refine=args.refine,
+                                  refine_batches=args.refine_batches,
+                                  population=args.population,
+                                  polish_batches=args.polish_batches,
                                   initial_step=args.initial_step, min_step=args.min_step,
                                   sensitivity_points=args.sensitivity_points,
                                   sensitivity_span=args.sensitivity_span, seed=args.seed)
@@ -93,7 +107,9 @@ def main(argv=None) -> int:
     print(f"Foj calibration: target {args.target_events} events (seed {args.target_seed}, "
           f"{t_target:.1f} s), {target.fragments:.0f} fragments per event; each set scored on "
           f"{args.repetitions} events of seed {args.eval_seed}")
-    print(f"ranges: +-{args.spread:.0%} around the article's values; search seed {args.seed}")
+    print(f"ranges: +-{args.spread:.0%} around the article's values; search seed {args.seed}; "
+          f"objective: {args.combine} of the 3 epsilons + {args.weight_fragments:g} x "
+          f"fragments_rel + {args.weight_cog:g} x cog_m; {settings}")
     print(f"evaluations: {out['n_evaluations']} ({stages}); search {search_evals}, best at "
           f"#{out['best_index']}; wall time {out['wall_time_s']:.1f} s "
           f"({per_eval:.2f} s per evaluation, one process); thesis grid: 2.56e10 sets")

@@ -250,12 +250,14 @@ def target_from_deposits(deposits: np.ndarray, n: int = CHECKPOINTS, description
 
 
 def score(deposits: np.ndarray, target: Target, weights: dict | None = None,
-          n: int = CHECKPOINTS, n_events: int | None = None) -> dict:
+          n: int = CHECKPOINTS, n_events: int | None = None, combine: str = "sum") -> dict:
     """Errors of simulated events (deposit rows, one event per release) against ``target``.
 
     Returns {rbsd, runout, cumulative_volume (the epsilons), cog_m (m), fragments_rel,
-    objective (the weighted sum; default: the sum of the three epsilons, as the thesis),
-    fragments (mean per event)}. ``n_events`` counts releases that left no deposit.
+    objective, fragments (mean per event)}. The objective (thesis 4.3 compares both): with
+    ``combine="sum"`` the weighted sum of the errors (default weights: the three epsilons);
+    with ``"product"`` the product of the weighted errors with a non-zero weight.
+    ``n_events`` counts releases that left no deposit.
     """
     events = split_events(deposits)
     sim = _summarise(events, n)
@@ -265,7 +267,12 @@ def score(deposits: np.ndarray, target: Target, weights: dict | None = None,
     out["cog_m"] = float(math.hypot(sim.cog[0] - target.cog[0], sim.cog[1] - target.cog[1]))
     out["fragments_rel"] = float(abs(sim.fragments - target.fragments) / target.fragments)
     w = dict(DEFAULT_WEIGHTS, **(weights or {}))
-    out["objective"] = float(sum(w[k] * out[k] for k in CRITERIA))
+    if combine == "sum":
+        out["objective"] = float(sum(w[k] * out[k] for k in CRITERIA))
+    elif combine == "product":
+        out["objective"] = float(np.prod([w[k] * out[k] for k in CRITERIA if w[k]]))
+    else:
+        raise ParameterError(f"combine must be 'sum' or 'product', got {combine!r}")
     out["fragments"] = sim.fragments
     return out
 
@@ -289,7 +296,7 @@ def apply_parameters(params: SimulationParams, values: dict) -> SimulationParams
 
 def scene_evaluator(scene, target: Target, *, repetitions: int, seed: int,
                     weights: dict | None = None, n: int = CHECKPOINTS,
-                    fragmentation: bool = True) -> Callable[[dict], dict]:
+                    fragmentation: bool = True, combine: str = "sum") -> Callable[[dict], dict]:
     """``evaluate(values) -> errors``: the scene run with ``values`` over ``repetitions``
     events (releases 0..repetitions-1 of ``seed``: every parameter set sees the same random
     streams) and scored against ``target``."""
@@ -300,7 +307,7 @@ def scene_evaluator(scene, target: Target, *, repetitions: int, seed: int,
         res = simulate(scene.terrain, scene.releases, params, fences=scene.fences,
                        control_lines=scene.control_lines, fragmentation=fragmentation,
                        seed=seed, release_start=0, n_releases=repetitions)
-        return score(res.deposits, target, weights, n, n_events=repetitions)
+        return score(res.deposits, target, weights, n, n_events=repetitions, combine=combine)
 
     return evaluate
 
@@ -370,9 +377,17 @@ class SearchSettings:
     """How the search spends its evaluations.
 
     n_lhs : Latin-hypercube sets (one batch).
-    refine_batches : compass-search batches after it (each 2 x dim sets at most).
-    initial_step, min_step : compass step, as a fraction of each range; halved after a batch
-        without improvement; the refinement stops below ``min_step``.
+    refine : ``"cmaes"`` (default): batches of a seeded CMA-ES (Hansen's (mu/mu_w, lambda)
+        evolution strategy: it learns the correlated, narrow valleys of the fragmentation
+        parameters, b1-b2, q1-q2, a1-a2) started at the best Latin-hypercube set; or
+        ``"compass"``: +- step along every axis of the best set, step halved after a batch
+        without improvement.
+    refine_batches : refinement batches (generations) after the Latin hypercube.
+    polish_batches : compass batches after a CMA-ES refinement, from its best set (0: none).
+    population : sets per CMA-ES batch (0: 4 + 3 ln dim, at least 8).
+    initial_step, min_step : initial step (compass) or sigma (CMA-ES) as a fraction of each
+        range; the refinement stops when the step (compass) or sigma times the largest axis
+        of the search ellipsoid (CMA-ES) is below ``min_step``.
     sensitivity_points : values per parameter of the one-at-a-time sensitivity (0: none),
         evenly spread over ``sensitivity_span`` (fraction of the range) centred on the best
         value and clipped to the range.
@@ -380,7 +395,10 @@ class SearchSettings:
     """
 
     n_lhs: int = 20
+    refine: str = "cmaes"
     refine_batches: int = 6
+    population: int = 0
+    polish_batches: int = 0
     initial_step: float = 0.25
     min_step: float = 0.02
     sensitivity_points: int = 5
@@ -390,7 +408,12 @@ class SearchSettings:
     def __post_init__(self):
         if self.n_lhs < 1:
             raise ParameterError(f"n_lhs must be >= 1, got {self.n_lhs}")
-        if self.refine_batches < 0 or self.sensitivity_points < 0:
+        if self.refine not in ("cmaes", "compass"):
+            raise ParameterError(f"refine must be 'cmaes' or 'compass', got {self.refine!r}")
+        if self.population < 0 or self.population == 1:
+            raise ParameterError(f"population must be 0 (automatic) or >= 2, got "
+                                 f"{self.population}")
+        if self.refine_batches < 0 or self.sensitivity_points < 0 or self.polish_batches < 0:
             raise ParameterError("refine_batches and sensitivity_points must be >= 0")
         if not 0 < self.min_step <= self.initial_step <= 1:
             raise ParameterError("need 0 < min_step <= initial_step <= 1 (fractions of ranges)")
@@ -422,6 +445,74 @@ def _objective(h) -> float:
     return float(o) if o is not None and math.isfinite(float(o)) else math.inf
 
 
+class _CMAES:
+    """A minimal (mu/mu_w, lambda)-CMA-ES in the unit cube (Hansen 2016, "The CMA evolution
+    strategy: a tutorial", default constants). Candidates are clipped into the cube and the
+    clipped points are what it learns from. Generation g samples from the stream
+    (seed, 7919, g), so replaying the same objectives gives the same state bit for bit."""
+
+    def __init__(self, dim, mean, sigma, population, seed):
+        n = dim
+        self.n, self.seed, self.g = n, int(seed), 0
+        self.lam = population or max(8, 4 + int(3 * math.log(n)))
+        self.mu = self.lam // 2
+        w = math.log(self.mu + 0.5) - np.log(np.arange(1, self.mu + 1))
+        self.w = w / w.sum()
+        self.mueff = 1.0 / float(np.sum(self.w ** 2))
+        me = self.mueff
+        self.cc = (4 + me / n) / (n + 4 + 2 * me / n)
+        self.cs = (me + 2) / (n + me + 5)
+        self.c1 = 2 / ((n + 1.3) ** 2 + me)
+        self.cmu = min(1 - self.c1, 2 * (me - 2 + 1 / me) / ((n + 2) ** 2 + me))
+        self.damps = 1 + 2 * max(0.0, math.sqrt((me - 1) / (n + 1)) - 1) + self.cs
+        self.chin = math.sqrt(n) * (1 - 1 / (4 * n) + 1 / (21 * n * n))
+        self.mean = np.asarray(mean, dtype=np.float64).copy()
+        self.sigma = float(sigma)
+        self.C = np.eye(n)
+        self.pc = np.zeros(n)
+        self.ps = np.zeros(n)
+
+    def _eig(self):
+        self.C = (self.C + self.C.T) / 2
+        d2, B = np.linalg.eigh(self.C)
+        return B, np.sqrt(np.maximum(d2, 1e-20))
+
+    def spread(self) -> float:
+        return self.sigma * float(self._eig()[1].max())
+
+    def ask(self) -> list:
+        B, D = self._eig()
+        z = np.random.default_rng([self.seed, 7919, self.g]).standard_normal((self.lam, self.n))
+        x = self.mean + self.sigma * (z * D) @ B.T
+        return [np.clip(p, 0.0, 1.0) for p in x]
+
+    def tell(self, points, objectives) -> None:
+        n = self.n
+        B, D = self._eig()
+        order = sorted(range(len(points)), key=lambda i: (objectives[i], i))[: self.mu]
+        mu = len(order)
+        w = self.w[:mu] / self.w[:mu].sum()
+        y = np.array([(points[i] - self.mean) / self.sigma for i in order])
+        yw = w @ y
+        self.mean = self.mean + self.sigma * yw
+        invsqrt = B @ np.diag(1.0 / D) @ B.T
+        self.ps = (1 - self.cs) * self.ps + math.sqrt(self.cs * (2 - self.cs) * self.mueff) \
+            * (invsqrt @ yw)
+        self.g += 1
+        hsig = (np.linalg.norm(self.ps) / math.sqrt(1 - (1 - self.cs) ** (2 * self.g))
+                / self.chin) < 1.4 + 2 / (n + 1)
+        self.pc = (1 - self.cc) * self.pc + hsig * math.sqrt(
+            self.cc * (2 - self.cc) * self.mueff) * yw
+        rank_mu = (y.T * w) @ y
+        self.C = ((1 - self.c1 - self.cmu) * self.C
+                  + self.c1 * (np.outer(self.pc, self.pc)
+                               + (1 - hsig) * self.cc * (2 - self.cc) * self.C)
+                  + self.cmu * rank_mu)
+        self.sigma *= math.exp((self.cs / self.damps)
+                               * (np.linalg.norm(self.ps) / self.chin - 1))
+        self.sigma = min(self.sigma, 1.0)
+
+
 class SearchPlan:
     """The deterministic plan: ``next_batch(history)`` from the completed evaluations.
 
@@ -434,22 +525,58 @@ class SearchPlan:
         self.settings = settings
 
     def _replay(self, history):
-        """(centre evaluation, step, refine batches done) after the completed batches."""
+        """(best evaluation, proposal of the next refinement batch or None, batches done)
+        after the completed batches."""
         s = self.settings
         hist = sorted(history, key=lambda h: h["index"])
-        pool = [h for h in hist if h["stage"] == "lhs"]
-        centre = min(pool, key=lambda h: (_objective(h), h["index"]))
-        step = s.initial_step
+        lhs = [h for h in hist if h["stage"] == "lhs"]
+        centre = min(lhs, key=lambda h: (_objective(h), h["index"]))
         refine = [h for h in hist if h["stage"] == "refine"]
         batches = sorted({h["batch"] for h in refine})
+        members = {b: [h for h in refine if h["batch"] == b] for b in batches}
+        if s.refine == "compass":
+            return self._compass_replay(centre, members, batches, s.initial_step,
+                                        s.refine_batches, base=0)
+        cma_batches = [b for b in batches if b <= s.refine_batches]
+        cma = _CMAES(self.dim, np.asarray(centre["unit"], dtype=np.float64), s.initial_step,
+                     s.population, s.seed)
+        for b in cma_batches:
+            rows = members[b]
+            cma.tell([np.asarray(h["unit"]) for h in rows], [_objective(h) for h in rows])
+            best = min(rows, key=lambda h: (_objective(h), h["index"]))
+            if _objective(best) < _objective(centre):
+                centre = best
+        if len(cma_batches) < s.refine_batches and cma.spread() >= s.min_step:
+            return centre, cma.ask(), len(batches)
+        # the polish: compass batches numbered after the CMA-ES ones, from its best set
+        polish = [b for b in batches if b > s.refine_batches]
+        step = min(s.initial_step, max(s.min_step, cma.spread()))
+        return self._compass_replay(centre, members, polish, step, s.polish_batches,
+                                    base=s.refine_batches)
+
+    def _compass_replay(self, centre, members, batches, step, limit, *, base):
+        """Compass batches ``batches`` (numbered from ``base`` + 1) from ``centre``."""
+        s = self.settings
         for b in batches:
-            members = [h for h in refine if h["batch"] == b]
-            best = min(members, key=lambda h: (_objective(h), h["index"]))
+            best = min(members[b], key=lambda h: (_objective(h), h["index"]))
             if _objective(best) < _objective(centre):
                 centre = best
             else:
                 step /= 2.0
-        return centre, step, len(batches)
+        proposal = None
+        if len(batches) < limit and step >= s.min_step:
+            proposal = self._compass(np.asarray(centre["unit"], dtype=np.float64), step)
+        return centre, proposal, base + len(batches)
+
+    def _compass(self, c, step):
+        pts = []
+        for j in range(self.dim):
+            for sign in (1.0, -1.0):
+                p = c.copy()
+                p[j] = min(1.0, max(0.0, p[j] + sign * step))
+                if p[j] != c[j] and not any(np.array_equal(p, q) for q in pts):
+                    pts.append(p)
+        return pts or None
 
     def best(self, history) -> dict:
         """The best evaluation of the search stages (the lowest objective, then the index)."""
@@ -459,18 +586,10 @@ class SearchPlan:
         s = self.settings
         if not any(h["stage"] == "lhs" for h in history):
             return Batch("lhs", 0, latin_hypercube(s.n_lhs, self.dim, s.seed).tolist())
-        centre, step, done = self._replay(history)
+        centre, proposal, done = self._replay(history)
         c = np.asarray(centre["unit"], dtype=np.float64)
-        if done < s.refine_batches and step >= s.min_step:
-            pts = []
-            for j in range(self.dim):
-                for sign in (1.0, -1.0):
-                    p = c.copy()
-                    p[j] = min(1.0, max(0.0, p[j] + sign * step))
-                    if p[j] != c[j] and not any(np.array_equal(p, q) for q in pts):
-                        pts.append(p)
-            if pts:
-                return Batch("refine", done + 1, [p.tolist() for p in pts])
+        if proposal is not None:
+            return Batch("refine", done + 1, [np.asarray(p).tolist() for p in proposal])
         if s.sensitivity_points and not any(h["stage"] == "sensitivity" for h in history):
             pts = []
             k = s.sensitivity_points

@@ -73,6 +73,9 @@ class AnalysisSerializer(serializers.ModelSerializer):
             "finished",
             "error",
             "mf_table",
+            "vulnerability_version",
+            "trigger",
+            "reasons",
         ]
         read_only_fields = fields
 
@@ -113,6 +116,7 @@ class SiteDetailSerializer(SiteSerializer):
             "bounds",
             "bounds_wgs84",
             "parameters",
+            "stale_reasons",
             "created",
             "updated",
             "trajectories_url",
@@ -236,6 +240,8 @@ class ScenarioSerializer(serializers.ModelSerializer):
             "finished",
             "elapsed_s",
             "error",
+            "input_fingerprint",
+            "reused_from",
         ]
         read_only_fields = fields
 

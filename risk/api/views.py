@@ -254,6 +254,27 @@ class TrailSectionViewSet(_SiteFeatureViewSet):
         section = get_object_or_404(TrailSection.objects.select_related("site"), pk=pk)
         return Response(selectors.section_qra(section=section))
 
+    @extend_schema(
+        summary="The section's stored risk over time (before / after each re-run), each with "
+        "the versions of its inputs; optional ?fragmentation=&fences= filter",
+        parameters=CONFIGURATION_PARAMETERS,
+        responses=OpenApiTypes.OBJECT,
+    )
+    @action(detail=True, url_path="risk-history")
+    def risk_history(self, request, pk=None):
+        section = get_object_or_404(TrailSection, pk=pk)
+        fragmentation = flag(request, "fragmentation", None)  # omitted: every configuration
+        fences = flag(request, "fences", None)
+        return Response(
+            {
+                "section_id": section.pk,
+                "unit": "annual probability of loss of life (1/yr)",
+                "history": selectors.section_risk_history(
+                    section=section, fragmentation=fragmentation, fences=fences
+                ),
+            }
+        )
+
 
 @SITE_FILTER
 class FenceViewSet(_SiteFeatureViewSet):

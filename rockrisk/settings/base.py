@@ -151,6 +151,16 @@ CELERY_BROKER_TRANSPORT_OPTIONS = {
 CELERY_RESULT_EXPIRES = 24 * 3600
 CELERY_BROKER_CONNECTION_RETRY_ON_STARTUP = True
 CELERY_BEAT_SCHEDULER = "django_celery_beat.schedulers:DatabaseScheduler"
+# Synced into django_celery_beat's PeriodicTask table when the (one) beat starts; the interval
+# can then be changed in the admin. Ticks that wait longer than the interval expire unrun.
+_RERUN_INTERVAL_S = env_int("ROCKRISK_RERUN_INTERVAL_S", 10 * 60)
+CELERY_BEAT_SCHEDULE = {
+    "rerun-stale-sites": {
+        "task": "risk.rerun_stale_sites",
+        "schedule": float(_RERUN_INTERVAL_S),
+        "options": {"expires": max(1, _RERUN_INTERVAL_S - 30)},
+    },
+}
 CELERY_TIMEZONE = TIME_ZONE
 
 # --- Logging -------------------------------------------------------------------------------

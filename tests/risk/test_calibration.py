@@ -1,0 +1,158 @@
+"""Calibration runs on Celery (risk.calibration): a tiny search through real workers completes,
+is deterministic whatever the number of workers, is shown in the admin and is applied to a site
+in one step. In-process: an evaluation delivered twice is stored once."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+from django.core.exceptions import ValidationError
+
+from risk import calibration
+from risk.models import CalibrationEvaluation, CalibrationRun, Status
+from simulator import calibration as cal
+from simulator import simulate
+from simulator.scene import scene_from_dict
+
+SCENE = dict(
+    name="ramp",
+    terrain=dict(synthetic=dict(kind="profile", crs="EPSG:2056", cell_size=1.0, width=20.0,
+                                segments=[dict(length=20.0, slope_deg=40.0),
+                                          dict(length=50.0, slope_deg=0.0)])),
+    releases=dict(points=[[2.0, 10.0]], volumes=[1.0, 2.0], height=4.0, jitter=0.3,
+                  speed_jitter=0.3),
+    params=dict(min_fragment_volume=1e-3,
+                default_material=dict(slope_var=0.2, break_ratio=0.3)),
+)
+RANGES = {"a2": [0.6, 0.9], "et05": [10.0, 40.0]}
+SEARCH = {"n_lhs": 6, "refine_batches": 1, "population": 4, "sensitivity_points": 2}
+
+
+def _target() -> dict:
+    scene = scene_from_dict(SCENE)
+    params = cal.apply_parameters(scene.params, {"a2": 0.7562, "et05": 22.6})
+    res = simulate(scene.terrain, scene.releases, params, seed=11, n_releases=20)
+    return cal.target_from_deposits(res.deposits, description="synthetic ramp").to_json()
+
+
+def _start(site, target, **kw):
+    return calibration.calibration_start(
+        name="ramp", target=target, parameter_ranges=RANGES, site=site, scene=SCENE,
+        repetitions=8, simulation_seed=12, search=SEARCH, seed=3, **kw)
+
+
+def _wait(run, timeout=90.0) -> CalibrationRun:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        run.refresh_from_db()
+        if run.status in (Status.DONE, Status.FAILED):
+            break
+        time.sleep(0.2)
+    assert run.status == Status.DONE, f"run {run.status}: {run.error}"
+    return run
+
+
+def _evaluations(run):
+    return list(run.evaluations.order_by("index").values_list(
+        "index", "stage", "unit", "objective"))
+
+
+@pytest.mark.celery_worker
+@pytest.mark.django_db(transaction=True)
+def test_a_calibration_runs_on_workers_deterministically_and_applies_to_the_site(
+        start_worker, site, admin_client):
+    target = _target()
+    two = start_worker(concurrency=2)
+    first = _wait(_start(site, target))
+    two.stop()
+    start_worker(concurrency=1)
+    second = _wait(_start(site, target))
+
+    n = 6 + 4 + 2 * 2  # LHS, one CMA-ES batch of 4, 2 sensitivity values per parameter
+    assert first.n_evaluations == second.n_evaluations == n
+    assert _evaluations(first) == _evaluations(second)
+    assert first.best_parameters == second.best_parameters
+    assert first.best_epsilons == second.best_epsilons
+    assert first.sensitivity == second.sensitivity
+    assert set(first.best_parameters) == set(RANGES)
+    assert first.wall_time_s > 0 and first.finished is not None
+    stored = CalibrationEvaluation.objects.filter(run=first)
+    assert all(e.status == Status.DONE for e in stored)
+    # the best set is the lowest objective of the search stages (LHS + refinement)
+    search = stored.exclude(stage="sensitivity").order_by("objective", "index").first()
+    assert first.best_objective == search.objective
+    assert first.best_parameters == search.parameters
+
+    page = admin_client.get(f"/admin/risk/calibrationrun/{first.pk}/change/").content.decode()
+    assert "<svg" in page and "polyline" in page and "et05" in page
+
+    before = dict(site.parameters)
+    response = admin_client.post("/admin/risk/calibrationrun/", {
+        "action": "apply_to_site", "_selected_action": [first.pk]})
+    assert response.status_code == 302
+    site.refresh_from_db()
+    assert site.parameters["default_material"] == first.best_parameters
+    assert site.parameters["n_releases"] == before["n_releases"]
+    assert site.stale
+
+
+@pytest.mark.django_db
+def test_an_evaluation_delivered_twice_is_stored_once_and_apply_needs_a_result(site):
+    # no worker: on_commit never fires inside this test's transaction; drive it in-process
+    run = _start(site, _target())
+    with pytest.raises(ValidationError, match="no result"):
+        calibration.calibration_apply(run=run)
+    ev = run.evaluations.order_by("index").first()
+    assert run.evaluations.count() == 6
+    assert calibration.evaluation_run(evaluation_id=ev.pk) == "stored"
+    stored = CalibrationEvaluation.objects.get(pk=ev.pk)
+    assert calibration.evaluation_run(evaluation_id=ev.pk) == "already done"
+    assert CalibrationEvaluation.objects.get(pk=ev.pk).epsilons == stored.epsilons
+    # the next batch waits for the whole LHS batch
+    assert run.evaluations.count() == 6
+    for e in run.evaluations.exclude(pk=ev.pk):
+        calibration.evaluation_run(evaluation_id=e.pk)
+    assert run.evaluations.filter(stage="refine").count() == 4
+    while pending := list(run.evaluations.filter(status=Status.QUEUED)):
+        for e in pending:
+            calibration.evaluation_run(evaluation_id=e.pk)
+    run.refresh_from_db()
+    assert run.status == Status.DONE and run.n_evaluations == 14
+    site = calibration.calibration_apply(run=run)
+    assert site.parameters["default_material"] == run.best_parameters
+
+
+@pytest.mark.django_db
+def test_bad_inputs_are_refused(site):
+    with pytest.raises(ValidationError, match="low < high"):
+        calibration.calibration_start(name="x", target=_target(), site=site, scene=SCENE,
+                                      parameter_ranges={"a2": [1.0, 0.5]})
+    with pytest.raises(ValidationError, match="curves"):
+        calibration.calibration_start(name="x", target={"cog": [0, 0]}, site=site,
+                                      scene=SCENE, parameter_ranges=RANGES)
+    with pytest.raises(ValidationError, match="volumes"):
+        calibration.calibration_start(name="x", target=_target(), site=site,
+                                      parameter_ranges=RANGES)
+
+
+@pytest.mark.django_db
+def test_a_site_without_scene_is_simulated_from_its_dem_and_sources(site):
+    from tests.risk.factories import X0, Y0, SourceAreaFactory
+
+    SourceAreaFactory(site=site)
+    # a measured deposit (m, in the site's SRID; m3) below the release area
+    target = calibration.calibration_target_from_fragments(
+        x=[X0 + 60, X0 + 62, X0 + 58], y=[Y0 - 60, Y0 - 70, Y0 - 75],
+        volumes=[0.5, 0.2, 0.1], release_point=(X0 + 60, Y0 - 12), description="event 1")
+    run = calibration.calibration_start(
+        name="site", target=target, parameter_ranges={"kna": [15.0, 25.0]}, site=site,
+        repetitions=2, search={"n_lhs": 2, "refine_batches": 0, "sensitivity_points": 0,
+                               "volumes": [0.5, 0.3]})
+    scene = calibration.run_scene(run)
+    assert scene.releases.volumes.tolist() == [0.5, 0.3] and len(scene.releases.points) > 0
+    for e in run.evaluations.all():
+        assert calibration.evaluation_run(evaluation_id=e.pk) == "stored"
+    run.refresh_from_db()
+    assert run.status == Status.DONE, run.error
+    assert set(run.best_epsilons) >= set(cal.CRITERIA)
