@@ -15,6 +15,7 @@ from __future__ import annotations
 import logging
 import socket
 import time
+import uuid
 from functools import lru_cache
 from pathlib import Path
 
@@ -235,7 +236,8 @@ def chunk_run(*, chunk_id: int) -> str:
 
     raster_path = _chunk_raster_path(chunk)
     raster_path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = raster_path.with_name(raster_path.stem + f".{socket.gethostname()}.tmp.npz")
+    # a temporary name of this run alone: two runs of one chunk may write at the same time
+    tmp = raster_path.with_name(f"{raster_path.stem}.{uuid.uuid4().hex}.tmp.npz")
     np.savez_compressed(tmp, **result.rasters)
     tmp.replace(raster_path)  # atomic; a duplicate run writes identical content
     if chunk.index == 0:
@@ -287,7 +289,7 @@ def _write_trajectories(result, scenario) -> None:
                       "coords": np.round(thinned[:, :3], 3).tolist()})
     path = trajectories_path(scenario.pk)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f"trajectories.{socket.gethostname()}.tmp")
+    tmp = path.with_name(f"trajectories.{uuid.uuid4().hex}.tmp")
     tmp.write_text(json.dumps({"srid": scenario.site.srid, "lines": lines}))
     tmp.replace(path)
 
