@@ -41,19 +41,19 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--target-events", type=int, default=100)
     ap.add_argument("--target-seed", type=int, default=1)
-    ap.add_argument("--repetitions", type=int, default=40, help="events per evaluation")
+    ap.add_argument("--repetitions", type=int, default=20, help="events per evaluation")
     ap.add_argument("--eval-seed", type=int, default=2)
     ap.add_argument("--spread", type=float, default=0.25, help="+- fraction of each value")
     ap.add_argument("--n-lhs", type=int, default=40)
     ap.add_argument("--refine", default="cmaes", choices=["cmaes", "compass"])
-    ap.add_argument("--refine-batches", type=int, default=40)
-    ap.add_argument("--population", type=int, default=0)
-    ap.add_argument("--polish-batches", type=int, default=0)
+    ap.add_argument("--refine-batches", type=int, default=45)
+    ap.add_argument("--population", type=int, default=16)
+    ap.add_argument("--polish-batches", type=int, default=5)
     ap.add_argument("--combine", default="sum", choices=["sum", "product"])
     ap.add_argument("--weight-fragments", type=float, default=1.0,
                     help="weight of the fragment-count error in the objective (thesis "
                     "criterion 7); the three epsilons weigh 1")
-    ap.add_argument("--weight-cog", type=float, default=0.0,
+    ap.add_argument("--weight-cog", type=float, default=0.1,
                     help="weight of the centre-of-gravity error (m) in the objective")
     ap.add_argument("--initial-step", type=float, default=0.2)
     ap.add_argument("--min-step", type=float, default=0.002)

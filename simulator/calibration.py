@@ -19,9 +19,10 @@ Pure (NumPy only, no Django). The pieces:
   (mean per event): errors ``cog_m`` (horizontal distance, m) and ``fragments_rel``
   (|N_sim - N_target| / N_target).
 - **The search** (:class:`SearchPlan`): a seeded Latin hypercube over the parameter ranges,
-  then batches of a compass (pattern) search around the best set (each batch: +- step along
-  every axis; step halved when a batch does not improve), then a one-at-a-time sensitivity
-  batch around the best set (thesis Fig. 5.15). The plan is a pure function of its settings
+  then refinement batches started at its best set: a seeded CMA-ES (default; optionally
+  followed by compass "polish" batches) or a compass (pattern) search (+- step along every
+  axis, step halved when a batch does not improve); then a one-at-a-time sensitivity batch
+  around the best set (thesis Fig. 5.15). The plan is a pure function of its settings
   and the completed evaluations (in index order), so the same seed gives the same evaluations
   and the same best set whoever evaluates them, in any order, on any number of workers.
   :func:`calibrate` runs it in-process; ``risk.calibration`` runs every evaluation as a
