@@ -65,7 +65,7 @@ def start_workers(n: int) -> list[subprocess.Popen]:
 
 def stop_workers(procs) -> None:
     for p in procs:
-        os.killpg(p.pid, signal.SIGTERM)
+        os.kill(p.pid, signal.SIGTERM)  # warm shutdown: the running task finishes
     for p in procs:
         p.wait(timeout=60)
 
