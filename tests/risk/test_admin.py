@@ -263,3 +263,9 @@ def test_analyses_are_read_only_with_progress(admin_client, site_with_classes):
     assert admin_client.get("/admin/risk/analysis/add/").status_code == 403
     scenario = analysis.scenarios.first()
     assert admin_client.get(f"/admin/risk/scenario/{scenario.pk}/change/").status_code == 200
+
+
+def test_risk_history_is_listed_read_only(admin_client):
+    response = admin_client.get("/admin/risk/risksnapshot/")
+    assert response.status_code == 200
+    assert admin_client.get("/admin/risk/risksnapshot/add/").status_code == 403
