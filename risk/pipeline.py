@@ -50,8 +50,11 @@ SOURCE_ORDER_SEED = 20201
 #: Trajectories (every fragment) of the first releases of chunk 0 of each scenario are kept
 #: for display, as a JSON file next to the rasters.
 TRAJECTORY_SAMPLE_RELEASES = 8
-#: A kept polyline is thinned to at most this many vertices.
-TRAJECTORY_MAX_VERTICES = 400
+#: At most this many polylines are kept per scenario (every release's first fragments before
+#: any release's later ones), each thinned to at most TRAJECTORY_MAX_VERTICES vertices, so the
+#: map's trajectory layer stays light.
+TRAJECTORY_MAX_LINES = 60
+TRAJECTORY_MAX_VERTICES = 120
 
 RASTER_KINDS = {
     # kind: (array in SimulationResult.rasters, unit shown, scale from SI)
@@ -278,7 +281,14 @@ def _write_trajectories(result, scenario) -> None:
     import json
 
     lines = []
-    for polyline, (release, fragment) in zip(result.trajectories, result.trajectory_ids):
+    ids = np.asarray(result.trajectory_ids).reshape(-1, 2)
+    # every release's first fragments before any release's later ones
+    order = np.lexsort((ids[:, 0], ids[:, 1])) if len(ids) else []
+    for index in order:
+        if len(lines) >= TRAJECTORY_MAX_LINES:
+            break
+        polyline = result.trajectories[index]
+        release, fragment = ids[index]
         step = max(1, int(np.ceil(len(polyline) / TRAJECTORY_MAX_VERTICES)))
         thinned = polyline[::step]
         if len(thinned) and not np.array_equal(thinned[-1], polyline[-1]):
