@@ -36,7 +36,7 @@ bench: setup
 
 lint:
 	$(VENV)/bin/ruff check .
-	$(VENV)/bin/cython-lint simulator/
+	PATH=$(VENV)/bin:$$PATH cython-lint --max-line-length 100 simulator/
 
 stop:
 	@scripts/demo.sh --stop

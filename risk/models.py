@@ -738,5 +738,5 @@ class RiskSnapshot(models.Model):
 
 # Inventories and magnitude-frequency fits, calibration runs (issue 6): their own modules,
 # imported here so that Django sees one models module.
-from .models_inventory import *  # noqa: E402, F401, F403
 from .models_calibration import *  # noqa: E402, F401, F403
+from .models_inventory import *  # noqa: E402, F401, F403

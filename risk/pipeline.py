@@ -206,14 +206,17 @@ def _json_keys(mapping: dict) -> dict[str, float]:
 
 
 def _chunk_raster_path(chunk: Chunk) -> Path:
-    return Path(settings.MEDIA_ROOT) / "scenarios" / str(chunk.scenario_id) / f"chunk-{chunk.index:05d}.npz"
+    folder = Path(settings.MEDIA_ROOT) / "scenarios" / str(chunk.scenario_id)
+    return folder / f"chunk-{chunk.index:05d}.npz"
 
 
 def chunk_run(*, chunk_id: int) -> str:
     """Simulate one chunk and store its result exactly once. Returns what happened."""
     from simulator import simulate
 
-    chunk = Chunk.objects.select_related("scenario__site", "scenario__volume_class").get(pk=chunk_id)
+    chunk = Chunk.objects.select_related("scenario__site", "scenario__volume_class").get(
+        pk=chunk_id
+    )
     if chunk.status == Status.DONE:
         return "already done"
     scenario = chunk.scenario

@@ -57,7 +57,7 @@ cdef struct MaterialC:
     double scale_exponent    # -, s of the scale-variant law (unused by the invariant law)
     double rolling_friction  # -, mu_r = tan(phi_r) of the rolling resistance (0 = off)
     double rolling_hop       # m, rolling regime: apex of the incoming hop <= rolling_hop
-    double rolling_roughness # m, adds rolling_roughness / R to mu_r (small blocks trapped)
+    double rolling_roughness  # m, adds rolling_roughness / R to mu_r (small blocks trapped)
     int law                  # LAW_*
 
 
