@@ -143,3 +143,51 @@ def session_worker(worker_env, celery_app):
     worker.wait_ready(celery_app)
     yield worker
     worker.stop()
+
+
+class BrokerQueue:
+    """Tasks sent to the real Redis broker, on a queue of the test's own that no worker reads.
+
+    ``tasks()`` takes every message off the queue: [(task name, args)], in the order sent.
+    """
+
+    def __init__(self, app, name: str):
+        self.app = app
+        self.name = name
+
+    def tasks(self) -> list[tuple[str, tuple]]:
+        out = []
+        with self.app.connection_for_read() as conn, conn.SimpleQueue(self.name) as queue:
+            while True:
+                try:
+                    message = queue.get(block=False)
+                except queue.Empty:
+                    return out
+                out.append((message.headers["task"], tuple(message.payload[0])))
+                message.ack()
+
+    def args(self, task: str) -> list:
+        """The first argument of every ``task`` sent (chunk or analysis ids), in order."""
+        return [args[0] for name, args in self.tasks() if name == task]
+
+    def delete(self) -> None:
+        with self.app.connection_for_write() as conn:
+            conn.default_channel.queue_delete(self.name)
+
+
+@pytest.fixture
+def broker_queue(celery_app):
+    """Route the project's tasks to a fresh queue on the real broker for one test.
+
+    The tasks are really sent (serialised, published to Redis); no worker consumes that queue,
+    so the test reads back exactly what the code under test sent. Routing goes through
+    Celery's own ``task_routes`` setting and is restored afterwards.
+    """
+    queue = BrokerQueue(celery_app, f"capture-{uuid.uuid4().hex[:12]}")
+    previous = celery_app.conf.task_routes
+    celery_app.conf.update(task_routes={"risk.*": {"queue": queue.name}})
+    try:
+        yield queue
+    finally:
+        celery_app.conf.update(task_routes=previous)
+        queue.delete()

@@ -457,13 +457,13 @@ def test_tablet_layout_keeps_the_map_usable(new_page, live_server, analysed):
 
 
 def test_admin_starts_an_analysis_and_sees_its_progress(
-    new_page, live_server, analysed, monkeypatch
+    new_page, live_server, analysed, broker_queue
 ):
-    """The POST is real (CSRF, permissions, services); only the hand-off to Celery is
-    replaced, so no task is left on the broker. Progress comes from polling the API."""
-    from risk import models, services
+    """The POST is real (CSRF, permissions, services, the hand-off to Celery): the chunks are
+    published to the real broker, on the test's own queue, which no worker consumes, so the
+    test moves the progress itself. Progress comes from polling the API."""
+    from risk import models
 
-    monkeypatch.setattr(services, "_pipeline_enqueue", lambda: None)
     page, log = new_page()
     open_map(page, live_server, analysed.site, username="admin")
     page.get_by_role("button", name="Start analysis").click()
@@ -473,8 +473,9 @@ def test_admin_starts_an_analysis_and_sees_its_progress(
     analysis = models.Analysis.objects.filter(site=analysed.site).order_by("-id").first()
     assert analysis.pk != analysed.analysis.pk
     assert page.locator("#analysis").get_attribute("data-analysis-id") == str(analysis.pk)
-    # half the chunks done: the poll shows it
     chunks = list(models.Chunk.objects.filter(scenario__analysis=analysis).order_by("id"))
+    assert sorted(broker_queue.args("risk.run_chunk")) == [c.pk for c in chunks]
+    # half the chunks done: the poll shows it
     models.Chunk.objects.filter(pk__in=[c.pk for c in chunks[: len(chunks) // 2]]).update(
         status=models.Status.DONE
     )

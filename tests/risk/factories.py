@@ -324,3 +324,12 @@ def thesis_site(site, n_sections: int = 1):
         for i in range(n_sections)
     ]
     return sections
+
+
+def chunk_ids(analysis_id: int) -> list[int]:
+    """The ids of every chunk of an analysis, sorted."""
+    from risk.models import Chunk
+
+    return sorted(
+        Chunk.objects.filter(scenario__analysis_id=analysis_id).values_list("id", flat=True)
+    )

@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 from django.core.files.uploadedfile import SimpleUploadedFile
 
-from risk import pipeline, services
+from risk import services
 from risk.models import (
     Fence,
     MagnitudeFrequencyTable,
@@ -231,25 +231,27 @@ def test_vulnerability_admin_refuses_values_outside_0_1(admin_client, site_with_
     assert Vulnerability.objects.get().value == 0.9
 
 
-def test_analyse_site_action_requests_and_enqueues(admin_client, site_with_classes, monkeypatch):
+def test_analyse_site_action_requests_and_enqueues(
+    admin_client, site_with_classes, broker_queue, django_capture_on_commit_callbacks
+):
     f.SourceAreaFactory(site=site_with_classes)
-    sent = []
-    monkeypatch.setattr(pipeline, "analysis_enqueue", sent.append)
-    response = admin_client.post(
-        "/admin/risk/site/",
-        {"action": "analyse_site", "_selected_action": [str(site_with_classes.pk)]},
-        follow=True,
-    )
+    with django_capture_on_commit_callbacks(execute=True):
+        response = admin_client.post(
+            "/admin/risk/site/",
+            {"action": "analyse_site", "_selected_action": [str(site_with_classes.pk)]},
+            follow=True,
+        )
     assert "analysis" in response.content.decode() and "requested" in response.content.decode()
     analysis = site_with_classes.analyses.get()
-    assert sent == [analysis.pk] and analysis.scenarios.count() == 24
-    # a second request while it is queued is refused with a message, not an error page
+    assert analysis.scenarios.count() == 24
+    assert sorted(broker_queue.args("risk.run_chunk")) == f.chunk_ids(analysis.pk)
+    # a second request while it runs is refused with a message, not an error page
     response = admin_client.post(
         "/admin/risk/site/",
         {"action": "analyse_site", "_selected_action": [str(site_with_classes.pk)]},
         follow=True,
     )
-    assert "still queued" in response.content.decode()
+    assert "still running" in response.content.decode()  # sent: the pipeline started it
 
 
 def test_analyses_are_read_only_with_progress(admin_client, site_with_classes):

@@ -9,7 +9,6 @@ import pytest
 from django.contrib.gis.geos import Point
 from django.test import Client
 
-from risk import pipeline
 from risk.models import Analysis, Deposit, TrailSection
 from tests.risk import factories as f
 
@@ -152,22 +151,23 @@ def test_fence_reduction_endpoint(engineer_client, site):
     assert body["total"]["relative"] == pytest.approx(0.8, abs=0.03)
 
 
-def test_analyse_starts_an_analysis_and_enqueues_it(admin_client, site_with_classes, monkeypatch):
+def test_analyse_starts_an_analysis_and_enqueues_it(
+    admin_client, site_with_classes, broker_queue, django_capture_on_commit_callbacks
+):
     f.SourceAreaFactory(site=site_with_classes)
-    sent = []
-    monkeypatch.setattr(pipeline, "analysis_enqueue", sent.append)
-    response = admin_client.post(f"/api/sites/{site_with_classes.pk}/analyse/")
+    with django_capture_on_commit_callbacks(execute=True):
+        response = admin_client.post(f"/api/sites/{site_with_classes.pk}/analyse/")
     assert response.status_code == 202, response.content
     body = response.json()
-    assert sent == [body["analysis_id"]]
+    assert sorted(broker_queue.args("risk.run_chunk")) == f.chunk_ids(body["analysis_id"])
     assert body["scenarios"] == 24 and body["chunks"] == 24 * 3
     progress = admin_client.get(f"/api/analyses/{body['analysis_id']}/").json()
-    assert progress["status"] == "queued"
+    assert progress["status"] == "running"  # handed to the workers
     assert progress["progress"] == {"chunks_done": 0, "chunks_total": 72, "fraction": 0.0}
     scenarios = admin_client.get(f"/api/sites/{site_with_classes.pk}/scenarios/").json()
     assert len(scenarios) == 24 and scenarios[0]["progress"]["chunks_total"] == 3
     again = admin_client.post(f"/api/sites/{site_with_classes.pk}/analyse/")
-    assert again.status_code == 400 and "still queued" in again.content.decode()
+    assert again.status_code == 400 and "still running" in again.content.decode()
     listed = admin_client.get(f"/api/scenarios/?analysis={body['analysis_id']}").json()
     assert len(listed) == 24
 

@@ -17,13 +17,19 @@ from simulator.scene import scene_from_dict
 
 SCENE = dict(
     name="ramp",
-    terrain=dict(synthetic=dict(kind="profile", crs="EPSG:2056", cell_size=1.0, width=20.0,
-                                segments=[dict(length=20.0, slope_deg=40.0),
-                                          dict(length=50.0, slope_deg=0.0)])),
-    releases=dict(points=[[2.0, 10.0]], volumes=[1.0, 2.0], height=4.0, jitter=0.3,
-                  speed_jitter=0.3),
-    params=dict(min_fragment_volume=1e-3,
-                default_material=dict(slope_var=0.2, break_ratio=0.3)),
+    terrain=dict(
+        synthetic=dict(
+            kind="profile",
+            crs="EPSG:2056",
+            cell_size=1.0,
+            width=20.0,
+            segments=[dict(length=20.0, slope_deg=40.0), dict(length=50.0, slope_deg=0.0)],
+        )
+    ),
+    releases=dict(
+        points=[[2.0, 10.0]], volumes=[1.0, 2.0], height=4.0, jitter=0.3, speed_jitter=0.3
+    ),
+    params=dict(min_fragment_volume=1e-3, default_material=dict(slope_var=0.2, break_ratio=0.3)),
 )
 RANGES = {"a2": [0.6, 0.9], "et05": [10.0, 40.0]}
 SEARCH = {"n_lhs": 6, "refine_batches": 1, "population": 4, "sensitivity_points": 2}
@@ -38,8 +44,17 @@ def _target() -> dict:
 
 def _start(site, target, **kw):
     return calibration.calibration_start(
-        name="ramp", target=target, parameter_ranges=RANGES, site=site, scene=SCENE,
-        repetitions=8, simulation_seed=12, search=SEARCH, seed=3, **kw)
+        name="ramp",
+        target=target,
+        parameter_ranges=RANGES,
+        site=site,
+        scene=SCENE,
+        repetitions=8,
+        simulation_seed=12,
+        search=SEARCH,
+        seed=3,
+        **kw,
+    )
 
 
 def _wait(run, timeout=90.0) -> CalibrationRun:
@@ -54,14 +69,16 @@ def _wait(run, timeout=90.0) -> CalibrationRun:
 
 
 def _evaluations(run):
-    return list(run.evaluations.order_by("index").values_list(
-        "index", "stage", "unit", "objective"))
+    return list(
+        run.evaluations.order_by("index").values_list("index", "stage", "unit", "objective")
+    )
 
 
 @pytest.mark.celery_worker
 @pytest.mark.django_db(transaction=True)
 def test_a_calibration_runs_on_workers_deterministically_and_applies_to_the_site(
-        start_worker, site, admin_client):
+    start_worker, site, admin_client
+):
     target = _target()
     two = start_worker(concurrency=2)
     first = _wait(_start(site, target))
@@ -88,8 +105,9 @@ def test_a_calibration_runs_on_workers_deterministically_and_applies_to_the_site
     assert "<svg" in page and "polyline" in page and "et05" in page
 
     before = dict(site.parameters)
-    response = admin_client.post("/admin/risk/calibrationrun/", {
-        "action": "apply_to_site", "_selected_action": [first.pk]})
+    response = admin_client.post(
+        "/admin/risk/calibrationrun/", {"action": "apply_to_site", "_selected_action": [first.pk]}
+    )
     assert response.status_code == 302
     site.refresh_from_db()
     assert site.parameters["default_material"] == first.best_parameters
@@ -126,14 +144,17 @@ def test_an_evaluation_delivered_twice_is_stored_once_and_apply_needs_a_result(s
 @pytest.mark.django_db
 def test_bad_inputs_are_refused(site):
     with pytest.raises(ValidationError, match="low < high"):
-        calibration.calibration_start(name="x", target=_target(), site=site, scene=SCENE,
-                                      parameter_ranges={"a2": [1.0, 0.5]})
+        calibration.calibration_start(
+            name="x", target=_target(), site=site, scene=SCENE, parameter_ranges={"a2": [1.0, 0.5]}
+        )
     with pytest.raises(ValidationError, match="curves"):
-        calibration.calibration_start(name="x", target={"cog": [0, 0]}, site=site,
-                                      scene=SCENE, parameter_ranges=RANGES)
+        calibration.calibration_start(
+            name="x", target={"cog": [0, 0]}, site=site, scene=SCENE, parameter_ranges=RANGES
+        )
     with pytest.raises(ValidationError, match="volumes"):
-        calibration.calibration_start(name="x", target=_target(), site=site,
-                                      parameter_ranges=RANGES)
+        calibration.calibration_start(
+            name="x", target=_target(), site=site, parameter_ranges=RANGES
+        )
 
 
 @pytest.mark.django_db
@@ -143,12 +164,20 @@ def test_a_site_without_scene_is_simulated_from_its_dem_and_sources(site):
     SourceAreaFactory(site=site)
     # a measured deposit (m, in the site's SRID; m3) below the release area
     target = calibration.calibration_target_from_fragments(
-        x=[X0 + 60, X0 + 62, X0 + 58], y=[Y0 - 60, Y0 - 70, Y0 - 75],
-        volumes=[0.5, 0.2, 0.1], release_point=(X0 + 60, Y0 - 12), description="event 1")
+        x=[X0 + 60, X0 + 62, X0 + 58],
+        y=[Y0 - 60, Y0 - 70, Y0 - 75],
+        volumes=[0.5, 0.2, 0.1],
+        release_point=(X0 + 60, Y0 - 12),
+        description="event 1",
+    )
     run = calibration.calibration_start(
-        name="site", target=target, parameter_ranges={"kna": [15.0, 25.0]}, site=site,
-        repetitions=2, search={"n_lhs": 2, "refine_batches": 0, "sensitivity_points": 0,
-                               "volumes": [0.5, 0.3]})
+        name="site",
+        target=target,
+        parameter_ranges={"kna": [15.0, 25.0]},
+        site=site,
+        repetitions=2,
+        search={"n_lhs": 2, "refine_batches": 0, "sensitivity_points": 0, "volumes": [0.5, 0.3]},
+    )
     scene = calibration.run_scene(run)
     assert scene.releases.volumes.tolist() == [0.5, 0.3] and len(scene.releases.points) > 0
     for e in run.evaluations.all():

@@ -9,7 +9,6 @@ import pytest
 from django.test import Client
 from django.urls import reverse
 
-from risk import pipeline
 from risk.api.urls import router
 from tests.risk import factories as f
 
@@ -85,16 +84,17 @@ def test_anonymous_and_engineers_are_sent_to_the_admin_login(path, engineer_clie
         assert response["Location"].startswith("/admin/login/")
 
 
-def test_engineers_read_everything_but_write_nothing(world, engineer_client, monkeypatch):
-    sent = []
-    monkeypatch.setattr(pipeline, "analysis_enqueue", sent.append)
+def test_engineers_read_everything_but_write_nothing(
+    world, engineer_client, broker_queue, django_capture_on_commit_callbacks
+):
     for url in api_urls(world):
         if url.endswith("/analyse/"):
             continue
         assert engineer_client.get(url).status_code == 200, url
     site = world["site"]
-    assert engineer_client.post(f"/api/sites/{site}/analyse/").status_code == 403
-    assert not sent
+    with django_capture_on_commit_callbacks(execute=True):
+        assert engineer_client.post(f"/api/sites/{site}/analyse/").status_code == 403
+    assert broker_queue.tasks() == []
     feature = {
         "type": "Feature",
         "geometry": json.loads(f.line((10, 20), (60, 20)).geojson),
@@ -111,11 +111,14 @@ def test_engineers_read_everything_but_write_nothing(world, engineer_client, mon
         assert response.status_code == 403, (method, url)
 
 
-def test_admins_write_and_start_analyses(world, admin_client, monkeypatch):
-    sent = []
-    monkeypatch.setattr(pipeline, "analysis_enqueue", sent.append)
-    response = admin_client.post(f"/api/sites/{world['site']}/analyse/")
-    assert response.status_code == 202 and sent == [response.json()["analysis_id"]]
+def test_admins_write_and_start_analyses(
+    world, admin_client, broker_queue, django_capture_on_commit_callbacks
+):
+    with django_capture_on_commit_callbacks(execute=True):
+        response = admin_client.post(f"/api/sites/{world['site']}/analyse/")
+    assert response.status_code == 202
+    sent = broker_queue.args("risk.run_chunk")
+    assert sent and sorted(sent) == f.chunk_ids(response.json()["analysis_id"])
     patch = admin_client.patch(
         f"/api/fences/{world['fence']}/",
         {"properties": {"height_m": 5}},
@@ -125,8 +128,7 @@ def test_admins_write_and_start_analyses(world, admin_client, monkeypatch):
     assert admin_client.delete(f"/api/sources/{world['source']}/").status_code == 204
 
 
-def test_csrf_is_enforced_for_session_writes(world, admin_user, monkeypatch):
-    monkeypatch.setattr(pipeline, "analysis_enqueue", lambda analysis_id: None)
+def test_csrf_is_enforced_for_session_writes(world, admin_user, broker_queue):
     client = Client(enforce_csrf_checks=True)
     client.force_login(admin_user)
     url = f"/api/sites/{world['site']}/analyse/"

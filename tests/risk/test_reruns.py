@@ -1,7 +1,8 @@
 """Staleness, input fingerprints and re-runs (risk.reruns), without workers.
 
-The chunks a re-run would send are caught (``run_chunk.delay`` is replaced); the end-to-end
-re-runs on real workers are in tests/pipeline/test_scheduled_reruns.py.
+The chunks a re-run sends are published to the real Redis broker on a queue of the test's own
+(``broker_queue``), which no worker consumes, and read back; the end-to-end re-runs on real
+workers are in tests/pipeline/test_scheduled_reruns.py.
 """
 
 from __future__ import annotations
@@ -24,13 +25,10 @@ CLASSES = [
 
 
 @pytest.fixture
-def sent(monkeypatch):
-    """Chunk ids the pipeline would send to the workers (after commit)."""
-    from risk import tasks
-
-    ids: list[int] = []
-    monkeypatch.setattr(tasks.run_chunk, "delay", lambda chunk_id: ids.append(chunk_id))
-    return ids
+def sent(broker_queue):
+    """``sent()``: the chunk ids published to the real broker so far (after commit), read back
+    from the test's own queue, which no worker consumes."""
+    return lambda: broker_queue.args("risk.run_chunk")
 
 
 def build(site):
@@ -297,7 +295,7 @@ def test_a_rerun_reuses_the_unchanged_scenarios_and_sends_only_the_changed_chunk
             assert all(c.status == Status.DONE and c.attempts == 0 and not c.worker for c in chunks)
     # what was sent after commit: exactly the chunks of the fenced scenarios
     expected = Chunk.objects.filter(scenario__analysis=analysis, scenario__fences=True)
-    assert sorted(sent) == sorted(expected.values_list("id", flat=True))
+    assert sorted(sent()) == sorted(expected.values_list("id", flat=True))
     assert not Site.objects.get(pk=built.pk).stale
 
 
@@ -343,7 +341,7 @@ def test_an_mf_change_only_recomputes_the_risk(built, sent, django_capture_on_co
     with django_capture_on_commit_callbacks(execute=True):
         outcome = reruns.site_rerun(site=built)
     assert outcome.action == "risk_only" and outcome.snapshots == 4  # 1 section x 4 configurations
-    assert built.analyses.count() == 1 and Chunk.objects.count() == chunks and sent == []
+    assert built.analyses.count() == 1 and Chunk.objects.count() == chunks and sent() == []
     assert not Site.objects.get(pk=built.pk).stale
     snapshot = RiskSnapshot.objects.get(
         section=built.trail_sections.get(), fragmentation=True, fences=False

@@ -331,11 +331,10 @@ def test_analysis_request_refuses_incomplete_or_busy_sites(site):
     assert Analysis.objects.count() == 1 and Scenario.objects.count() == 4
 
 
-def test_analysis_start_hands_the_analysis_to_the_pipeline(site_with_classes, monkeypatch):
-    from risk import pipeline
-
+def test_analysis_start_hands_the_analysis_to_the_pipeline(
+    site_with_classes, broker_queue, django_capture_on_commit_callbacks
+):
     f.SourceAreaFactory(site=site_with_classes)
-    sent = []
-    monkeypatch.setattr(pipeline, "analysis_enqueue", lambda analysis_id: sent.append(analysis_id))
-    analysis = services.analysis_start(site=site_with_classes)
-    assert sent == [analysis.pk]
+    with django_capture_on_commit_callbacks(execute=True):
+        analysis = services.analysis_start(site=site_with_classes)
+    assert sorted(broker_queue.args("risk.run_chunk")) == f.chunk_ids(analysis.pk)

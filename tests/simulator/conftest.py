@@ -3,4 +3,4 @@
 import os
 import sys
 
-sys.path.insert(0, os.path.dirname(__file__))     # sim_scenes, sim_reference
+sys.path.insert(0, os.path.dirname(__file__))  # sim_scenes, sim_reference

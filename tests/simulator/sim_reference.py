@@ -262,7 +262,7 @@ def fly(gr, b, rng, P, m, grad_max, stack, next_id, out, tiles=None, tile=8):
     h0 = b["z"] - gr.height(b["x"], b["y"])
     status = None
     small, v_ref = 0, 0.0
-    prev = (b["x"], b["y"], b["z"])          # previous contact point (m), for rolling friction
+    prev = (b["x"], b["y"], b["z"])  # previous contact point (m), for rolling friction
     if not h0 == h0:
         status = 2
     elif h0 < 0:
@@ -283,8 +283,11 @@ def fly(gr, b, rng, P, m, grad_max, stack, next_id, out, tiles=None, tile=8):
                 tfy = math.floor(((gr.y0 - b["y"]) * gr.inv - 0.5) / tile)
                 if 0 <= tfx < tiles.shape[1] and 0 <= tfy < tiles.shape[0]:
                     tb = tiles[tfy, tfx]
-                    a = ((tb[1] * b["vx"] if b["vx"] > 0 else tb[0] * b["vx"])
-                         + (tb[3] * b["vy"] if b["vy"] > 0 else tb[2] * b["vy"]) - b["vz"])
+                    a = (
+                        (tb[1] * b["vx"] if b["vx"] > 0 else tb[0] * b["vx"])
+                        + (tb[3] * b["vy"] if b["vy"] > 0 else tb[2] * b["vy"])
+                        - b["vz"]
+                    )
                     if vh > 0:
                         hmax = tile * gr.cs / vh
             disc = a * a + 2.0 * g * h0
@@ -307,7 +310,8 @@ def fly(gr, b, rng, P, m, grad_max, stack, next_id, out, tiles=None, tile=8):
             for _ in range(64):
                 mid = 0.5 * (lo + hi)
                 hm = (b["z"] + b["vz"] * mid - 0.5 * g * mid * mid) - gr.height(
-                    b["x"] + b["vx"] * mid, b["y"] + b["vy"] * mid)
+                    b["x"] + b["vx"] * mid, b["y"] + b["vy"] * mid
+                )
                 if hm >= 0.0:
                     lo, hlo = mid, hm
                 else:
@@ -322,7 +326,8 @@ def fly(gr, b, rng, P, m, grad_max, stack, next_id, out, tiles=None, tile=8):
                 contact = True
             else:
                 hm = (b["z"] + b["vz"] * hi - 0.5 * g * hi * hi) - gr.height(
-                    b["x"] + b["vx"] * hi, b["y"] + b["vy"] * hi)
+                    b["x"] + b["vx"] * hi, b["y"] + b["vy"] * hi
+                )
                 exit_flag = hm != hm
                 contact = not exit_flag
         b["x"], b["y"], b["z"] = x1, y1, z1
@@ -343,8 +348,9 @@ def fly(gr, b, rng, P, m, grad_max, stack, next_id, out, tiles=None, tile=8):
         win = (b["wx"], b["wy"], b["wz"])
         if m.get("rolling_friction", 0.0) > 0.0:
             dx, dy, dz = b["x"] - prev[0], b["y"] - prev[1], b["z"] - prev[2]
-            f = rolling_factor(vin, win, nrm, b["radius"], math.sqrt(dx * dx + dy * dy + dz * dz),
-                               m, g)
+            f = rolling_factor(
+                vin, win, nrm, b["radius"], math.sqrt(dx * dx + dy * dy + dz * dz), m, g
+            )
             if f == 0.0:
                 status = 0
                 break
@@ -359,8 +365,9 @@ def fly(gr, b, rng, P, m, grad_max, stack, next_id, out, tiles=None, tile=8):
         b["wx"], b["wy"], b["wz"] = w
         sp = math.sqrt(dot(v, v))
         if P["fragmentation"]:
-            vols = fragment_volumes(b["volume"], 0.5 * mass * vnr * vnr, m,
-                                    P["min_fragment_volume"])
+            vols = fragment_volumes(
+                b["volume"], 0.5 * mass * vnr * vnr, m, P["min_fragment_volume"]
+            )
             if len(vols) >= 2:
                 fs = sp * math.sqrt(1.0 - m["energy_loss"])
                 axis = tuple(x / sp for x in v) if sp > 0 else (0.0, 0.0, 1.0)
@@ -388,9 +395,11 @@ def fly(gr, b, rng, P, m, grad_max, stack, next_id, out, tiles=None, tile=8):
                         c["vx"], c["vy"], c["vz"] = (fs * d[0], fs * d[1], fs * d[2])
                     else:
                         c["vx"] = c["vy"] = c["vz"] = 0.0
-                    c["wx"], c["wy"], c["wz"] = (m["spin_factor"] * b["wx"],
-                                                 m["spin_factor"] * b["wy"],
-                                                 m["spin_factor"] * b["wz"])
+                    c["wx"], c["wy"], c["wz"] = (
+                        m["spin_factor"] * b["wx"],
+                        m["spin_factor"] * b["wy"],
+                        m["spin_factor"] * b["wz"],
+                    )
                     kids.append(c)
                 stack.extend(reversed(kids))
                 return steps
@@ -409,13 +418,33 @@ def fly(gr, b, rng, P, m, grad_max, stack, next_id, out, tiles=None, tile=8):
                 small = 0
         else:
             small = 0
-    out.append((b["x"], b["y"], b["z"], b["volume"], b["fragment"], b["parent"],
-                b["generation"], status))
+    out.append(
+        (b["x"], b["y"], b["z"], b["volume"], b["fragment"], b["parent"], b["generation"], status)
+    )
     return steps
 
 
-def simulate_release(z, x0, y0, cs, grad_max, points, volumes, height, v0, w0, jitter,
-                     speed_jitter, spin_jitter, P, m, seed, release, tiles=None, tile=8):
+def simulate_release(
+    z,
+    x0,
+    y0,
+    cs,
+    grad_max,
+    points,
+    volumes,
+    height,
+    v0,
+    w0,
+    jitter,
+    speed_jitter,
+    spin_jitter,
+    P,
+    m,
+    seed,
+    release,
+    tiles=None,
+    tile=8,
+):
     """Deposits [(x, y, z, volume, fragment, parent, generation, status), ...] of one release
     and the number of flight steps."""
     gr = Ground(z, x0, y0, cs)

@@ -67,8 +67,15 @@ def _deposits(rows):
 
 
 def test_target_is_the_mean_over_events_and_scores_itself_zero():
-    dep = _deposits([(0, 10.0, 1.0, 10.0), (0, 20.0, 1.0, 20.0),
-                     (1, 30.0, 2.0, 30.0), (1, 10.0, 2.0, 10.0), (1, 20.0, 2.0, 20.0)])
+    dep = _deposits(
+        [
+            (0, 10.0, 1.0, 10.0),
+            (0, 20.0, 1.0, 20.0),
+            (1, 30.0, 2.0, 30.0),
+            (1, 10.0, 2.0, 10.0),
+            (1, 20.0, 2.0, 20.0),
+        ]
+    )
     t = cal.target_from_deposits(dep, n=3)
     assert t.n_events == 2 and t.fragments == 2.5
     # runout curves: event 0 (10, 50), (20, 100); event 1 (10, 33.3), (20, 66.7), (30, 100);
@@ -100,22 +107,30 @@ def _quadratic(values):
 
 def test_plan_is_deterministic_whatever_the_order_evaluations_complete_in():
     ranges = {"et05": [10.0, 40.0], "a2": [0.5, 1.0]}
-    settings = cal.SearchSettings(n_lhs=8, refine_batches=30, polish_batches=3,
-                                  sensitivity_points=3, seed=2,
-                                  population=6)
+    settings = cal.SearchSettings(
+        n_lhs=8, refine_batches=30, polish_batches=3, sensitivity_points=3, seed=2, population=6
+    )
     a = cal.calibrate(_quadratic, ranges, settings)
     # the same plan, each batch's evaluations completed in reverse order
     space, plan, history = cal.ParameterSpace(ranges), cal.SearchPlan(2, settings), []
     while (batch := plan.next_batch(history)) is not None:
         start = len(history)
-        rows = [dict(index=start + i, stage=batch.stage, batch=batch.batch, unit=u,
-                     epsilons=_quadratic(space.values(u)))
-                for i, u in enumerate(batch.points)]
+        rows = [
+            dict(
+                index=start + i,
+                stage=batch.stage,
+                batch=batch.batch,
+                unit=u,
+                epsilons=_quadratic(space.values(u)),
+            )
+            for i, u in enumerate(batch.points)
+        ]
         for r in reversed(rows):
             r["objective"] = r["epsilons"]["objective"]
             history.append(r)
-    assert [h["unit"] for h in sorted(history, key=lambda h: h["index"])] == \
-        [h["unit"] for h in a["history"]]
+    assert [h["unit"] for h in sorted(history, key=lambda h: h["index"])] == [
+        h["unit"] for h in a["history"]
+    ]
     assert space.values(plan.best(history)["unit"]) == a["best_parameters"]
     assert a["best_parameters"]["a2"] == pytest.approx(0.7, abs=0.02)
     assert a["best_parameters"]["et05"] == pytest.approx(20.0, abs=0.6)
@@ -140,30 +155,45 @@ def test_bad_ranges_and_settings_are_parameter_errors():
 # --- recovery on a small synthetic target ------------------------------------------------------
 SMALL_SCENE = dict(
     name="ramp",
-    terrain=dict(synthetic=dict(kind="profile", crs="EPSG:2056", cell_size=1.0, width=20.0,
-                                segments=[dict(length=20.0, slope_deg=40.0),
-                                          dict(length=50.0, slope_deg=0.0)])),
-    releases=dict(points=[[2.0, 10.0]], volumes=[1.0, 2.0], height=4.0, jitter=0.3,
-                  speed_jitter=0.3),
-    params=dict(min_fragment_volume=1e-3,
-                default_material=dict(slope_var=0.2, break_ratio=0.3)),
+    terrain=dict(
+        synthetic=dict(
+            kind="profile",
+            crs="EPSG:2056",
+            cell_size=1.0,
+            width=20.0,
+            segments=[dict(length=20.0, slope_deg=40.0), dict(length=50.0, slope_deg=0.0)],
+        )
+    ),
+    releases=dict(
+        points=[[2.0, 10.0]], volumes=[1.0, 2.0], height=4.0, jitter=0.3, speed_jitter=0.3
+    ),
+    params=dict(min_fragment_volume=1e-3, default_material=dict(slope_var=0.2, break_ratio=0.3)),
 )
 TRUTH = {"a2": 0.7562, "et05": 22.6}
 RANGES = {"a2": [0.6, 0.9], "et05": [10.0, 40.0]}
 
 
-@pytest.mark.parametrize("refine, batches, population, budget",
-                         [("compass", 6, 0, 40), ("cmaes", 8, 6, 60)])
+@pytest.mark.parametrize(
+    "refine, batches, population, budget", [("compass", 6, 0, 40), ("cmaes", 8, 6, 60)]
+)
 def test_search_recovers_known_parameters_on_a_small_synthetic_target(
-        refine, batches, population, budget):
+    refine, batches, population, budget
+):
     scene = scene_from_dict(SMALL_SCENE)
     params = cal.apply_parameters(scene.params, TRUTH)
     res = simulate(scene.terrain, scene.releases, params, seed=11, n_releases=60)
     target = cal.target_from_deposits(res.deposits)
     evaluate = cal.scene_evaluator(scene, target, repetitions=40, seed=12)  # other seeds
-    settings = cal.SearchSettings(n_lhs=12, refine=refine, refine_batches=batches,
-                                  population=population, initial_step=0.25, min_step=0.02,
-                                  sensitivity_points=0, seed=3)
+    settings = cal.SearchSettings(
+        n_lhs=12,
+        refine=refine,
+        refine_batches=batches,
+        population=population,
+        initial_step=0.25,
+        min_step=0.02,
+        sensitivity_points=0,
+        seed=3,
+    )
     out = cal.calibrate(evaluate, RANGES, settings)
     assert out["n_evaluations"] <= budget
     for k, (lo, hi) in RANGES.items():

@@ -44,8 +44,15 @@ def test_run_writes_every_output(tmp_path, capsys):
     assert main(["run", str(sc), "--out", str(out)]) == 0
     assert "tiny: 15 releases" in capsys.readouterr().out
     scene = load_scene(sc)
-    for name in ("passages", "reach_count", "max_energy", "max_height", "deposit_count",
-                 "deposit_volume", "reach_probability"):
+    for name in (
+        "passages",
+        "reach_count",
+        "max_energy",
+        "max_height",
+        "deposit_count",
+        "deposit_volume",
+        "reach_probability",
+    ):
         with rasterio.open(out / f"{name}.tif") as ds:
             assert ds.crs == scene.terrain.crs
             assert ds.transform == scene.terrain.transform
@@ -69,8 +76,22 @@ def test_run_writes_every_output(tmp_path, capsys):
 def test_run_overrides_and_errors(tmp_path, capsys):
     sc = tmp_path / "tiny.yaml"
     sc.write_text(SCENE)
-    assert main(["run", str(sc), "--out", str(tmp_path / "o"), "--releases", "3", "--seed", "1",
-                 "--no-fragmentation"]) == 0
+    assert (
+        main(
+            [
+                "run",
+                str(sc),
+                "--out",
+                str(tmp_path / "o"),
+                "--releases",
+                "3",
+                "--seed",
+                "1",
+                "--no-fragmentation",
+            ]
+        )
+        == 0
+    )
     s = json.loads((tmp_path / "o" / "summary.json").read_text())
     assert s["n_releases"] == 3 and s["fragment_count"] == 3
     bad = tmp_path / "bad.yaml"
@@ -88,7 +109,17 @@ def test_shipped_scenes_load():
     assert foj.releases.volumes.min() == 0.5 and foj.releases.volumes.max() == 2.25
     m = foj.params.default_material
     assert (m.a1, m.a2, m.b1, m.b2, m.q1, m.q2, m.kna, m.knb, m.et05, m.cone_deg) == (
-        0.0031, 0.7562, -1.6125, 2.4875, -0.5125, 1.0, 19.54, -1.03, 22.6, 83.0)
+        0.0031,
+        0.7562,
+        -1.6125,
+        2.4875,
+        -0.5125,
+        1.0,
+        19.54,
+        -1.03,
+        22.6,
+        83.0,
+    )
     # the plane is 9 m below the release point, 42.4 degrees, 19 m high
     x, y = foj.releases.points[0]
     assert foj.releases.height == 9.0
@@ -99,8 +130,11 @@ def test_shipped_scenes_load():
 
 
 def test_profile_terrain_and_scene_errors(tmp_path):
-    t = profile_terrain([{"drop": 10.0, "slope_deg": 45.0}, {"length": 5.0, "slope_deg": 0}],
-                        cell_size=0.5, width=4.0)
+    t = profile_terrain(
+        [{"drop": 10.0, "slope_deg": 45.0}, {"length": 5.0, "slope_deg": 0}],
+        cell_size=0.5,
+        width=4.0,
+    )
     assert t.height_at(0.25, 2.0) == pytest.approx(9.75)
     assert t.height_at(12.0, 2.0) == pytest.approx(0.0)
     with pytest.raises(ParameterError):

@@ -10,7 +10,7 @@ from simulator import _trajectory as K
 
 @pytest.mark.parametrize("aperture", [10.0, 83.0, 150.0, 180.0])
 def test_cone_directions_uniform_on_the_cap(aperture):
-    rng = np.random.default_rng(12345)           # test input only
+    rng = np.random.default_rng(12345)  # test input only
     n = 40000
     axis = np.array([0.3, -0.5, 0.8])
     axis /= np.linalg.norm(axis)
@@ -22,7 +22,7 @@ def test_cone_directions_uniform_on_the_cap(aperture):
     # uniform on the cap <=> cos(angle) uniform on [cos(half), 1]: KS distance
     u = np.sort((1 - c) / (1 - math.cos(half)))
     ks = np.max(np.abs(u - (np.arange(1, n + 1) - 0.5) / n))
-    assert ks < 1.63 / math.sqrt(n)              # 1 % critical value
+    assert ks < 1.63 / math.sqrt(n)  # 1 % critical value
     # azimuth uniform around the axis
     e1 = np.cross(axis, [0, 0, 1.0])
     e1 /= np.linalg.norm(e1)
@@ -30,7 +30,7 @@ def test_cone_directions_uniform_on_the_cap(aperture):
     phi = np.arctan2(d @ e2, d @ e1)
     hist, _ = np.histogram(phi, bins=12, range=(-math.pi, math.pi))
     chi2 = np.sum((hist - n / 12) ** 2 / (n / 12))
-    assert chi2 < 24.7                           # 11 dof, 1 %
+    assert chi2 < 24.7  # 11 dof, 1 %
     # mean direction is the axis
     m = d.mean(axis=0)
     assert np.dot(m / np.linalg.norm(m), axis) > 0.999

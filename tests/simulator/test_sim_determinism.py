@@ -8,8 +8,12 @@ from simulator import ControlLine, Fence, Releases, SimulationParams, merge_resu
 
 def _scene():
     t = profile(40.0, 50.0, 50.0, ny=40)
-    rel = Releases([[3.0, 15.0], [4.0, 25.0], [2.5, 20.0]], volumes=[0.8, 1.5], height=2.0,
-                   velocity=(1.0, 0.0, 0.0))
+    rel = Releases(
+        [[3.0, 15.0], [4.0, 25.0], [2.5, 20.0]],
+        volumes=[0.8, 1.5],
+        height=2.0,
+        velocity=(1.0, 0.0, 0.0),
+    )
     lines = [ControlLine([[30.0, 0.5], [30.0, 39.5]]), ControlLine([[60.0, 0.5], [60.0, 39.5]])]
     fences = [Fence([[70.0, 0.5], [70.0, 39.5]], height=2.0, capacity_kj=100.0)]
     p = SimulationParams(min_fragment_volume=1e-3)
@@ -39,7 +43,7 @@ def test_chunked_equals_unchunked(split):
     for n in split:
         parts.append(simulate(t, rel, p, release_start=start, n_releases=n, **kw))
         start += n
-    merged = merge_results(parts[::-1])          # any order
+    merged = merge_results(parts[::-1])  # any order
     _assert_same(full, merged)
 
 

@@ -46,8 +46,9 @@ def test_rotated_or_sheared_transform():
 
 def test_nodata_everywhere():
     with pytest.raises(TerrainError, match="nodata"):
-        Terrain.from_array(np.full((5, 5), -9999.0), origin_x=0, origin_y=5, crs="EPSG:2056",
-                           nodata=-9999.0)
+        Terrain.from_array(
+            np.full((5, 5), -9999.0), origin_x=0, origin_y=5, crs="EPSG:2056", nodata=-9999.0
+        )
     with pytest.raises(TerrainError, match="nodata"):
         Terrain.from_array(np.full((5, 5), np.nan), origin_x=0, origin_y=5, crs="EPSG:2056")
 
@@ -64,8 +65,9 @@ def test_bad_dem_shapes_and_values():
     with pytest.raises(TerrainError, match="cell_size"):
         Terrain.from_array(Z, origin_x=0, origin_y=0, cell_size=-1, crs="EPSG:2056")
     with pytest.raises(TerrainError, match="land-cover"):
-        Terrain.from_array(Z, origin_x=0, origin_y=0, crs="EPSG:2056",
-                           landcover=np.zeros((3, 3), int))
+        Terrain.from_array(
+            Z, origin_x=0, origin_y=0, crs="EPSG:2056", landcover=np.zeros((3, 3), int)
+        )
 
 
 def test_missing_dem_file(tmp_path):
@@ -95,33 +97,44 @@ def test_bad_release_points_and_vectors():
         Releases([[1.0, 2.0]], jitter=-0.1)
 
 
-@pytest.mark.parametrize("kw,match", [
-    (dict(cone_deg=200.0), "cone_deg"),
-    (dict(cone_deg=0.0), "cone_deg"),
-    (dict(kna=-1.0), "kna"),
-    (dict(kn_max=0.0), "kn_max"),
-    (dict(et05=0.0), "et05"),
-    (dict(break_ratio=1.0), "break_ratio"),
-    (dict(energy_loss=1.0), "energy_loss"),
-    (dict(spin_factor=2.0), "spin_factor"),
-    (dict(slope_var=2.0), "slope_var"),
-    (dict(a1=float("nan")), "a1"),
-    (dict(b1="x"), "b1"),
-    (dict(scale_exponent=-1.0), "scale_exponent"),
-])
+@pytest.mark.parametrize(
+    "kw,match",
+    [
+        (dict(cone_deg=200.0), "cone_deg"),
+        (dict(cone_deg=0.0), "cone_deg"),
+        (dict(kna=-1.0), "kna"),
+        (dict(kn_max=0.0), "kn_max"),
+        (dict(et05=0.0), "et05"),
+        (dict(break_ratio=1.0), "break_ratio"),
+        (dict(energy_loss=1.0), "energy_loss"),
+        (dict(spin_factor=2.0), "spin_factor"),
+        (dict(slope_var=2.0), "slope_var"),
+        (dict(a1=float("nan")), "a1"),
+        (dict(b1="x"), "b1"),
+        (dict(scale_exponent=-1.0), "scale_exponent"),
+    ],
+)
 def test_bad_material(kw, match):
     with pytest.raises(ParameterError, match=match):
         Material(**kw)
 
 
-@pytest.mark.parametrize("kw,match", [
-    (dict(dt=0.0), "dt"), (dict(dt=5.0), "dt"), (dict(stop_speed=-1), "stop_speed"),
-    (dict(max_impacts=0), "max_impacts"), (dict(max_time=0), "max_time"),
-    (dict(contact_tolerance=0), "contact_tolerance"),
-    (dict(min_fragment_volume=0), "min_fragment_volume"), (dict(density=-5), "density"),
-    (dict(materials={1: "rock"}), "Material"), (dict(default_material=None), "Material"),
-    (dict(max_step=0.001), "max_step"),
-])
+@pytest.mark.parametrize(
+    "kw,match",
+    [
+        (dict(dt=0.0), "dt"),
+        (dict(dt=5.0), "dt"),
+        (dict(stop_speed=-1), "stop_speed"),
+        (dict(max_impacts=0), "max_impacts"),
+        (dict(max_time=0), "max_time"),
+        (dict(contact_tolerance=0), "contact_tolerance"),
+        (dict(min_fragment_volume=0), "min_fragment_volume"),
+        (dict(density=-5), "density"),
+        (dict(materials={1: "rock"}), "Material"),
+        (dict(default_material=None), "Material"),
+        (dict(max_step=0.001), "max_step"),
+    ],
+)
 def test_bad_params(kw, match):
     with pytest.raises(ParameterError, match=match):
         SimulationParams(**kw)
@@ -154,7 +167,7 @@ def test_simulate_argument_errors():
     with pytest.raises(ParameterError, match="Fence"):
         simulate(t, rel, fences=[ControlLine([[0, 0], [1, 1]])])
     p = SimulationParams()
-    p.dt = -1.0                      # mutated after construction: re-validated
+    p.dt = -1.0  # mutated after construction: re-validated
     with pytest.raises(ParameterError, match="dt"):
         simulate(t, rel, p)
 

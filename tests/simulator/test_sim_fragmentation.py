@@ -41,15 +41,18 @@ def test_no_break_below_the_threshold():
     assert len(vols) == 0 and work[0] < 0.5
 
 
-@pytest.mark.parametrize("kw", [
-    dict(b1=0.0, b2=1.0),                 # b = 1: ln b = 0
-    dict(q1=0.0, q2=0.0),                 # q = 0: no largest fragment
-    dict(q1=0.0, q2=1.0),                 # q = 1: the block itself
-    dict(b1=0.0, b2=1.2, q1=0.0, q2=0.9),  # D_f < 0
-    dict(b1=0.0, b2=50.0, q1=0.0, q2=0.05),  # D_f close to 3: many fragments
-    dict(scale_exponent=0.5),
-    dict(scale_exponent=3.0),
-])
+@pytest.mark.parametrize(
+    "kw",
+    [
+        dict(b1=0.0, b2=1.0),  # b = 1: ln b = 0
+        dict(q1=0.0, q2=0.0),  # q = 0: no largest fragment
+        dict(q1=0.0, q2=1.0),  # q = 1: the block itself
+        dict(b1=0.0, b2=1.2, q1=0.0, q2=0.9),  # D_f < 0
+        dict(b1=0.0, b2=50.0, q1=0.0, q2=0.05),  # D_f close to 3: many fragments
+        dict(scale_exponent=0.5),
+        dict(scale_exponent=3.0),
+    ],
+)
 def test_degenerate_cases_conserve_volume(kw):
     for V in (1e-3, 0.7, 5.0):
         vols, work = K._fragment_volumes(V, 1e6, _m(break_ratio=0.0, **kw), 1e-5)
@@ -60,10 +63,17 @@ def test_degenerate_cases_conserve_volume(kw):
 
 
 @settings(max_examples=400, deadline=None)
-@given(V=st.floats(1e-5, 50.0), ekn=st.floats(0.0, 1e8), b1=st.floats(-5, 5),
-       b2=st.floats(-2, 6), q1=st.floats(-2, 2), q2=st.floats(-0.5, 1.5),
-       br=st.floats(0.0, 0.99), vmin=st.floats(1e-8, 1e-2),
-       s=st.one_of(st.none(), st.floats(0.0, 3.0)))
+@given(
+    V=st.floats(1e-5, 50.0),
+    ekn=st.floats(0.0, 1e8),
+    b1=st.floats(-5, 5),
+    b2=st.floats(-2, 6),
+    q1=st.floats(-2, 2),
+    q2=st.floats(-0.5, 1.5),
+    br=st.floats(0.0, 0.99),
+    vmin=st.floats(1e-8, 1e-2),
+    s=st.one_of(st.none(), st.floats(0.0, 3.0)),
+)
 def test_volume_conserved_over_random_impacts(V, ekn, b1, b2, q1, q2, br, vmin, s):
     m = _m(b1=b1, b2=b2, q1=q1, q2=q2, break_ratio=br, scale_exponent=s)
     vols, work = K._fragment_volumes(V, ekn, m, vmin)
@@ -80,11 +90,13 @@ def test_kernel_run_conserves_volume_per_release():
     from sim_scenes import profile
 
     from simulator import Releases, SimulationParams, simulate
+
     t = profile(45.0, 40.0, 40.0, ny=30)
     vols = [0.5, 1.2, 2.0]
     rel = Releases([[3.0, 15.0]], volumes=vols, height=8.0)
-    r = simulate(t, rel, SimulationParams(min_fragment_volume=1e-4), fragmentation=True,
-                 seed=5, n_releases=4)
+    r = simulate(
+        t, rel, SimulationParams(min_fragment_volume=1e-4), fragmentation=True, seed=5, n_releases=4
+    )
     d = r.deposits
     assert r.stats["breaks"] > 0
     for k in range(4):

@@ -18,9 +18,25 @@ def _compare(t, rel, p, fragmentation, seed, n):
     rows = []
     for k in range(n):
         out, steps = ref.simulate_release(
-            t.elevation, x0, y0, t.cell_size, t.grad_max, rel.points, rel.volumes, rel.height,
-            rel.velocity, rel.spin, rel.jitter, rel.speed_jitter, rel.spin_jitter, P, m, seed, k,
-            t.slope_tiles(8) if p.adaptive else None)
+            t.elevation,
+            x0,
+            y0,
+            t.cell_size,
+            t.grad_max,
+            rel.points,
+            rel.volumes,
+            rel.height,
+            rel.velocity,
+            rel.spin,
+            rel.jitter,
+            rel.speed_jitter,
+            rel.spin_jitter,
+            P,
+            m,
+            seed,
+            k,
+            t.slope_tiles(8) if p.adaptive else None,
+        )
         rows += [(k,) + o for o in out]
         steps_ref += steps
     d = r.deposits
@@ -95,6 +111,7 @@ def test_rebound_matches():
 
 def test_rough_terrain_with_fragmentation():
     from simulator import Terrain
+
     rng = np.random.default_rng(3)
     nx, ny = 50, 20
     z = np.tile((nx - np.arange(nx) - 0.5) * 0.8, (ny, 1)) + rng.normal(0, 0.5, (ny, nx))

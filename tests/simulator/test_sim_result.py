@@ -19,16 +19,28 @@ from simulator import (
 def _run(n=8, **kw):
     t = profile(40.0, 40.0, 40.0, ny=30)
     rel = Releases([[3.0, 15.0]], volumes=[1.0], height=2.0)
-    return t, simulate(t, rel, SimulationParams(min_fragment_volume=1e-3),
-                       control_lines=[ControlLine([[45.0, 0.5], [45.0, 29.5]])],
-                       seed=1, n_releases=n, **kw)
+    return t, simulate(
+        t,
+        rel,
+        SimulationParams(min_fragment_volume=1e-3),
+        control_lines=[ControlLine([[45.0, 0.5], [45.0, 29.5]])],
+        seed=1,
+        n_releases=n,
+        **kw,
+    )
 
 
 def test_rasters_and_summary():
     t, r = _run()
     ras = r.rasters
-    assert set(ras) == {"passages", "reach_count", "max_energy", "max_height",
-                        "deposit_count", "deposit_volume"}
+    assert set(ras) == {
+        "passages",
+        "reach_count",
+        "max_energy",
+        "max_height",
+        "deposit_count",
+        "deposit_volume",
+    }
     for v in ras.values():
         assert v.shape == t.shape
     assert ras["passages"].dtype == np.int64 and ras["reach_count"].dtype == np.int64
@@ -37,7 +49,7 @@ def test_rasters_and_summary():
     assert np.all(ras["reach_count"] <= r.n_releases)
     assert np.all(ras["reach_count"] <= ras["passages"])
     rp = r.reach_probability()
-    assert rp.max() <= 1.0 and rp.max() == 1.0            # the source cell is always reached
+    assert rp.max() <= 1.0 and rp.max() == 1.0  # the source cell is always reached
     s = r.summary()
     json.dumps(s)
     assert s["fragment_count"] == len(r.deposits)
@@ -45,8 +57,9 @@ def test_rasters_and_summary():
     assert sum(s["rbsd"]["counts"]) == len(r.deposits)
     assert abs(s["total_volume_m3"] - 8.0) < 1e-9
     assert "deposit_centre_of_gravity" in s and 0 in s["control_lines"]
-    assert s["status"]["stopped"] + s["status"]["exited"] + s["status"]["limit"] + \
-        s["status"]["stopped_by_fence"] == len(r.deposits)
+    assert s["status"]["stopped"] + s["status"]["exited"] + s["status"]["limit"] + s["status"][
+        "stopped_by_fence"
+    ] == len(r.deposits)
 
 
 def test_npz_round_trip(tmp_path):
@@ -78,7 +91,7 @@ def test_memory_grows_with_outputs_not_steps():
 def test_landcover_materials():
     t0 = profile(40.0, 40.0, 40.0, ny=20)
     lc = np.zeros(t0.shape, dtype=int)
-    lc[:, 40:] = 7                                       # a "forest" on the runout
+    lc[:, 40:] = 7  # a "forest" on the runout
     t = Terrain(t0.elevation, t0.transform, t0.crs, landcover=lc)
     rel = Releases([[3.0, 10.0]], volumes=[1.0], height=2.0)
     sticky = Material(kna=2.0, kn_max=0.2, et05=0.5)

@@ -36,21 +36,24 @@ def _mat(**kw):
 
 
 # ---- parameters -------------------------------------------------------------------------------
-@pytest.mark.parametrize("kw, match", [
-    (dict(rolling_friction=-0.1), "rolling_friction"),
-    (dict(rolling_friction=2.5), "rolling_friction .* must be <= 2"),
-    (dict(rolling_friction=float("nan")), "rolling_friction must be finite"),
-    (dict(rolling_friction="steep"), "rolling_friction must be a number"),
-    (dict(rolling_hop=-0.5), "rolling_hop .* must be >= 0"),
-    (dict(rolling_hop=float("inf")), "rolling_hop must be finite"),
-])
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        (dict(rolling_friction=-0.1), "rolling_friction"),
+        (dict(rolling_friction=2.5), "rolling_friction .* must be <= 2"),
+        (dict(rolling_friction=float("nan")), "rolling_friction must be finite"),
+        (dict(rolling_friction="steep"), "rolling_friction must be a number"),
+        (dict(rolling_hop=-0.5), "rolling_hop .* must be >= 0"),
+        (dict(rolling_hop=float("inf")), "rolling_hop must be finite"),
+    ],
+)
 def test_bad_rolling_parameters(kw, match):
     with pytest.raises(ParameterError, match=match):
         Material(**kw)
 
 
 def test_defaults_and_bounds():
-    assert Material().rolling_friction == 0.0          # off: the thesis/RockGIS behaviour
+    assert Material().rolling_friction == 0.0  # off: the thesis/RockGIS behaviour
     assert Material().rolling_hop == 0.5
     Material(rolling_friction=0.0)
     Material(rolling_friction=2.0, rolling_hop=0.0)
@@ -61,11 +64,11 @@ def test_defaults_and_bounds():
 # ---- the law at one impact ----------------------------------------------------------------------
 def test_factor_by_hand():
     R = 0.5
-    v = np.array([3.0, 0.0, -0.5])                     # small hop on flat ground
-    w = np.array([0.0, 3.0 / R, 0.0])                  # rolling
+    v = np.array([3.0, 0.0, -0.5])  # small hop on flat ground
+    w = np.array([0.0, 3.0 / R, 0.0])  # rolling
     n = np.array([0.0, 0.0, 1.0])
     m = Material(rolling_friction=0.3, rolling_hop=0.5).as_kernel_dict()
-    ek = 0.5 * (v @ v) + 0.2 * R * R * (w @ w)         # J/kg
+    ek = 0.5 * (v @ v) + 0.2 * R * R * (w @ w)  # J/kg
     f = K._rolling_factor(v, w, n, R, 2.0, m, G)
     assert f == pytest.approx(math.sqrt(1.0 - 0.3 * G * 1.0 * 2.0 / ek), rel=1e-14)
     assert f == ref.rolling_factor(tuple(v), tuple(w), tuple(n), R, 2.0, m, G)
@@ -82,24 +85,37 @@ def test_factor_by_hand():
 def test_slope_enters_through_cos_beta():
     R, d, mu = 0.4, 1.5, 0.5
     beta = math.radians(30.0)
-    n = np.array([math.sin(beta), 0.0, math.cos(beta)])      # plane falling towards +x
+    n = np.array([math.sin(beta), 0.0, math.cos(beta)])  # plane falling towards +x
     v = 4.0 * np.array([math.cos(beta), 0.0, -math.sin(beta)]) - 0.2 * n
     w = np.zeros(3)
     m = Material(rolling_friction=mu).as_kernel_dict()
     ek = 0.5 * (v @ v)
     assert K._rolling_factor(v, w, n, R, d, m, G) == pytest.approx(
-        math.sqrt(1.0 - mu * G * math.cos(beta) * d / ek), rel=1e-13)
+        math.sqrt(1.0 - mu * G * math.cos(beta) * d / ek), rel=1e-13
+    )
 
 
 finite = st.floats(-20.0, 20.0, allow_nan=False)
 
 
 @settings(max_examples=300, deadline=None)
-@given(vx=finite, vy=finite, vz=st.floats(-20.0, -0.01), wx=finite, wy=finite, wz=finite,
-       nx=st.floats(-0.7, 0.7), ny=st.floats(-0.7, 0.7), R=st.floats(0.01, 6.0),
-       d=st.floats(0.0, 50.0), mu=st.floats(0.0, 2.0), hop=st.floats(0.0, 5.0))
-def test_factor_in_unit_interval_and_matches_reference(vx, vy, vz, wx, wy, wz, nx, ny, R, d, mu,
-                                                        hop):
+@given(
+    vx=finite,
+    vy=finite,
+    vz=st.floats(-20.0, -0.01),
+    wx=finite,
+    wy=finite,
+    wz=finite,
+    nx=st.floats(-0.7, 0.7),
+    ny=st.floats(-0.7, 0.7),
+    R=st.floats(0.01, 6.0),
+    d=st.floats(0.0, 50.0),
+    mu=st.floats(0.0, 2.0),
+    hop=st.floats(0.0, 5.0),
+)
+def test_factor_in_unit_interval_and_matches_reference(
+    vx, vy, vz, wx, wy, wz, nx, ny, R, d, mu, hop
+):
     n = np.array([nx, ny, 1.0])
     n /= np.linalg.norm(n)
     v, w = np.array([vx, vy, vz]), np.array([wx, wy, wz])
@@ -149,13 +165,21 @@ def test_without_rolling_friction_blocks_roll_off_a_gentle_plane():
 def test_runout_on_flat_shortens_as_mu_grows(slope_var):
     t = plane(0.0, nx=300, ny=30)
     R = (0.75 / math.pi) ** (1.0 / 3.0)
-    rel = Releases([[3.0, 15.0]], volumes=[1.0], height=0.0, velocity=(8.0, 0.0, 0.0),
-                   spin=(0.0, 8.0 / R, 0.0), jitter=0.5, speed_jitter=0.2)
+    rel = Releases(
+        [[3.0, 15.0]],
+        volumes=[1.0],
+        height=0.0,
+        velocity=(8.0, 0.0, 0.0),
+        spin=(0.0, 8.0 / R, 0.0),
+        jitter=0.5,
+        speed_jitter=0.2,
+    )
     med = []
     for mu in (0.0, 0.05, 0.1, 0.2, 0.4, 0.8):
         m = Material(slope_var=slope_var, aspect_var=0.66 * slope_var, rolling_friction=mu)
-        d = simulate(t, rel, SimulationParams(default_material=m), fragmentation=False, seed=4,
-                     n_releases=12).deposits
+        d = simulate(
+            t, rel, SimulationParams(default_material=m), fragmentation=False, seed=4, n_releases=12
+        ).deposits
         assert np.all(d["status"] == STATUS_STOPPED)
         med.append(float(np.median(d["runout"])))
     assert all(a > b for a, b in zip(med, med[1:], strict=False)), med
@@ -165,14 +189,27 @@ def test_runout_on_flat_shortens_as_mu_grows(slope_var):
 
 def test_zero_rolling_friction_changes_nothing():
     t = profile(40.0, 50.0, 50.0, ny=40)
-    rel = Releases([[3.0, 15.0], [4.0, 25.0]], volumes=[0.8, 1.5], height=2.0,
-                   velocity=(1.0, 0.0, 0.0))
+    rel = Releases(
+        [[3.0, 15.0], [4.0, 25.0]], volumes=[0.8, 1.5], height=2.0, velocity=(1.0, 0.0, 0.0)
+    )
     lines = [ControlLine([[30.0, 0.5], [30.0, 39.5]])]
-    a = simulate(t, rel, SimulationParams(min_fragment_volume=1e-3), control_lines=lines,
-                 seed=3, n_releases=6)
+    a = simulate(
+        t,
+        rel,
+        SimulationParams(min_fragment_volume=1e-3),
+        control_lines=lines,
+        seed=3,
+        n_releases=6,
+    )
     m = Material(rolling_friction=0.0, rolling_hop=7.0)
-    b = simulate(t, rel, SimulationParams(min_fragment_volume=1e-3, default_material=m),
-                 control_lines=lines, seed=3, n_releases=6)
+    b = simulate(
+        t,
+        rel,
+        SimulationParams(min_fragment_volume=1e-3, default_material=m),
+        control_lines=lines,
+        seed=3,
+        n_releases=6,
+    )
     _assert_same(a, b)
     assert a.stats["rolling_stops"] == 0
 
@@ -180,11 +217,14 @@ def test_zero_rolling_friction_changes_nothing():
 def test_rolling_friction_is_deterministic_and_chunkable():
     t = profile(35.0, 40.0, 80.0, ny=30)
     rel = Releases([[3.0, 15.0]], volumes=[1.0, 0.3], height=1.0)
-    p = SimulationParams(min_fragment_volume=1e-3,
-                         default_material=Material(rolling_friction=0.4, rolling_hop=1.0))
+    p = SimulationParams(
+        min_fragment_volume=1e-3, default_material=Material(rolling_friction=0.4, rolling_hop=1.0)
+    )
     full = simulate(t, rel, p, seed=11, n_releases=6)
-    parts = [simulate(t, rel, p, seed=11, release_start=s, n_releases=k)
-             for s, k in ((0, 1), (1, 3), (4, 2))]
+    parts = [
+        simulate(t, rel, p, seed=11, release_start=s, n_releases=k)
+        for s, k in ((0, 1), (1, 3), (4, 2))
+    ]
     _assert_same(full, merge_results(parts))
     again = simulate(t, rel, p, seed=11, n_releases=6)
     _assert_same(full, again)
@@ -194,14 +234,19 @@ def test_material_classes_keep_their_own_rolling_friction():
     # west half (class 1) resists rolling, east half (class 2) does not
     t0 = plane(12.0, nx=240, ny=40)
     lc = np.ones(t0.shape, dtype=np.int32)
-    lc[:20, :] = 2                                         # rows 0..19: the north half
-    t = Terrain.from_array(t0.elevation, origin_x=0.0, origin_y=40.0, crs="EPSG:2056",
-                           landcover=lc)
+    lc[:20, :] = 2  # rows 0..19: the north half
+    t = Terrain.from_array(t0.elevation, origin_x=0.0, origin_y=40.0, crs="EPSG:2056", landcover=lc)
     p = SimulationParams(materials={1: _mat(rolling_friction=0.5), 2: _mat()})
-    r = simulate(t, Releases([[5.0, 10.0], [5.0, 30.0]], jitter=0.5), p, fragmentation=False,
-                 seed=2, n_releases=8)
+    r = simulate(
+        t,
+        Releases([[5.0, 10.0], [5.0, 30.0]], jitter=0.5),
+        p,
+        fragmentation=False,
+        seed=2,
+        n_releases=8,
+    )
     d = r.deposits
-    south = d["release"] % 2 == 0                           # y = 10: class 1
+    south = d["release"] % 2 == 0  # y = 10: class 1
     assert np.all(d["status"][south] == STATUS_STOPPED)
     assert np.all(d["status"][~south] == STATUS_EXITED)
 
@@ -219,8 +264,9 @@ def test_reference_plane_with_rolling_friction(adaptive):
 def test_reference_profile_with_rolling_friction_and_fragmentation():
     t = profile(45.0, 25.0, 25.0, ny=20)
     rel = Releases([[2.0, 10.0]], volumes=[1.0], height=6.0, jitter=0.3)
-    p = SimulationParams(min_fragment_volume=5e-3,
-                         default_material=Material(rolling_friction=0.3, rolling_hop=1.0))
+    p = SimulationParams(
+        min_fragment_volume=5e-3, default_material=Material(rolling_friction=0.3, rolling_hop=1.0)
+    )
     r = _compare(t, rel, p, True, 3, 2)
     assert r.stats["breaks"] > 0
 
@@ -231,10 +277,14 @@ def test_reference_rough_terrain_with_rolling_stops():
     z = np.tile((nx - np.arange(nx) - 0.5) * 0.3, (ny, 1)) + rng.normal(0, 0.2, (ny, nx))
     t = Terrain.from_array(z, origin_x=0, origin_y=ny, crs="EPSG:2056")
     rel = Releases([[4.0, 10.0]], volumes=[0.6, 1.0], height=1.0, jitter=0.5)
-    p = SimulationParams(min_fragment_volume=1e-2, stop_speed=0.0, settle_hops=100000,
-                         default_material=Material(rolling_friction=0.6, rolling_hop=1.0))
+    p = SimulationParams(
+        min_fragment_volume=1e-2,
+        stop_speed=0.0,
+        settle_hops=100000,
+        default_material=Material(rolling_friction=0.6, rolling_hop=1.0),
+    )
     r = _compare(t, rel, p, True, 11, 4)
-    assert r.stats["rolling_stops"] > 0                     # the "energy used up" branch ran
+    assert r.stats["rolling_stops"] > 0  # the "energy used up" branch ran
 
 
 # ---- size dependence: rolling_roughness ------------------------------------------------------

@@ -16,7 +16,7 @@ def test_bilinear_between_cell_centres():
     assert t.height_at(101.0, 199.0) == 0.0
     assert t.height_at(103.0, 197.0) == 5.0
     assert t.height_at(102.0, 198.0) == pytest.approx(2.0)
-    assert np.isnan(t.height_at(100.5, 199.0))            # outside the centres' hull
+    assert np.isnan(t.height_at(100.5, 199.0))  # outside the centres' hull
     assert t.bounds == (100.0, 196.0, 104.0, 200.0)
     out = K._ground(t.elevation, 100.0, 200.0, 2.0, np.array([[102.0, 198.0]]))
     # dz/dx = (b + d w)/cs with b = 1, d = 2, w = 0.5 -> 1; dz/dy = -(c + d u)/cs = -1.5
@@ -25,7 +25,7 @@ def test_bilinear_between_cell_centres():
 
 
 def test_plane_normal_is_exact():
-    x = (np.arange(10) + 0.5)
+    x = np.arange(10) + 0.5
     z = np.tile(30 - x * np.tan(np.radians(30)), (6, 1))
     t = Terrain.from_array(z, origin_x=0, origin_y=6, crs="EPSG:2056")
     out = K._ground(t.elevation, 0.0, 6.0, 1.0, np.array([[3.3, 2.2], [7.9, 4.1]]))
@@ -39,14 +39,33 @@ def test_from_geotiff_with_nodata_and_landcover(tmp_path):
     z[:, :3] = -9999
     tr = Affine(2.0, 0, 500000.0, 0, -2.0, 5200000.0)
     path = tmp_path / "dem.tif"
-    with rasterio.open(path, "w", driver="GTiff", width=30, height=20, count=1,
-                       dtype="float32", crs="EPSG:32632", transform=tr, nodata=-9999) as dst:
+    with rasterio.open(
+        path,
+        "w",
+        driver="GTiff",
+        width=30,
+        height=20,
+        count=1,
+        dtype="float32",
+        crs="EPSG:32632",
+        transform=tr,
+        nodata=-9999,
+    ) as dst:
         dst.write(z, 1)
     lc = np.zeros((20, 30), dtype="int16")
     lc[:, 15:] = 2
     lpath = tmp_path / "lc.tif"
-    with rasterio.open(lpath, "w", driver="GTiff", width=30, height=20, count=1,
-                       dtype="int16", crs="EPSG:32632", transform=tr) as dst:
+    with rasterio.open(
+        lpath,
+        "w",
+        driver="GTiff",
+        width=30,
+        height=20,
+        count=1,
+        dtype="int16",
+        crs="EPSG:32632",
+        transform=tr,
+    ) as dst:
         dst.write(lc, 1)
     t = Terrain.from_geotiff(path, landcover=lpath)
     assert t.crs.to_epsg() == 32632 and t.transform == tr and t.cell_size == 2.0
@@ -54,15 +73,24 @@ def test_from_geotiff_with_nodata_and_landcover(tmp_path):
     assert t.landcover[0, 20] == 2
     assert np.isnan(t.height_at(500003.0, 5199990.0))
     geo = tmp_path / "geo.tif"
-    with rasterio.open(geo, "w", driver="GTiff", width=30, height=20, count=1,
-                       dtype="float32", crs="EPSG:4326", transform=Affine(0.001, 0, 7, 0,
-                                                                          -0.001, 46)) as dst:
+    with rasterio.open(
+        geo,
+        "w",
+        driver="GTiff",
+        width=30,
+        height=20,
+        count=1,
+        dtype="float32",
+        crs="EPSG:4326",
+        transform=Affine(0.001, 0, 7, 0, -0.001, 46),
+    ) as dst:
         dst.write(z, 1)
     with pytest.raises(TerrainError, match="geographic"):
         Terrain.from_geotiff(geo)
     nocrs = tmp_path / "nocrs.tif"
-    with rasterio.open(nocrs, "w", driver="GTiff", width=30, height=20, count=1,
-                       dtype="float32", transform=tr) as dst:
+    with rasterio.open(
+        nocrs, "w", driver="GTiff", width=30, height=20, count=1, dtype="float32", transform=tr
+    ) as dst:
         dst.write(z, 1)
     with pytest.raises(TerrainError, match="no CRS"):
         Terrain.from_geotiff(nocrs)
@@ -70,11 +98,18 @@ def test_from_geotiff_with_nodata_and_landcover(tmp_path):
 
 def test_blocks_over_nodata_have_left_the_terrain():
     from simulator import STATUS_EXITED, Releases, SimulationParams, simulate
+
     z = np.tile(np.linspace(60, 0, 60), (20, 1))
-    z[:, 40:] = -9999.0                                   # a hole down the slope
+    z[:, 40:] = -9999.0  # a hole down the slope
     t = Terrain.from_array(z, origin_x=0, origin_y=20, crs="EPSG:2056", nodata=-9999.0)
-    r = simulate(t, Releases([[5.0, 10.0]], volumes=[1.0], height=1.0), SimulationParams(),
-                 fragmentation=False, seed=1, n_releases=5)
+    r = simulate(
+        t,
+        Releases([[5.0, 10.0]], volumes=[1.0], height=1.0),
+        SimulationParams(),
+        fragmentation=False,
+        seed=1,
+        n_releases=5,
+    )
     d = r.deposits
     assert np.all(d["status"] == STATUS_EXITED)
     assert np.all(d["x"] <= 40.0 + 1e-9)
