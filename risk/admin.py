@@ -983,8 +983,17 @@ from .models import CalibrationEvaluation, CalibrationRun  # noqa: E402
 
 class CalibrationEvaluationInline(admin.TabularInline):
     model = CalibrationEvaluation
-    fields = ("index", "stage", "batch", "status", "parameters_text", "epsilons_text",
-              "objective", "worker", "elapsed_s")
+    fields = (
+        "index",
+        "stage",
+        "batch",
+        "status",
+        "parameters_text",
+        "epsilons_text",
+        "objective",
+        "worker",
+        "elapsed_s",
+    )
     readonly_fields = fields
     extra = 0
     can_delete = False
@@ -1011,14 +1020,36 @@ class CalibrationEvaluationInline(admin.TabularInline):
 class CalibrationRunAdmin(admin.ModelAdmin):
     """Read-only results of a calibration; the action copies the best set to the run's site."""
 
-    list_display = ("name", "site", "status", "n_evaluations", "best_objective", "wall_time_s",
-                    "created")
+    list_display = (
+        "name",
+        "site",
+        "status",
+        "n_evaluations",
+        "best_objective",
+        "wall_time_s",
+        "created",
+    )
     list_filter = ("status",)
     actions = ["apply_to_site"]
     inlines = [CalibrationEvaluationInline]
-    fields = ("name", "site", "status", "error", "results", "sensitivity_plot",
-              "parameter_ranges", "repetitions", "simulation_seed", "search", "seed",
-              "n_evaluations", "wall_time_s", "created", "started", "finished")
+    fields = (
+        "name",
+        "site",
+        "status",
+        "error",
+        "results",
+        "sensitivity_plot",
+        "parameter_ranges",
+        "repetitions",
+        "simulation_seed",
+        "search",
+        "seed",
+        "n_evaluations",
+        "wall_time_s",
+        "created",
+        "started",
+        "finished",
+    )
     readonly_fields = fields
 
     def has_add_permission(self, request, obj=None):
@@ -1030,18 +1061,34 @@ class CalibrationRunAdmin(admin.ModelAdmin):
             return "-"
         ranges = obj.parameter_ranges or {}
         rows = "".join(
-            format_html("<tr><td>{}</td><td>{}</td><td>[{}, {}]</td></tr>", k,
-                        f"{v:.6g}", *(f"{b:.4g}" for b in ranges.get(k, ["", ""])))
+            format_html(
+                "<tr><td>{}</td><td>{}</td><td>[{}, {}]</td></tr>",
+                k,
+                f"{v:.6g}",
+                *(f"{b:.4g}" for b in ranges.get(k, ["", ""])),
+            )
             for k, v in sorted(obj.best_parameters.items())
         )
         eps = obj.best_epsilons or {}
-        erows = "".join(format_html("<tr><td>{}</td><td>{}</td></tr>", k, f"{eps[k]:.5g}")
-                        for k in ("rbsd", "runout", "cumulative_volume", "cog_m",
-                                  "fragments_rel", "objective", "fragments") if k in eps)
+        erows = "".join(
+            format_html("<tr><td>{}</td><td>{}</td></tr>", k, f"{eps[k]:.5g}")
+            for k in (
+                "rbsd",
+                "runout",
+                "cumulative_volume",
+                "cog_m",
+                "fragments_rel",
+                "objective",
+                "fragments",
+            )
+            if k in eps
+        )
         return format_html(
-            '<table><tr><th>parameter</th><th>best</th><th>range</th></tr>{}</table>'
-            '<table><tr><th>criterion</th><th>value</th></tr>{}</table>',
-            _mark_safe(rows), _mark_safe(erows))
+            "<table><tr><th>parameter</th><th>best</th><th>range</th></tr>{}</table>"
+            "<table><tr><th>criterion</th><th>value</th></tr>{}</table>",
+            _mark_safe(rows),
+            _mark_safe(erows),
+        )
 
     @admin.display(description="sensitivity (one at a time, around the best set)")
     def sensitivity_plot(self, obj):
@@ -1061,11 +1108,13 @@ class CalibrationRunAdmin(admin.ModelAdmin):
             try:
                 site = calibration_services.calibration_apply(run=run)
             except ValidationError as exc:
-                self.message_user(request, f"{run.name}: {' '.join(exc.messages)}",
-                                  messages.ERROR)
+                self.message_user(request, f"{run.name}: {' '.join(exc.messages)}", messages.ERROR)
                 continue
-            self.message_user(request, f"{run.name}: best set applied to {site}; the site is "
-                              "marked stale.", messages.SUCCESS)
+            self.message_user(
+                request,
+                f"{run.name}: best set applied to {site}; the site is marked stale.",
+                messages.SUCCESS,
+            )
 
 
 from .models import RiskSnapshot  # noqa: E402
@@ -1075,8 +1124,16 @@ from .models import RiskSnapshot  # noqa: E402
 class RiskSnapshotAdmin(admin.ModelAdmin):
     """The risk history: each section's QRA with the input versions it came from (read-only)."""
 
-    list_display = ("section", "fragmentation", "fences", "total_risk", "mf_table_version",
-                    "vulnerability_version", "analysis", "created")
+    list_display = (
+        "section",
+        "fragmentation",
+        "fences",
+        "total_risk",
+        "mf_table_version",
+        "vulnerability_version",
+        "analysis",
+        "created",
+    )
     list_filter = ("site", "fragmentation", "fences")
     ordering = ("-created",)
 

@@ -27,8 +27,14 @@ from django.utils import timezone
 from .models import CalibrationEvaluation, CalibrationRun, Site, Status
 
 __all__ = [
-    "calibration_start", "calibration_enqueue", "evaluation_run", "calibration_advance",
-    "calibration_apply", "calibration_target_from_fragments", "run_scene", "run_history",
+    "calibration_start",
+    "calibration_enqueue",
+    "evaluation_run",
+    "calibration_advance",
+    "calibration_apply",
+    "calibration_target_from_fragments",
+    "run_scene",
+    "run_history",
 ]
 
 #: Site parameter keys that belong to the risk pipeline, not to SimulationParams.
@@ -46,8 +52,12 @@ def _validate(*, target: dict, parameter_ranges: dict, search: dict, scene: dict
         cal.SearchSettings.from_json(settings)
         unknown = set((search or {}).get("weights") or {}) - set(cal.CRITERIA)
         if unknown:
-            raise ValidationError({"search": f"unknown objective weights {sorted(unknown)}; "
-                                             f"criteria: {list(cal.CRITERIA)}."})
+            raise ValidationError(
+                {
+                    "search": f"unknown objective weights {sorted(unknown)}; "
+                    f"criteria: {list(cal.CRITERIA)}."
+                }
+            )
         if scene:
             from simulator.scene import scene_from_dict
 
@@ -88,13 +98,18 @@ def calibration_start(
         raise ValidationError("A calibration needs a site or a scene to simulate.")
     if not scene and not (search or {}).get("volumes"):
         raise ValidationError({"search": "Give search['volumes'] (m3): the released blocks."})
-    _validate(target=target, parameter_ranges=parameter_ranges, search=search or {},
-              scene=scene)
+    _validate(target=target, parameter_ranges=parameter_ranges, search=search or {}, scene=scene)
     with transaction.atomic():
         run = CalibrationRun(
-            name=name, site=site, scene=scene or {}, target=target,
-            parameter_ranges=parameter_ranges, repetitions=repetitions,
-            simulation_seed=simulation_seed, search=search or {}, seed=seed,
+            name=name,
+            site=site,
+            scene=scene or {},
+            target=target,
+            parameter_ranges=parameter_ranges,
+            repetitions=repetitions,
+            simulation_seed=simulation_seed,
+            search=search or {},
+            seed=seed,
         )
         run.full_clean()
         run.save()
@@ -108,10 +123,14 @@ def calibration_enqueue(*, run_id: int) -> int:
     Safe to call again, e.g. after every worker died. Returns the number of tasks sent.
     """
     CalibrationRun.objects.filter(pk=run_id, status=Status.QUEUED).update(
-        status=Status.RUNNING, started=timezone.now())
-    pending = list(CalibrationEvaluation.objects.filter(run_id=run_id)
-                   .exclude(status__in=[Status.DONE, Status.FAILED])
-                   .order_by("index").values_list("id", flat=True))
+        status=Status.RUNNING, started=timezone.now()
+    )
+    pending = list(
+        CalibrationEvaluation.objects.filter(run_id=run_id)
+        .exclude(status__in=[Status.DONE, Status.FAILED])
+        .order_by("index")
+        .values_list("id", flat=True)
+    )
     if pending:
         _send(pending)
         return len(pending)
@@ -140,9 +159,9 @@ def _plan(run: CalibrationRun):
 def run_history(run: CalibrationRun) -> list[dict]:
     """The run's evaluations as the plan reads them (index order)."""
     rows = run.evaluations.order_by("index").values(
-        "index", "stage", "batch", "unit", "parameters", "epsilons", "objective", "status")
-    return [dict(r, objective=r["objective"] if r["status"] == Status.DONE else None)
-            for r in rows]
+        "index", "stage", "batch", "unit", "parameters", "epsilons", "objective", "status"
+    )
+    return [dict(r, objective=r["objective"] if r["status"] == Status.DONE else None) for r in rows]
 
 
 def calibration_advance(*, run_id: int) -> int:
@@ -163,14 +182,19 @@ def calibration_advance(*, run_id: int) -> int:
             start = len(history)
             rows = [
                 CalibrationEvaluation(
-                    run=run, index=start + i, stage=batch.stage, batch=batch.batch, unit=u,
+                    run=run,
+                    index=start + i,
+                    stage=batch.stage,
+                    batch=batch.batch,
+                    unit=u,
                     parameters=space.values(u),
                 )
                 for i, u in enumerate(batch.points)
             ]
             created = CalibrationEvaluation.objects.bulk_create(rows)
             CalibrationRun.objects.filter(pk=run.pk).update(
-                n_evaluations=start + len(rows), status=Status.RUNNING)
+                n_evaluations=start + len(rows), status=Status.RUNNING
+            )
             _send([r.pk for r in created])
             return len(created)
         done = [h for h in history if h["objective"] is not None]
@@ -209,8 +233,9 @@ def run_scene(run: CalibrationRun):
     parameters = {k: v for k, v in (site.parameters or {}).items() if k not in _RISK_KEYS}
     terrain = pipeline.site_terrain(site)
     params, release_kwargs = pipeline.simulation_params(parameters, volumes)
-    releases = Releases(points=pipeline.source_points(site, terrain), volumes=volumes,
-                        **release_kwargs)
+    releases = Releases(
+        points=pipeline.source_points(site, terrain), volumes=volumes, **release_kwargs
+    )
     return Scene(name=site.slug, terrain=terrain, releases=releases, params=params)
 
 
@@ -223,18 +248,21 @@ def evaluation_run(*, evaluation_id: int) -> str:
     if ev.status in (Status.DONE, Status.FAILED):
         return "already done"
     run = ev.run
-    CalibrationEvaluation.objects.filter(pk=ev.pk, status__in=[Status.QUEUED, Status.RUNNING]
-                                         ).update(status=Status.RUNNING,
-                                                  attempts=F("attempts") + 1,
-                                                  worker=socket.gethostname())
+    CalibrationEvaluation.objects.filter(
+        pk=ev.pk, status__in=[Status.QUEUED, Status.RUNNING]
+    ).update(status=Status.RUNNING, attempts=F("attempts") + 1, worker=socket.gethostname())
     started = time.perf_counter()
     errors: dict[str, Any] | None = None
     message = ""
     try:
         scene = run_scene(run)
         evaluate = cal.scene_evaluator(
-            scene, cal.Target.from_json(run.target), repetitions=run.repetitions,
-            seed=int(run.simulation_seed), weights=(run.search or {}).get("weights"))
+            scene,
+            cal.Target.from_json(run.target),
+            repetitions=run.repetitions,
+            seed=int(run.simulation_seed),
+            weights=(run.search or {}).get("weights"),
+        )
         errors = evaluate(ev.parameters)
     except SimulatorError as exc:  # a parameter set the simulator rejects: scored +inf
         message = str(exc)
@@ -276,7 +304,8 @@ def calibration_apply(*, run: CalibrationRun, site: Site | None = None) -> Site:
     top = {k: v for k, v in run.best_parameters.items() if k not in _MATERIAL_FIELDS}
     parameters["default_material"] = {**(parameters.get("default_material") or {}), **material}
     if parameters.get("materials"):
-        parameters["materials"] = {code: {**m, **material}
-                                   for code, m in parameters["materials"].items()}
+        parameters["materials"] = {
+            code: {**m, **material} for code, m in parameters["materials"].items()
+        }
     parameters.update(top)
     return services.site_update(site=site, parameters=parameters)

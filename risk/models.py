@@ -703,11 +703,18 @@ class RiskSnapshot(models.Model):
     fragmentation = models.BooleanField()
     fences = models.BooleanField()
     analysis = models.ForeignKey(
-        Analysis, null=True, blank=True, on_delete=models.SET_NULL, related_name="+",
+        Analysis,
+        null=True,
+        blank=True,
+        on_delete=models.SET_NULL,
+        related_name="+",
         help_text="The done analysis whose reach probabilities were used.",
     )
     mf_table = models.ForeignKey(
-        MagnitudeFrequencyTable, null=True, blank=True, on_delete=models.SET_NULL,
+        MagnitudeFrequencyTable,
+        null=True,
+        blank=True,
+        on_delete=models.SET_NULL,
         related_name="+",
     )
     mf_table_version = models.PositiveIntegerField(

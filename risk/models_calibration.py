@@ -27,18 +27,26 @@ class CalibrationRun(models.Model):
 
     # Status values are risk.models.Status's (queued, running, done, failed); not imported to
     # keep this module free of a circular import with risk.models.
-    STATUS_CHOICES = [("queued", "Queued"), ("running", "Running"), ("done", "Done"),
-                      ("failed", "Failed")]
+    STATUS_CHOICES = [
+        ("queued", "Queued"),
+        ("running", "Running"),
+        ("done", "Done"),
+        ("failed", "Failed"),
+    ]
 
     site = models.ForeignKey(
-        "risk.Site", on_delete=models.SET_NULL, null=True, blank=True,
+        "risk.Site",
+        on_delete=models.SET_NULL,
+        null=True,
+        blank=True,
         related_name="calibration_runs",
         help_text="The site whose DEM, source points and parameters are simulated (when no "
         "scene is given) and to which the best set can be applied.",
     )
     name = models.CharField(max_length=200)
     scene = models.JSONField(
-        default=dict, blank=True,
+        default=dict,
+        blank=True,
         help_text="Optional simulator scene mapping (simulator.scene format; synthetic "
         "terrain or a DEM path on the server). Empty: the site's DEM, source points and "
         "parameters, with 'volumes' of the settings (m3) as the released blocks.",
@@ -53,15 +61,18 @@ class CalibrationRun(models.Model):
         "as a1, b2, kna, cone_deg (deg), or SimulationParams scalars), in their units.",
     )
     repetitions = models.PositiveIntegerField(
-        default=100, validators=[MinValueValidator(1)],
+        default=100,
+        validators=[MinValueValidator(1)],
         help_text="Simulated events (independent random streams) averaged per parameter set "
         "(thesis: 1000).",
     )
     simulation_seed = models.BigIntegerField(
-        default=0, help_text="Seed of the evaluation events (the same events for every set).",
+        default=0,
+        help_text="Seed of the evaluation events (the same events for every set).",
     )
     search = models.JSONField(
-        default=dict, blank=True,
+        default=dict,
+        blank=True,
         help_text="simulator.calibration.SearchSettings fields: n_lhs, refine_batches, "
         "initial_step, min_step (fractions of each range), sensitivity_points, "
         "sensitivity_span; plus 'weights' {criterion: weight} of the objective and 'volumes' "
@@ -71,21 +82,25 @@ class CalibrationRun(models.Model):
     status = models.CharField(max_length=10, choices=STATUS_CHOICES, default="queued")
     error = models.TextField(blank=True)
     best_parameters = models.JSONField(
-        null=True, blank=True, help_text="The best set found ({name: value}).")
+        null=True, blank=True, help_text="The best set found ({name: value})."
+    )
     best_epsilons = models.JSONField(
-        null=True, blank=True,
+        null=True,
+        blank=True,
         help_text="Its errors: epsilons rbsd, runout, cumulative_volume; cog_m (m); "
         "fragments_rel; objective; fragments (per event).",
     )
     best_objective = models.FloatField(null=True, blank=True)
     sensitivity = models.JSONField(
-        null=True, blank=True,
+        null=True,
+        blank=True,
         help_text="One-at-a-time sensitivity around the best set: {name: {values, best, rbsd, "
         "runout, cumulative_volume, objective}}.",
     )
     n_evaluations = models.PositiveIntegerField(default=0)
     wall_time_s = models.FloatField(
-        null=True, blank=True, help_text="From start to the last evaluation stored (s).")
+        null=True, blank=True, help_text="From start to the last evaluation stored (s)."
+    )
     created = models.DateTimeField(auto_now_add=True)
     started = models.DateTimeField(null=True, blank=True)
     finished = models.DateTimeField(null=True, blank=True)
@@ -93,8 +108,9 @@ class CalibrationRun(models.Model):
     class Meta:
         ordering = ["-created"]
         constraints = [
-            models.CheckConstraint(condition=Q(repetitions__gt=0),
-                                   name="calibration_repetitions_gt_0"),
+            models.CheckConstraint(
+                condition=Q(repetitions__gt=0), name="calibration_repetitions_gt_0"
+            ),
         ]
 
     def __str__(self) -> str:
@@ -112,8 +128,9 @@ class CalibrationEvaluation(models.Model):
     parameters = models.JSONField(help_text="{name: value} in the parameters' units.")
     epsilons = models.JSONField(null=True, blank=True, help_text="Errors (see the run's).")
     objective = models.FloatField(null=True, blank=True)
-    status = models.CharField(max_length=10, choices=CalibrationRun.STATUS_CHOICES,
-                              default="queued")
+    status = models.CharField(
+        max_length=10, choices=CalibrationRun.STATUS_CHOICES, default="queued"
+    )
     error = models.TextField(blank=True)
     worker = models.CharField(max_length=200, blank=True)
     attempts = models.PositiveIntegerField(default=0)

@@ -192,8 +192,11 @@ def scenario_inputs(scenario: Scenario):
     fences = []
     if scenario.fences:
         fences = [
-            Fence(coords=np.array(f.geom.coords, dtype=np.float64), height=f.height_m,
-                  capacity_kj=f.capacity_kj)
+            Fence(
+                coords=np.array(f.geom.coords, dtype=np.float64),
+                height=f.height_m,
+                capacity_kj=f.capacity_kj,
+            )
             for f in site.fences.order_by("id")
         ]
     return terrain, releases, params, fences, lines, sections
@@ -230,9 +233,15 @@ def chunk_run(*, chunk_id: int) -> str:
     try:
         terrain, releases, params, fences, lines, sections = scenario_inputs(scenario)
         result = simulate(
-            terrain, releases, params, fences=fences, control_lines=lines,
-            fragmentation=scenario.fragmentation, seed=scenario.seed,
-            release_start=chunk.release_start, n_releases=chunk.n_releases,
+            terrain,
+            releases,
+            params,
+            fences=fences,
+            control_lines=lines,
+            fragmentation=scenario.fragmentation,
+            seed=scenario.seed,
+            release_start=chunk.release_start,
+            n_releases=chunk.n_releases,
             keep_trajectories=TRAJECTORY_SAMPLE_RELEASES if chunk.index == 0 else 0,
         )
     except Exception as exc:
@@ -260,8 +269,11 @@ def chunk_run(*, chunk_id: int) -> str:
             )
             rows.append(
                 SectionChunkResult(
-                    chunk=locked, section=section, n_releases=chunk.n_releases,
-                    counts=_json_keys(counts), width_sum=_json_keys(width_sums),
+                    chunk=locked,
+                    section=section,
+                    n_releases=chunk.n_releases,
+                    counts=_json_keys(counts),
+                    width_sum=_json_keys(width_sums),
                 )
             )
         SectionChunkResult.objects.bulk_create(rows)
@@ -298,8 +310,13 @@ def _write_trajectories(result, scenario) -> None:
             thinned = np.vstack([thinned, polyline[-1]])
         if len(thinned) < 2:
             continue
-        lines.append({"release": int(release), "fragment": int(fragment),
-                      "coords": np.round(thinned[:, :3], 3).tolist()})
+        lines.append(
+            {
+                "release": int(release),
+                "fragment": int(fragment),
+                "coords": np.round(thinned[:, :3], 3).tolist(),
+            }
+        )
     path = trajectories_path(scenario.pk)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f"trajectories.{uuid.uuid4().hex}.tmp")
@@ -315,9 +332,13 @@ def _deposit_rows(result, scenario, chunk) -> list[Deposit]:
     srid = scenario.site.srid
     return [
         Deposit(
-            scenario=scenario, chunk=chunk, geom=Point(float(d["x"]), float(d["y"]), srid=srid),
-            volume_m3=float(d["volume"]), release=int(d["release"]),
-            generation=int(d["generation"]), status=int(d["status"]),
+            scenario=scenario,
+            chunk=chunk,
+            geom=Point(float(d["x"]), float(d["y"]), srid=srid),
+            volume_m3=float(d["volume"]),
+            release=int(d["release"]),
+            generation=int(d["generation"]),
+            status=int(d["status"]),
             runout_m=float(d["runout"]),
         )
         for d in keep
@@ -375,7 +396,8 @@ def _aggregate_reach(scenario: Scenario, chunks: list[Chunk]) -> None:
         ]
         reaches.append(
             SectionReach(
-                scenario=scenario, section_id=section_id,
+                scenario=scenario,
+                section_id=section_id,
                 n_releases=sum(counts.values()),
                 distribution=_json_keys(distribution),
                 mean_width=_json_keys(mean_width),
@@ -405,8 +427,13 @@ def _aggregate_rasters(scenario: Scenario, chunks: list[Chunk]) -> None:
     site = scenario.site
     with rasterio.open(site.dem.path) as dem:
         profile = {
-            "driver": "GTiff", "height": dem.height, "width": dem.width, "count": 1,
-            "crs": dem.crs, "transform": dem.transform, "compress": "deflate",
+            "driver": "GTiff",
+            "height": dem.height,
+            "width": dem.width,
+            "count": 1,
+            "crs": dem.crs,
+            "transform": dem.transform,
+            "compress": "deflate",
         }
     out_dir = Path(settings.MEDIA_ROOT) / "scenarios" / str(scenario.pk)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -420,9 +447,11 @@ def _aggregate_rasters(scenario: Scenario, chunks: list[Chunk]) -> None:
         with rasterio.open(path, "w", dtype="float32", nodata=None, **profile) as dst:
             dst.write(array.astype(np.float32), 1)
         ScenarioRaster.objects.create(
-            scenario=scenario, kind=kind,
+            scenario=scenario,
+            kind=kind,
             file=str(path.relative_to(settings.MEDIA_ROOT)),
-            min_value=float(array.min()), max_value=float(array.max()),
+            min_value=float(array.min()),
+            max_value=float(array.max()),
         )
 
 
@@ -458,5 +487,9 @@ def analysis_progress(analysis: Analysis) -> dict:
     chunks = Chunk.objects.filter(scenario__analysis=analysis)
     total = chunks.count()
     done = chunks.filter(status=Status.DONE).count()
-    return {"chunks_done": done, "chunks_total": total,
-            "fraction": (done / total) if total else 0.0, "status": analysis.status}
+    return {
+        "chunks_done": done,
+        "chunks_total": total,
+        "fraction": (done / total) if total else 0.0,
+        "status": analysis.status,
+    }

@@ -514,20 +514,37 @@ def deposits_feature_collection(
     from django.contrib.gis.db.models.functions import AsGeoJSON, Transform
 
     rows = (
-        deposits(site=site, fragmentation=fragmentation, fences=fences,
-                 volume_class=volume_class, limit=limit)
+        deposits(
+            site=site,
+            fragmentation=fragmentation,
+            fences=fences,
+            volume_class=volume_class,
+            limit=limit,
+        )
         .annotate(geojson=AsGeoJSON(Transform("geom", 4326), precision=7))
-        .values("id", "geojson", "volume_m3", "release", "generation", "status", "runout_m",
-                "scenario__volume_class_id")
+        .values(
+            "id",
+            "geojson",
+            "volume_m3",
+            "release",
+            "generation",
+            "status",
+            "runout_m",
+            "scenario__volume_class_id",
+        )
     )
     features = [
         {
             "type": "Feature",
             "geometry": json.loads(row["geojson"]),
             "properties": {
-                "id": row["id"], "volume_m3": row["volume_m3"], "release": row["release"],
-                "generation": row["generation"], "status": row["status"],
-                "runout_m": row["runout_m"], "volume_class": row["scenario__volume_class_id"],
+                "id": row["id"],
+                "volume_m3": row["volume_m3"],
+                "release": row["release"],
+                "generation": row["generation"],
+                "status": row["status"],
+                "runout_m": row["runout_m"],
+                "volume_class": row["scenario__volume_class_id"],
             },
         }
         for row in rows
@@ -564,14 +581,21 @@ def trajectories_feature_collection(
         for line in data["lines"]:
             geom = LineString([(x, y) for x, y, _z in line["coords"]], srid=site.srid)
             geom.transform(transform)
-            features.append({
-                "type": "Feature",
-                "geometry": {"type": "LineString", "coordinates": [
-                    [round(x, 7), round(y, 7)] for x, y in geom.coords]},
-                "properties": {"volume_class": scenario.volume_class_id,
-                               "volume_class_label": scenario.volume_class.label,
-                               "release": line["release"], "fragment": line["fragment"]},
-            })
+            features.append(
+                {
+                    "type": "Feature",
+                    "geometry": {
+                        "type": "LineString",
+                        "coordinates": [[round(x, 7), round(y, 7)] for x, y in geom.coords],
+                    },
+                    "properties": {
+                        "volume_class": scenario.volume_class_id,
+                        "volume_class_label": scenario.volume_class.label,
+                        "release": line["release"],
+                        "fragment": line["fragment"],
+                    },
+                }
+            )
     return {"type": "FeatureCollection", "features": features}
 
 

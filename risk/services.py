@@ -283,8 +283,10 @@ _EDITABLE = {
     TrailSection: {"name", "geom", "visitors_per_day", "person_width_m", "walking_speed_kmh"},
     Fence: {"name", "geom", "height_m", "capacity_kj"},
 }
-#: Fields whose change invalidates the simulation (the exposure ones only change the QRA).
-_SIMULATED = {SourceArea: {"geom", "weight"}, TrailSection: {"geom"}, Fence: set(_EDITABLE[Fence])}
+#: Fields whose change makes the site stale: every input of the simulation or the QRA (a
+#: change of exposure only, ``visitors_per_day``..., leaves the scenario fingerprints alone, so
+#: the re-run recomputes the risk and records it without re-simulating); a new name does not.
+_STALE_FIELDS = {kind: fields - {"name"} for kind, fields in _EDITABLE.items()}
 
 
 @transaction.atomic
@@ -300,7 +302,7 @@ def site_feature_update(*, instance: SourceArea | TrailSection | Fence, **fields
             value = validators.site_geometry(site=instance.site, geom=value, kinds=kinds)
         setattr(instance, key, value)
     _save(instance)
-    changed = sorted(set(fields) & _SIMULATED[type(instance)])
+    changed = sorted(set(fields) & _STALE_FIELDS[type(instance)])
     if changed:
         label = instance._meta.verbose_name
         site_mark_stale(instance.site, f"{label} {instance.name!r} changed ({', '.join(changed)})")

@@ -353,6 +353,24 @@ def test_an_mf_change_only_recomputes_the_risk(built, sent, django_capture_on_co
     assert reruns.site_rerun(site=built, force=True).snapshots == 0
 
 
+def test_an_exposure_change_marks_stale_and_only_recomputes_the_risk(
+    built, sent, django_capture_on_commit_callbacks
+):
+    finish(services.analysis_request(site=built))
+    section = built.trail_sections.get()
+    services.site_feature_update(instance=section, name="trail, renamed")
+    assert not Site.objects.get(pk=built.pk).stale  # a name is not an input
+    services.site_feature_update(instance=section, visitors_per_day=250.0)
+    site = Site.objects.get(pk=built.pk)
+    assert site.stale and "visitors_per_day" in site.stale_reasons[-1]["reason"]
+    with django_capture_on_commit_callbacks(execute=True):
+        outcome = reruns.site_rerun(site=built)
+    assert outcome.action == "risk_only" and outcome.snapshots == 4 and sent() == []
+    assert built.analyses.count() == 1
+    snapshot = RiskSnapshot.objects.get(section=section, fragmentation=True, fences=False)
+    assert "visitors_per_day" in snapshot.reason
+
+
 def test_the_periodic_task_reruns_stale_analysed_sites_only(built, sent):
     from risk.tasks import rerun_stale_sites
 

@@ -151,12 +151,16 @@ def test_non_positive_exposure_parameters_are_rejected(site):
 
 def test_feature_update_and_delete_mark_the_site_stale(site):
     section = f.TrailSectionFactory(site=site)
+    services.site_feature_update(instance=section, name="renamed")
+    site.refresh_from_db()
+    assert not site.stale  # a name is no input
+    # exposure: stale too (the re-run only recomputes the risk, tests/risk/test_reruns.py)
     services.site_feature_update(instance=section, visitors_per_day=20)
     site.refresh_from_db()
-    assert not site.stale  # exposure only: no new simulation needed
+    assert site.stale and "visitors_per_day" in site.stale_reasons[-1]["reason"]
     services.site_feature_update(instance=section, geom=f.line((10, 30), (100, 30)))
     site.refresh_from_db()
-    assert site.stale
+    assert site.stale and "geom" in site.stale_reasons[-1]["reason"]
     with pytest.raises(ValidationError, match="cannot be changed"):
         services.site_feature_update(instance=section, site=f.SiteFactory())
     services.site_feature_delete(instance=section)
