@@ -37,6 +37,10 @@ __all__ = [
     "run_history",
 ]
 
+#: ``search`` keys of the objective (the rest are SearchSettings fields): the criteria's
+#: weights, how they combine (simulator.calibration.score) and the release volumes (m3).
+_OBJECTIVE_KEYS = ("weights", "combine", "volumes")
+
 #: Site parameter keys that belong to the risk pipeline, not to SimulationParams.
 _RISK_KEYS = ("n_releases", "chunk_size", "seed")
 
@@ -45,7 +49,7 @@ def _validate(*, target: dict, parameter_ranges: dict, search: dict, scene: dict
     from simulator import calibration as cal
     from simulator.errors import SimulatorError
 
-    settings = {k: v for k, v in (search or {}).items() if k not in ("weights", "volumes")}
+    settings = {k: v for k, v in (search or {}).items() if k not in _OBJECTIVE_KEYS}
     try:
         cal.Target.from_json(target)
         cal.ParameterSpace(parameter_ranges)
@@ -57,6 +61,11 @@ def _validate(*, target: dict, parameter_ranges: dict, search: dict, scene: dict
                     "search": f"unknown objective weights {sorted(unknown)}; "
                     f"criteria: {list(cal.CRITERIA)}."
                 }
+            )
+        combine = (search or {}).get("combine", "sum")
+        if combine not in ("sum", "product", "log"):
+            raise ValidationError(
+                {"search": f"combine must be 'sum', 'product' or 'log', got {combine!r}."}
             )
         if scene:
             from simulator.scene import scene_from_dict
@@ -91,7 +100,8 @@ def calibration_start(
     """Create a calibration run and send its first batch (the Latin hypercube) after commit.
 
     ``target``: ``simulator.calibration.Target`` JSON; ``parameter_ranges``: {name: [low,
-    high]}; ``search``: SearchSettings fields plus optional ``weights`` and ``volumes`` (m3,
+    high]}; ``search``: SearchSettings fields plus optional ``weights``, ``combine`` ("sum",
+    "product" or "log", simulator.calibration.score) and ``volumes`` (m3,
     the blocks released when the site is simulated without a scene).
     """
     if site is None and not scene:
@@ -151,7 +161,7 @@ def _plan(run: CalibrationRun):
     from simulator import calibration as cal
 
     space = cal.ParameterSpace(run.parameter_ranges)
-    settings = {k: v for k, v in (run.search or {}).items() if k not in ("weights", "volumes")}
+    settings = {k: v for k, v in (run.search or {}).items() if k not in _OBJECTIVE_KEYS}
     settings["seed"] = int(run.seed)
     return space, cal.SearchPlan(space.dim, cal.SearchSettings.from_json(settings))
 
@@ -262,6 +272,7 @@ def evaluation_run(*, evaluation_id: int) -> str:
             repetitions=run.repetitions,
             seed=int(run.simulation_seed),
             weights=(run.search or {}).get("weights"),
+            combine=(run.search or {}).get("combine", "sum"),
         )
         errors = evaluate(ev.parameters)
     except SimulatorError as exc:  # a parameter set the simulator rejects: scored +inf

@@ -49,7 +49,7 @@ def main(argv=None) -> int:
     ap.add_argument("--refine-batches", type=int, default=45)
     ap.add_argument("--population", type=int, default=16)
     ap.add_argument("--polish-batches", type=int, default=5)
-    ap.add_argument("--combine", default="sum", choices=["sum", "product"])
+    ap.add_argument("--combine", default="sum", choices=["sum", "product", "log"])
     ap.add_argument("--weight-fragments", type=float, default=1.0,
                     help="weight of the fragment-count error in the objective (thesis "
                     "criterion 7); the three epsilons weigh 1")

@@ -48,10 +48,11 @@ from simulator.errors import ParameterError
 from simulator.params import Material, SimulationParams
 
 __all__ = [
-    "CHECKPOINTS", "CRITERIA", "EPSILON_CRITERIA", "Target", "ParameterSpace", "SearchSettings",
-    "SearchPlan", "Batch", "epsilon", "ecdf_curve", "deposit_distributions", "mean_curve",
-    "centre_of_gravity", "split_events", "target_from_deposits", "score", "apply_parameters",
-    "scene_evaluator", "latin_hypercube", "calibrate", "sensitivity_table", "sensitivity_svg",
+    "CHECKPOINTS", "CRITERIA", "EPSILON_CRITERIA", "LOG_FLOORS", "Target", "ParameterSpace",
+    "SearchSettings", "SearchPlan", "Batch", "epsilon", "ecdf_curve", "deposit_distributions",
+    "mean_curve", "centre_of_gravity", "split_events", "target_from_deposits", "score",
+    "apply_parameters", "scene_evaluator", "latin_hypercube", "calibrate", "sensitivity_table",
+    "sensitivity_svg",
 ]
 
 #: Checkpoints of Eq. 4.21 (thesis: n = 1000).
@@ -63,6 +64,10 @@ EPSILON_CRITERIA = ("rbsd", "runout", "cumulative_volume")
 CRITERIA = EPSILON_CRITERIA + ("cog_m", "fragments_rel")
 DEFAULT_WEIGHTS = {"rbsd": 1.0, "runout": 1.0, "cumulative_volume": 1.0, "cog_m": 0.0,
                    "fragments_rel": 0.0}
+
+#: Errors below these count as these in the ``"log"`` objective (epsilons; m; fraction).
+LOG_FLOORS = {"rbsd": 1e-5, "runout": 1e-5, "cumulative_volume": 1e-5, "cog_m": 0.01,
+              "fragments_rel": 0.01}
 
 _MATERIAL_FIELDS = {f.name for f in dataclasses.fields(Material)}
 _PARAM_FIELDS = {f.name for f in dataclasses.fields(SimulationParams)} - {
@@ -257,7 +262,10 @@ def score(deposits: np.ndarray, target: Target, weights: dict | None = None,
     Returns {rbsd, runout, cumulative_volume (the epsilons), cog_m (m), fragments_rel,
     objective, fragments (mean per event)}. The objective (thesis 4.3 compares both): with
     ``combine="sum"`` the weighted sum of the errors (default weights: the three epsilons);
-    with ``"product"`` the product of the weighted errors with a non-zero weight.
+    with ``"product"`` the product of the weighted errors with a non-zero weight; with
+    ``"log"`` the weighted sum of ``log10(error + floor)`` (floors :data:`LOG_FLOORS`): like the
+    product it weighs a halving of any error alike, whatever its scale, but an error at its
+    floor (for example a fragment count right to 1 %) cannot buy off the others.
     ``n_events`` counts releases that left no deposit.
     """
     events = split_events(deposits)
@@ -272,8 +280,11 @@ def score(deposits: np.ndarray, target: Target, weights: dict | None = None,
         out["objective"] = float(sum(w[k] * out[k] for k in CRITERIA))
     elif combine == "product":
         out["objective"] = float(np.prod([w[k] * out[k] for k in CRITERIA if w[k]]))
+    elif combine == "log":
+        out["objective"] = float(sum(w[k] * math.log10(out[k] + LOG_FLOORS[k])
+                                     for k in CRITERIA if w[k]))
     else:
-        raise ParameterError(f"combine must be 'sum' or 'product', got {combine!r}")
+        raise ParameterError(f"combine must be 'sum', 'product' or 'log', got {combine!r}")
     out["fragments"] = sim.fragments
     return out
 
@@ -385,6 +396,10 @@ class SearchSettings:
         without improvement.
     refine_batches : refinement batches (generations) after the Latin hypercube.
     polish_batches : compass batches after a CMA-ES refinement, from its best set (0: none).
+    restarts : CMA-ES restarts (IPOP, Auger & Hansen 2005): when a strategy has converged
+        (see ``min_step``) or has not improved the best set for ``stall_batches`` batches
+        (0: no stall test), a new one starts at the best set so far with ``initial_step`` and
+        twice the population; the batches of all of them count in ``refine_batches``.
     population : sets per CMA-ES batch (0: 4 + 3 ln dim, at least 8).
     initial_step, min_step : initial step (compass) or sigma (CMA-ES) as a fraction of each
         range; the refinement stops when the step (compass) or sigma times the largest axis
@@ -400,6 +415,8 @@ class SearchSettings:
     refine_batches: int = 6
     population: int = 0
     polish_batches: int = 0
+    restarts: int = 0
+    stall_batches: int = 0
     initial_step: float = 0.25
     min_step: float = 0.02
     sensitivity_points: int = 5
@@ -414,8 +431,10 @@ class SearchSettings:
         if self.population < 0 or self.population == 1:
             raise ParameterError(f"population must be 0 (automatic) or >= 2, got "
                                  f"{self.population}")
-        if self.refine_batches < 0 or self.sensitivity_points < 0 or self.polish_batches < 0:
-            raise ParameterError("refine_batches and sensitivity_points must be >= 0")
+        if min(self.refine_batches, self.sensitivity_points, self.polish_batches,
+               self.restarts, self.stall_batches) < 0:
+            raise ParameterError("refine_batches, polish_batches, restarts, stall_batches and "
+                                 "sensitivity_points must be >= 0")
         if not 0 < self.min_step <= self.initial_step <= 1:
             raise ParameterError("need 0 < min_step <= initial_step <= 1 (fractions of ranges)")
         if not 0 < self.sensitivity_span <= 1:
@@ -541,12 +560,22 @@ class SearchPlan:
         cma_batches = [b for b in batches if b <= s.refine_batches]
         cma = _CMAES(self.dim, np.asarray(centre["unit"], dtype=np.float64), s.initial_step,
                      s.population, s.seed)
+        restarts, stalled = 0, 0
         for b in cma_batches:
             rows = members[b]
             cma.tell([np.asarray(h["unit"]) for h in rows], [_objective(h) for h in rows])
             best = min(rows, key=lambda h: (_objective(h), h["index"]))
             if _objective(best) < _objective(centre):
-                centre = best
+                centre, stalled = best, 0
+            else:
+                stalled += 1
+            converged = cma.spread() < s.min_step or (s.stall_batches and
+                                                      stalled >= s.stall_batches)
+            if converged and restarts < s.restarts:
+                # IPOP: a new strategy at the best set so far, twice the population
+                restarts, stalled = restarts + 1, 0
+                cma = _CMAES(self.dim, np.asarray(centre["unit"], dtype=np.float64),
+                             s.initial_step, 2 * cma.lam, s.seed + 104729 * restarts)
         if len(cma_batches) < s.refine_batches and cma.spread() >= s.min_step:
             return centre, cma.ask(), len(batches)
         # the polish: compass batches numbered after the CMA-ES ones, from its best set

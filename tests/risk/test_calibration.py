@@ -155,6 +155,21 @@ def test_bad_inputs_are_refused(site):
         calibration.calibration_start(
             name="x", target=_target(), site=site, parameter_ranges=RANGES
         )
+    for search, message in [
+        ({"combine": "mean"}, "combine must be"),
+        ({"weights": {"volume": 1}}, "unknown objective weights"),
+        ({"restarts": -1}, "restarts"),
+    ]:
+        with pytest.raises(ValidationError, match=message):
+            calibration.calibration_start(
+                name="x",
+                target=_target(),
+                site=site,
+                scene=SCENE,
+                parameter_ranges=RANGES,
+                search=search,
+            )
+    assert not CalibrationRun.objects.exists()  # nothing half-written
 
 
 @pytest.mark.django_db

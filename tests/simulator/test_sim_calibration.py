@@ -143,6 +143,31 @@ def test_plan_is_deterministic_whatever_the_order_evaluations_complete_in():
     assert svg.startswith("<svg") and svg.count("<polyline") == 6 and "stroke-dasharray" in svg
 
 
+def test_restarts_start_a_larger_strategy_at_the_best_set_and_keep_the_budget():
+    ranges = {"et05": [10.0, 40.0], "a2": [0.5, 1.0]}
+
+    def batches(settings):
+        out = cal.calibrate(_quadratic, ranges, settings)
+        sizes = {}
+        for h in out["history"]:
+            if h["stage"] == "refine":
+                sizes[h["batch"]] = sizes.get(h["batch"], 0) + 1
+        return out, [sizes[b] for b in sorted(sizes)]
+
+    base = dict(n_lhs=6, refine_batches=20, population=4, sensitivity_points=0, seed=1)
+    plain, plain_sizes = batches(cal.SearchSettings(**base))
+    # stalled for 2 batches (the quadratic is flat to float precision near its minimum)
+    restarted, sizes = batches(cal.SearchSettings(**base, restarts=2, stall_batches=2))
+    assert set(plain_sizes) == {4}
+    assert sizes[0] == 4 and {8, 16} <= set(sizes)  # IPOP: the population doubles
+    assert sizes == sorted(sizes) and len(sizes) <= 20  # the batches of all count
+    again, _ = batches(cal.SearchSettings(**base, restarts=2, stall_batches=2))
+    assert [h["unit"] for h in again["history"]] == [h["unit"] for h in restarted["history"]]
+    assert restarted["best_epsilons"]["objective"] <= 1e-4
+    with pytest.raises(ParameterError, match="restarts"):
+        cal.SearchSettings(restarts=-1)
+
+
 def test_bad_ranges_and_settings_are_parameter_errors():
     with pytest.raises(ParameterError, match="low < high"):
         cal.ParameterSpace({"a2": [1.0, 0.5]})
