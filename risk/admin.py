@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import tempfile
+import time
 from pathlib import Path
 
 from django import forms
@@ -575,6 +576,21 @@ def _upload_folder() -> Path:
     return folder
 
 
+def uploads_sweep(folder: Path, max_age_s: float, now: float | None = None) -> int:
+    """Remove the files of ``folder`` last written more than ``max_age_s`` seconds ago (the
+    previews nobody accepted). Returns how many were removed."""
+    now = time.time() if now is None else now
+    removed = 0
+    for path in folder.iterdir():
+        try:
+            if path.is_file() and now - path.stat().st_mtime > max_age_s:
+                path.unlink()
+                removed += 1
+        except FileNotFoundError:  # removed meanwhile by another request
+            continue
+    return removed
+
+
 class InventoryUploadForm(forms.Form):
     file = forms.FileField(help_text="CSV, GeoJSON (.geojson) or GeoPackage (.gpkg).")
     kind = forms.ChoiceField(
@@ -708,6 +724,7 @@ class InventoryAdmin(admin.ModelAdmin):
             upload = data["file"]
             token = secrets.token_hex(16)
             suffix = Path(upload.name).suffix.lower()
+            uploads_sweep(_upload_folder(), settings.ROCKRISK_UPLOAD_RETENTION_S)
             with (_upload_folder() / f"{token}{suffix}").open("wb") as out:
                 for piece in upload.chunks():
                     out.write(piece)

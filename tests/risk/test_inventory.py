@@ -557,6 +557,35 @@ def test_admin_upload_preview_and_accept_valid_rows(admin_client, site, inventor
     assert admin_client.get(preview_url).status_code == 404  # the upload is gone
 
 
+def test_previews_nobody_accepted_are_swept_on_the_next_upload(admin_client, inventory, settings):
+    import os
+    import time
+
+    from risk.admin import _upload_folder
+
+    settings.ROCKRISK_UPLOAD_RETENTION_S = 3600
+    folder = _upload_folder()
+    fresh = folder / ("1" * 32 + "-fresh.csv")
+    old = folder / ("0" * 32 + "-old.csv")
+    for path in (old, fresh):
+        path.write_text(HEADER + "\n")
+    os.utime(old, (time.time() - 7200, time.time() - 7200))
+    response = admin_client.post(
+        f"/admin/risk/inventory/{inventory.pk}/upload/",
+        {
+            "file": SimpleUploadedFile(
+                "events.csv", (HEADER + "\n" + event_line("a") + "\n").encode()
+            ),
+            "kind": "events",
+            "area_coefficient": "0.453",
+            "area_exponent": "1.494",
+        },
+    )
+    assert response.status_code == 302
+    assert not old.exists() and fresh.exists()
+    fresh.unlink()
+
+
 def test_admin_fit_page_plots_beside_the_active_table_and_accepts(admin_client, site_with_classes):
     site = site_with_classes
     f.MagnitudeFrequencyTableFactory(site=site, version=1, is_active=True)
