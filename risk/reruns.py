@@ -62,7 +62,7 @@ logger = logging.getLogger(__name__)
 
 #: Bump when the meaning of the simulation inputs changes (e.g. a simulator change that alters
 #: results for the same inputs): every scenario then re-simulates once.
-FINGERPRINT_SCHEMA = 1
+FINGERPRINT_SCHEMA = 2
 
 
 # --------------------------------------------------------------------------------------------

@@ -52,11 +52,16 @@ cdef extern from *:
         s[0] = rr_splitmix64(&x); s[1] = rr_splitmix64(&x);
         s[2] = rr_splitmix64(&x); s[3] = rr_splitmix64(&x);
     }
+    static inline uint64_t rr_child_key(uint64_t parent, uint64_t k) {
+        uint64_t x = parent ^ ((k + 1ULL) * 0xA24BAED4963EE407ULL);
+        return rr_splitmix64(&x);
+    }
     static inline double rr_uniform(uint64_t *s) {
         return (double)(rr_xoshiro_next(s) >> 11) * 0x1.0p-53;
     }
     """
     void rr_seed(uint64_t* s, uint64_t seed, uint64_t release) noexcept nogil
+    uint64_t rr_child_key(uint64_t parent, uint64_t k) noexcept nogil
     double rr_uniform(uint64_t* s) noexcept nogil
     uint64_t rr_xoshiro_next(uint64_t* s) noexcept nogil
 
@@ -989,8 +994,13 @@ cdef int fence_event(Ctx* c, Block* b, int64_t release, int64_t fence, double ma
     return RC_OK
 
 
-cdef int fly(Ctx* c, Block* b, Rng* rng, int64_t release, int32_t* next_id) noexcept nogil:
+cdef int fly(Ctx* c, Block* b, int64_t release, int32_t* next_id) noexcept nogil:
     """Simulate one fragment until it ends (deposit row) or breaks (children pushed).
+
+    Its random draws (rebound roughness, its children's cone directions) come from its own
+    stream, keyed by (seed, ``b.key``); a child's key hashes its parent's key and its index.
+    So a change of one fragment's fate (say one child more) leaves every other fragment's
+    draws as they were: common random numbers across parameter sets and scenarios.
     Returns RC_*."""
     cdef const ParamsC* p = &c.p
     cdef const Grid* g = &c.grid
@@ -1015,6 +1025,9 @@ cdef int fly(Ctx* c, Block* b, Rng* rng, int64_t release, int32_t* next_id) noex
     cdef double* fv
     cdef double sf_cand, u_cand
     cdef double rf, px, py, pz       # rolling factor; previous contact point (m)
+    cdef Rng own
+    cdef Rng* rng = &own
+    rr_seed(&own.s0, c.seed, b.key)
     keep = release < c.keep_upto
     px = b.x
     py = b.y
@@ -1254,6 +1267,7 @@ cdef int fly(Ctx* c, Block* b, Rng* rng, int64_t release, int32_t* next_id) noex
                     next_id[0] += 1
                     child.parent = b.fragment
                     child.generation = b.generation + 1
+                    child.key = rr_child_key(b.key, <uint64_t> k)
                     if sp > 0.0:
                         tries = 0
                         while True:
@@ -1307,7 +1321,9 @@ cdef int fly(Ctx* c, Block* b, Rng* rng, int64_t release, int32_t* next_id) noex
 
 
 cdef int run_release(Ctx* c, int64_t release) noexcept nogil:
-    """All blocks of one release (an IBSD) and their fragments, depth first, one stream."""
+    """All blocks of one release (an IBSD) and their fragments, depth first. The release's
+    stream (seed, release) draws the released blocks' perturbations (8 draws each); every block
+    and fragment then flies on its own stream (see ``fly``)."""
     cdef Rng rng
     cdef Block blk
     cdef Block* top
@@ -1341,6 +1357,7 @@ cdef int run_release(Ctx* c, int64_t release) noexcept nogil:
         next_id += 1
         blk.parent = -1
         blk.generation = 0
+        blk.key = rr_child_key(~(<uint64_t> release), <uint64_t> k)
         if isnan(blk.z):
             # released over nodata / outside: an exited block (counted, not simulated)
             blk.z = 0.0
@@ -1349,14 +1366,14 @@ cdef int run_release(Ctx* c, int64_t release) noexcept nogil:
             if rc != RC_OK:
                 return rc
             continue
-        rc = fly(c, &blk, &rng, release, &next_id)
+        rc = fly(c, &blk, release, &next_id)
         if rc != RC_OK:
             return rc
         while c.stack.n > 0:
             top = (<Block*> c.stack.data) + (c.stack.n - 1)
             blk = top[0]
             c.stack.n -= 1
-            rc = fly(c, &blk, &rng, release, &next_id)
+            rc = fly(c, &blk, release, &next_id)
             if rc != RC_OK:
                 return rc
     return RC_OK

@@ -89,6 +89,7 @@ cdef struct Block:
     int32_t fragment         # index within the release (creation order)
     int32_t parent           # -1 for a released block
     int32_t generation       # 0 for a released block
+    uint64_t key             # its random stream: (seed, key); children hash (key, index)
 
 
 # Output records: 8-byte fields only, so the numpy view needs no padding rules.

@@ -78,7 +78,8 @@ def simulate(terrain: Terrain, releases: Releases, params: SimulationParams | No
     terrain : Terrain
     releases : Releases
         Release ``k`` starts from ``releases.points[k % len(points)]``, perturbed from the
-        random stream keyed by ``(seed, k)``.
+        random stream keyed by ``(seed, k)``; then every block and fragment draws from its
+        own stream (docs/adr/0007), so one block's fate leaves the others' draws alone.
     params : SimulationParams, optional
     fences : list of Fence, optional
         Disabled fences (``enabled=False``) are ignored; ``fence`` in the events is the index

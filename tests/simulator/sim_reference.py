@@ -53,6 +53,13 @@ class Stream:
         return (self.next() >> 11) * 2.0**-53
 
 
+def child_key(parent: int, k: int) -> int:
+    """The stream key of child ``k`` of the block keyed ``parent`` (the kernel's rr_child_key);
+    released block k of a release has ``child_key(~release, k)``."""
+    x = parent ^ (((k + 1) * 0xA24BAED4963EE407) & M64)
+    return Stream._splitmix(x & M64)[1]
+
+
 # ---- terrain --------------------------------------------------------------------------------
 class Ground:
     def __init__(self, z, x0, y0, cs):
@@ -255,8 +262,10 @@ def cone_dir(a, cos_half, u1, u2):
 
 
 # ---- one fragment and one release -------------------------------------------------------------
-def fly(gr, b, rng, P, m, grad_max, stack, next_id, out, tiles=None, tile=8):
-    """Mirror of the kernel's ``fly`` without fences, lines and rasters."""
+def fly(gr, b, seed, P, m, grad_max, stack, next_id, out, tiles=None, tile=8):
+    """Mirror of the kernel's ``fly`` without fences, lines and rasters; the block draws from
+    its own stream, keyed by (seed, its key)."""
+    rng = Stream(seed, b["key"])
     g = P["gravity"]
     mass = P["density"] * b["volume"]
     h0 = b["z"] - gr.height(b["x"], b["y"])
@@ -374,8 +383,9 @@ def fly(gr, b, rng, P, m, grad_max, stack, next_id, out, tiles=None, tile=8):
                 ch = math.cos(0.5 * math.radians(m["cone_deg"]))
                 sl = math.sin(math.radians(m["cone_limit_deg"]))
                 kids = []
-                for vol in vols:
+                for idx, vol in enumerate(vols):
                     c = dict(b)
+                    c["key"] = child_key(b["key"], idx)
                     c["volume"] = vol
                     c["radius"] = (0.75 * vol / math.pi) ** (1.0 / 3.0)
                     c["fragment"] = next_id[0]
@@ -451,7 +461,7 @@ def simulate_release(
     rng = Stream(seed, release)
     sp = points[release % len(points)]
     out, next_id, steps = [], [0], 0
-    for vol in volumes:
+    for k, vol in enumerate(volumes):
         r = jitter * math.sqrt(rng.uniform())
         phi = 2.0 * math.pi * rng.uniform()
         b = dict(x=sp[0] + r * math.cos(phi), y=sp[1] + r * math.sin(phi), t=0.0, impacts=0)
@@ -468,8 +478,9 @@ def simulate_release(
         next_id[0] += 1
         b["parent"] = -1
         b["generation"] = 0
+        b["key"] = child_key(~release & M64, k)
         stack = []
-        steps += fly(gr, b, rng, P, m, grad_max, stack, next_id, out, tiles, tile)
+        steps += fly(gr, b, seed, P, m, grad_max, stack, next_id, out, tiles, tile)
         while stack:
-            steps += fly(gr, stack.pop(), rng, P, m, grad_max, stack, next_id, out, tiles, tile)
+            steps += fly(gr, stack.pop(), seed, P, m, grad_max, stack, next_id, out, tiles, tile)
     return out, steps

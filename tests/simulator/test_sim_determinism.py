@@ -79,3 +79,27 @@ def test_trajectories_do_not_change_results():
     assert a.deposits.tobytes() == b.deposits.tobytes()
     assert len(b.trajectories) == len(b.trajectory_ids) > 0
     assert all(tr.shape[1] == 3 and len(tr) >= 1 for tr in b.trajectories)
+
+
+def test_every_block_has_its_own_stream_common_random_numbers():
+    """A block's fate does not change the random draws of the other blocks of its release
+    (each flies on its own stream): with the first block smaller, so bouncing differently, the
+    second block lands exactly where it did."""
+    t, rel, p, lines, fences = _scene()
+    a = simulate(t, rel, p, fragmentation=False, seed=3, n_releases=2)
+    other = Releases(
+        [[3.0, 15.0], [4.0, 25.0], [2.5, 20.0]],
+        volumes=[0.3, 1.5],  # the first block smaller
+        height=2.0,
+        velocity=(1.0, 0.0, 0.0),
+    )
+    b = simulate(t, other, p, fragmentation=False, seed=3, n_releases=2)
+    for release in (0, 1):
+        rows_a = a.deposits[a.deposits["release"] == release]
+        rows_b = b.deposits[b.deposits["release"] == release]
+        assert (
+            rows_a[rows_a["fragment"] == 0].tobytes() != rows_b[rows_b["fragment"] == 0].tobytes()
+        )
+        assert (
+            rows_a[rows_a["fragment"] == 1].tobytes() == rows_b[rows_b["fragment"] == 1].tobytes()
+        )
