@@ -37,9 +37,10 @@ __all__ = [
     "run_history",
 ]
 
-#: ``search`` keys of the objective (the rest are SearchSettings fields): the criteria's
-#: weights, how they combine (simulator.calibration.score) and the release volumes (m3).
-_OBJECTIVE_KEYS = ("weights", "combine", "volumes")
+#: ``search`` keys that are not SearchSettings fields: the criteria's weights and how they
+#: combine (simulator.calibration.score), the references of the law coordinates
+#: (simulator.calibration.ParameterSpace) and the release volumes (m3).
+_OBJECTIVE_KEYS = ("weights", "combine", "references", "volumes")
 
 #: Site parameter keys that belong to the risk pipeline, not to SimulationParams.
 _RISK_KEYS = ("n_releases", "chunk_size", "seed")
@@ -52,7 +53,7 @@ def _validate(*, target: dict, parameter_ranges: dict, search: dict, scene: dict
     settings = {k: v for k, v in (search or {}).items() if k not in _OBJECTIVE_KEYS}
     try:
         cal.Target.from_json(target)
-        cal.ParameterSpace(parameter_ranges)
+        cal.ParameterSpace(parameter_ranges, (search or {}).get("references"))
         cal.SearchSettings.from_json(settings)
         unknown = set((search or {}).get("weights") or {}) - set(cal.CRITERIA)
         if unknown:
@@ -100,8 +101,9 @@ def calibration_start(
     """Create a calibration run and send its first batch (the Latin hypercube) after commit.
 
     ``target``: ``simulator.calibration.Target`` JSON; ``parameter_ranges``: {name: [low,
-    high]}; ``search``: SearchSettings fields plus optional ``weights``, ``combine`` ("sum",
-    "product" or "log", simulator.calibration.score) and ``volumes`` (m3,
+    high]} (simulator parameters or law coordinates); ``search``: SearchSettings fields plus
+    optional ``weights``, ``combine`` ("sum", "product" or "log", simulator.calibration.score),
+    ``references`` (of the law coordinates) and ``volumes`` (m3,
     the blocks released when the site is simulated without a scene).
     """
     if site is None and not scene:
@@ -160,7 +162,7 @@ def _send(evaluation_ids: list[int]) -> None:
 def _plan(run: CalibrationRun):
     from simulator import calibration as cal
 
-    space = cal.ParameterSpace(run.parameter_ranges)
+    space = cal.ParameterSpace(run.parameter_ranges, (run.search or {}).get("references"))
     settings = {k: v for k, v in (run.search or {}).items() if k not in _OBJECTIVE_KEYS}
     settings["seed"] = int(run.seed)
     return space, cal.SearchPlan(space.dim, cal.SearchSettings.from_json(settings))

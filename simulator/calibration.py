@@ -48,11 +48,11 @@ from simulator.errors import ParameterError
 from simulator.params import Material, SimulationParams
 
 __all__ = [
-    "CHECKPOINTS", "CRITERIA", "EPSILON_CRITERIA", "LOG_FLOORS", "Target", "ParameterSpace",
-    "SearchSettings", "SearchPlan", "Batch", "epsilon", "ecdf_curve", "deposit_distributions",
-    "mean_curve", "centre_of_gravity", "split_events", "target_from_deposits", "score",
-    "apply_parameters", "scene_evaluator", "latin_hypercube", "calibrate", "sensitivity_table",
-    "sensitivity_svg",
+    "CHECKPOINTS", "CRITERIA", "EPSILON_CRITERIA", "LOG_FLOORS", "LAW_COORDINATES",
+    "DEFAULT_REFERENCES", "Target", "ParameterSpace", "SearchSettings", "SearchPlan", "Batch",
+    "epsilon", "ecdf_curve", "deposit_distributions", "mean_curve", "centre_of_gravity",
+    "split_events", "target_from_deposits", "score", "apply_parameters", "law_coordinates",
+    "scene_evaluator", "latin_hypercube", "calibrate", "sensitivity_table", "sensitivity_svg",
 ]
 
 #: Checkpoints of Eq. 4.21 (thesis: n = 1000).
@@ -342,10 +342,45 @@ def latin_hypercube(n: int, d: int, seed: int) -> np.ndarray:
     return out
 
 
-class ParameterSpace:
-    """Named ranges ``{name: (low, high)}``, sorted by name (JSON objects keep no order)."""
+#: Coordinates of the fragmentation laws a search may use instead of a1, b2 and q2 (thesis
+#: Eq. 4.14-4.16: N_a = a1 Ek_n^a2, b = b1 r + b2, q = q1 r + q2), each with its partner:
+#: ``log10_na_ref`` = log10 N_a (m2) at Ek_n = ``ek_ref`` (J), with a2; ``b_ref`` and ``q_ref``
+#: = b and q at r = ``r_ref``, with b1 and q1. The fragment count goes as (V q / V_min)^D_f
+#: with D_f = 3 + ln(1 - q) / ln(b): it is b, q and r at the impacts that matter, which the
+#: pairs set only jointly (the thesis's "b1, b2 and q1, q2 define a line"). In a1, b2, q2 the
+#: good sets lie in narrow diagonal valleys; in these coordinates the valleys are along the
+#: axes, which a search learns in a few batches.
+LAW_COORDINATES = {"log10_na_ref": ("a1", "a2"), "b_ref": ("b2", "b1"), "q_ref": ("q2", "q1")}
+#: Default references: r in the middle of the ratios that break with the article's laws
+#: (break_ratio 0.3 to ~0.7, where D_f > 0), and the normal energy of a 1 m3 block (2,700 kg)
+#: hitting at 8.6 m/s.
+DEFAULT_REFERENCES = {"r_ref": 0.5, "ek_ref": 1.0e5}
 
-    def __init__(self, ranges: dict):
+
+def law_coordinates(values: dict, references: dict | None = None) -> dict:
+    """``values`` (a1, b2, q2 and their partners) in the law coordinates (the inverse of
+    :meth:`ParameterSpace.values`): a1 -> log10_na_ref, b2 -> b_ref, q2 -> q_ref."""
+    ref = {**DEFAULT_REFERENCES, **(references or {})}
+    out = dict(values)
+    if "a1" in out:
+        out["log10_na_ref"] = math.log10(out.pop("a1")) + out["a2"] * math.log10(ref["ek_ref"])
+    if "b2" in out:
+        out["b_ref"] = out.pop("b2") + out["b1"] * ref["r_ref"]
+    if "q2" in out:
+        out["q_ref"] = out.pop("q2") + out["q1"] * ref["r_ref"]
+    return out
+
+
+class ParameterSpace:
+    """Named ranges ``{name: (low, high)}``, sorted by name (JSON objects keep no order).
+
+    Names are :class:`simulator.Material` fields, scalar :class:`SimulationParams` fields or
+    the law coordinates of :data:`LAW_COORDINATES` (with their partner among the names), at
+    ``references`` ({r_ref, ek_ref (J)}, defaults :data:`DEFAULT_REFERENCES`).
+    :meth:`values` always gives simulator parameters (a1, b2, q2, not the coordinates).
+    """
+
+    def __init__(self, ranges: dict, references: dict | None = None):
         if not ranges:
             raise ParameterError("a calibration needs at least one parameter range")
         self.names = sorted(ranges)
@@ -360,23 +395,51 @@ class ParameterSpace:
                 raise ParameterError(f"range of {k} must have low < high, got [{a}, {b}]")
             lo.append(a)
             hi.append(b)
-        bad = set(self.names) - _MATERIAL_FIELDS - _PARAM_FIELDS
+        bad = set(self.names) - _MATERIAL_FIELDS - _PARAM_FIELDS - set(LAW_COORDINATES)
         if bad:
             raise ParameterError(f"unknown calibration parameters {sorted(bad)}")
+        for name, (replaces, partner) in LAW_COORDINATES.items():
+            if name in self.names and (replaces in self.names or partner not in self.names):
+                raise ParameterError(f"{name} replaces {replaces} and needs {partner} among the "
+                                     f"calibrated parameters")
+        unknown = set(references or {}) - set(DEFAULT_REFERENCES)
+        if unknown:
+            raise ParameterError(f"unknown references {sorted(unknown)}: "
+                                 f"{sorted(DEFAULT_REFERENCES)}")
+        self.references = {**DEFAULT_REFERENCES,
+                           **{k: float(v) for k, v in (references or {}).items()}}
+        if not (0.0 < self.references["r_ref"] < 1.0 and self.references["ek_ref"] > 0.0):
+            raise ParameterError(f"references need 0 < r_ref < 1 and ek_ref > 0 J, got "
+                                 f"{self.references}")
         self.low, self.high = np.array(lo), np.array(hi)
 
     @property
     def dim(self) -> int:
         return len(self.names)
 
-    def values(self, unit) -> dict:
-        """Parameter values ({name: float}) of a point of the unit cube."""
+    def coordinates(self, unit) -> dict:
+        """The search coordinates ({name: float}) of a point of the unit cube."""
         u = np.asarray(unit, dtype=np.float64)
         v = self.low + u * (self.high - self.low)
         return {k: float(x) for k, x in zip(self.names, v, strict=True)}
 
+    def values(self, unit) -> dict:
+        """Simulator parameters ({name: float}) of a point of the unit cube."""
+        v = self.coordinates(unit)
+        ref = self.references
+        if "log10_na_ref" in v:
+            v["a1"] = 10.0 ** (v.pop("log10_na_ref") - v["a2"] * math.log10(ref["ek_ref"]))
+        if "b_ref" in v:
+            v["b2"] = v.pop("b_ref") - v["b1"] * ref["r_ref"]
+        if "q_ref" in v:
+            v["q2"] = v.pop("q_ref") - v["q1"] * ref["r_ref"]
+        return v
+
     def unit(self, values: dict) -> np.ndarray:
-        v = np.array([float(values[k]) for k in self.names])
+        """The unit-cube point of simulator parameters (or of search coordinates)."""
+        c = law_coordinates(values, self.references) if any(
+            k in values for k, _ in LAW_COORDINATES.values()) else values
+        v = np.array([float(c[k]) for k in self.names])
         return (v - self.low) / (self.high - self.low)
 
     def to_json(self) -> dict:
@@ -644,8 +707,8 @@ def sensitivity_table(space: ParameterSpace, history, best: dict) -> dict:
                          if np.all(np.delete(np.asarray(h["unit"]), j) == np.delete(c, j))
                          and h["unit"][j] != c[j]]
         rows.sort(key=lambda h: h["unit"][j])
-        entry = {"values": [space.values(h["unit"])[name] for h in rows],
-                 "best": space.values(c)[name]}
+        entry = {"values": [space.coordinates(h["unit"])[name] for h in rows],
+                 "best": space.coordinates(c)[name]}
         for k in EPSILON_CRITERIA + ("objective",):
             entry[k] = [None if (h.get("epsilons") or {}).get(k) is None
                         else float(h["epsilons"][k]) for h in rows]
@@ -654,14 +717,16 @@ def sensitivity_table(space: ParameterSpace, history, best: dict) -> dict:
 
 
 def calibrate(evaluate: Callable[[dict], dict], ranges: dict, settings: SearchSettings,
-              progress: Callable[[int, dict], None] | None = None) -> dict:
+              progress: Callable[[int, dict], None] | None = None,
+              references: dict | None = None) -> dict:
     """Run the whole search in this process.
 
     ``evaluate(values) -> errors`` (as :func:`scene_evaluator`'s; must contain
-    ``objective``). Returns {best_parameters, best_epsilons, n_evaluations, wall_time_s,
-    history, sensitivity, ranges}.
+    ``objective``); ``ranges`` and ``references`` as :class:`ParameterSpace`'s. Returns
+    {best_parameters (simulator parameters), best_epsilons, n_evaluations, wall_time_s,
+    history, sensitivity (in the search coordinates), ranges}.
     """
-    space = ParameterSpace(ranges)
+    space = ParameterSpace(ranges, references)
     plan = SearchPlan(space.dim, settings)
     history: list[dict] = []
     t0 = time.perf_counter()

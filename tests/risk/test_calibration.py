@@ -142,6 +142,36 @@ def test_an_evaluation_delivered_twice_is_stored_once_and_apply_needs_a_result(s
 
 
 @pytest.mark.django_db
+def test_law_coordinates_are_searched_and_simulator_parameters_applied(site):
+    """b_ref (b at r_ref) with b1: evaluations, the best set and the site get b1, b2."""
+    run = calibration.calibration_start(
+        name="law",
+        target=_target(),
+        parameter_ranges={"b_ref": [1.5, 1.9], "b1": [-1.8, -1.4]},
+        site=site,
+        scene=SCENE,
+        repetitions=4,
+        simulation_seed=12,
+        search={
+            "n_lhs": 4,
+            "refine_batches": 0,
+            "sensitivity_points": 0,
+            "references": {"r_ref": 0.4},
+        },
+    )
+    while pending := list(run.evaluations.filter(status=Status.QUEUED)):
+        for e in pending:
+            calibration.evaluation_run(evaluation_id=e.pk)
+    run.refresh_from_db()
+    assert run.status == Status.DONE and set(run.best_parameters) == {"b1", "b2"}
+    for e in run.evaluations.all():
+        b_ref = e.parameters["b1"] * 0.4 + e.parameters["b2"]
+        assert 1.5 <= b_ref <= 1.9
+    site = calibration.calibration_apply(run=run)
+    assert site.parameters["default_material"]["b2"] == run.best_parameters["b2"]
+
+
+@pytest.mark.django_db
 def test_bad_inputs_are_refused(site):
     with pytest.raises(ValidationError, match="low < high"):
         calibration.calibration_start(
@@ -159,6 +189,7 @@ def test_bad_inputs_are_refused(site):
         ({"combine": "mean"}, "combine must be"),
         ({"weights": {"volume": 1}}, "unknown objective weights"),
         ({"restarts": -1}, "restarts"),
+        ({"references": {"r": 0.5}}, "unknown references"),
     ]:
         with pytest.raises(ValidationError, match=message):
             calibration.calibration_start(

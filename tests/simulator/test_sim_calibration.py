@@ -1,6 +1,8 @@
 """Calibration (thesis 4.3, Eq. 4.21): epsilon by hand, distributions of a known deposit, the
 Latin hypercube, the plan's determinism, and the search recovering known parameters."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -166,6 +168,38 @@ def test_restarts_start_a_larger_strategy_at_the_best_set_and_keep_the_budget():
     assert restarted["best_epsilons"]["objective"] <= 1e-4
     with pytest.raises(ParameterError, match="restarts"):
         cal.SearchSettings(restarts=-1)
+
+
+def test_law_coordinates_give_simulator_parameters_and_invert():
+    ranges = {
+        "log10_na_ref": [1.0, 1.5],
+        "a2": [0.7, 0.8],
+        "b_ref": [1.5, 1.9],
+        "b1": [-1.8, -1.4],
+        "q_ref": [0.7, 0.8],
+        "q1": [-0.6, -0.4],
+        "et05": [20.0, 25.0],
+    }
+    space = cal.ParameterSpace(ranges, references={"r_ref": 0.4, "ek_ref": 1e4})
+    u = [0.1, 0.9, 0.3, 0.5, 0.7, 0.2, 0.6]
+    values, coords = space.values(u), space.coordinates(u)
+    assert set(values) == {"a1", "a2", "b1", "b2", "q1", "q2", "et05"}
+    # N_a at 1e4 J, b and q at r = 0.4 are the coordinates (thesis Eq. 4.14-4.16)
+    assert math.log10(values["a1"] * 1e4 ** values["a2"]) == pytest.approx(coords["log10_na_ref"])
+    assert values["b1"] * 0.4 + values["b2"] == pytest.approx(coords["b_ref"])
+    assert values["q1"] * 0.4 + values["q2"] == pytest.approx(coords["q_ref"])
+    np.testing.assert_allclose(space.unit(values), u)
+    assert cal.law_coordinates(values, space.references) == pytest.approx(coords)
+    for bad, message in [
+        ({"b_ref": [1, 2]}, "needs b1"),
+        ({"b_ref": [1, 2], "b1": [-2, -1], "b2": [2, 3]}, "replaces b2"),
+    ]:
+        with pytest.raises(ParameterError, match=message):
+            cal.ParameterSpace(bad)
+    with pytest.raises(ParameterError, match="unknown references"):
+        cal.ParameterSpace(ranges, references={"r": 0.5})
+    with pytest.raises(ParameterError, match="0 < r_ref < 1"):
+        cal.ParameterSpace(ranges, references={"r_ref": 1.5})
 
 
 def test_bad_ranges_and_settings_are_parameter_errors():
