@@ -1076,15 +1076,24 @@ class CalibrationRunAdmin(admin.ModelAdmin):
     def results(self, obj):
         if not obj.best_parameters:
             return "-"
+        from simulator.calibration import LAW_COORDINATES, law_coordinates
+
         ranges = obj.parameter_ranges or {}
+        best = obj.best_parameters
+        coordinates = law_coordinates(best, (obj.search or {}).get("references"))
+        searched = {k: coordinates[k] if k in LAW_COORDINATES else best[k] for k in ranges}
         rows = "".join(
             format_html(
                 "<tr><td>{}</td><td>{}</td><td>[{}, {}]</td></tr>",
                 k,
                 f"{v:.6g}",
-                *(f"{b:.4g}" for b in ranges.get(k, ["", ""])),
+                *(f"{b:.4g}" for b in ranges[k]),
             )
-            for k, v in sorted(obj.best_parameters.items())
+            for k, v in sorted(searched.items())
+        ) + "".join(  # simulator parameters set through a law coordinate
+            format_html("<tr><td>{}</td><td>{}</td><td>derived</td></tr>", k, f"{v:.6g}")
+            for k, v in sorted(best.items())
+            if k not in searched
         )
         eps = obj.best_epsilons or {}
         erows = "".join(

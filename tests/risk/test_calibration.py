@@ -142,7 +142,7 @@ def test_an_evaluation_delivered_twice_is_stored_once_and_apply_needs_a_result(s
 
 
 @pytest.mark.django_db
-def test_law_coordinates_are_searched_and_simulator_parameters_applied(site):
+def test_law_coordinates_are_searched_and_simulator_parameters_applied(site, admin_client):
     """b_ref (b at r_ref) with b1: evaluations, the best set and the site get b1, b2."""
     run = calibration.calibration_start(
         name="law",
@@ -155,7 +155,7 @@ def test_law_coordinates_are_searched_and_simulator_parameters_applied(site):
         search={
             "n_lhs": 4,
             "refine_batches": 0,
-            "sensitivity_points": 0,
+            "sensitivity_points": 2,
             "references": {"r_ref": 0.4},
         },
     )
@@ -169,6 +169,9 @@ def test_law_coordinates_are_searched_and_simulator_parameters_applied(site):
         assert 1.5 <= b_ref <= 1.9
     site = calibration.calibration_apply(run=run)
     assert site.parameters["default_material"]["b2"] == run.best_parameters["b2"]
+    page = admin_client.get(f"/admin/risk/calibrationrun/{run.pk}/change/").content.decode()
+    assert "<td>b_ref</td>" in page and "<td>b2</td>" in page and "derived" in page
+    assert page.count("<polyline") == 6  # sensitivity of b_ref and b1, three epsilons each
 
 
 @pytest.mark.django_db
