@@ -84,10 +84,10 @@ def parse(argv=None):
     ap.add_argument("--stall-batches", type=int, default=12)
     ap.add_argument("--polish-batches", type=int, default=20)
     ap.add_argument("--combine", default="log", choices=["sum", "product", "log"])
-    ap.add_argument("--weight-fragments", type=float, default=1.0,
+    ap.add_argument("--weight-fragments", type=float, default=0.0,
                     help="weight of the fragment-count error in the objective (thesis "
-                    "criterion 7); the three epsilons weigh 1")
-    ap.add_argument("--weight-cog", type=float, default=1.0,
+                    "criterion 7); the three epsilons weigh 1 (the thesis's product)")
+    ap.add_argument("--weight-cog", type=float, default=0.0,
                     help="weight of the centre-of-gravity error (m) in the objective")
     ap.add_argument("--initial-step", type=float, default=0.2)
     ap.add_argument("--min-step", type=float, default=0.0005)
