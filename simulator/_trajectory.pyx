@@ -762,6 +762,7 @@ cdef struct Ctx:
     double v0[3]
     double w0[3]
     uint64_t seed
+    Rng frng                 # the stream of the fragment in flight (see ``fly``)
     int64_t keep_upto        # trajectories kept for releases < keep_upto
 
 
@@ -1025,9 +1026,8 @@ cdef int fly(Ctx* c, Block* b, int64_t release, int32_t* next_id) noexcept nogil
     cdef double* fv
     cdef double sf_cand, u_cand
     cdef double rf, px, py, pz       # rolling factor; previous contact point (m)
-    cdef Rng own
-    cdef Rng* rng = &own
-    rr_seed(&own.s0, c.seed, b.key)
+    cdef Rng* rng = &c.frng            # fly never nests: one stream in the context
+    rr_seed(&rng.s0, c.seed, b.key)
     keep = release < c.keep_upto
     px = b.x
     py = b.y
