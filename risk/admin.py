@@ -1076,12 +1076,12 @@ class CalibrationRunAdmin(admin.ModelAdmin):
     def results(self, obj):
         if not obj.best_parameters:
             return "-"
-        from simulator.calibration import LAW_COORDINATES, law_coordinates
+        from simulator.calibration import ParameterSpace
 
         ranges = obj.parameter_ranges or {}
         best = obj.best_parameters
-        coordinates = law_coordinates(best, (obj.search or {}).get("references"))
-        searched = {k: coordinates[k] if k in LAW_COORDINATES else best[k] for k in ranges}
+        space = ParameterSpace(ranges, (obj.search or {}).get("references"))
+        searched = space.coordinates_of(best)
         rows = "".join(
             format_html(
                 "<tr><td>{}</td><td>{}</td><td>[{}, {}]</td></tr>",

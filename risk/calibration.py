@@ -64,9 +64,9 @@ def _validate(*, target: dict, parameter_ranges: dict, search: dict, scene: dict
                 }
             )
         combine = (search or {}).get("combine", "sum")
-        if combine not in ("sum", "product", "log"):
+        if combine not in cal.COMBINE:
             raise ValidationError(
-                {"search": f"combine must be 'sum', 'product' or 'log', got {combine!r}."}
+                {"search": f"combine must be one of {cal.COMBINE}, got {combine!r}."}
             )
         if scene:
             from simulator.scene import scene_from_dict

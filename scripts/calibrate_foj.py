@@ -83,7 +83,7 @@ def parse(argv=None):
     ap.add_argument("--restarts", type=int, default=3)
     ap.add_argument("--stall-batches", type=int, default=12)
     ap.add_argument("--polish-batches", type=int, default=20)
-    ap.add_argument("--combine", default="log", choices=["sum", "product", "log"])
+    ap.add_argument("--combine", default="log", choices=cal.COMBINE)
     ap.add_argument("--weight-fragments", type=float, default=0.0,
                     help="weight of the fragment-count error in the objective (thesis "
                     "criterion 7); the three epsilons weigh 1 (the thesis's product)")
@@ -161,12 +161,8 @@ def _celery(args, target, weights, settings, ranges, references):
             w.wait(timeout=60)
     if run.status != Status.DONE:
         raise SystemExit(f"calibration run {run.pk} failed: {run.error}")
-    history = [dict(index=e.index, stage=e.stage, batch=e.batch, unit=e.unit,
-                    parameters=e.parameters, epsilons=e.epsilons, objective=e.objective)
-               for e in run.evaluations.order_by("index")]
-    best_index = min((h for h in history if h["stage"] != "sensitivity"
-                      and h["objective"] is not None),
-                     key=lambda h: (h["objective"], h["index"]))["index"]
+    history = calibration.run_history(run)
+    best_index = cal.SearchPlan(len(ranges), settings).best(history)["index"]
     out = dict(best_parameters=run.best_parameters, best_epsilons=run.best_epsilons,
                best_index=best_index, n_evaluations=run.n_evaluations, wall_time_s=wall,
                history=history, sensitivity=run.sensitivity, ranges=ranges,
@@ -213,8 +209,7 @@ def main(argv=None) -> int:
     search_evals = stages.get("lhs", 0) + stages.get("refine", 0)
     per_eval = out["wall_time_s"] / max(1, out["n_evaluations"])
     no_worse = {k: best[k] <= article[k] for k in cal.EPSILON_CRITERIA}
-    recovered = cal.law_coordinates(out["best_parameters"], references) \
-        if args.coordinates == "law" else out["best_parameters"]
+    recovered = cal.ParameterSpace(ranges, references).coordinates_of(out["best_parameters"])
 
     print(f"Foj calibration: target {args.target_events} events (seed {args.target_seed}, "
           f"{t_target:.1f} s), {target.fragments:.0f} fragments per event; each set scored on "

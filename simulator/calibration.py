@@ -48,7 +48,7 @@ from simulator.errors import ParameterError
 from simulator.params import Material, SimulationParams
 
 __all__ = [
-    "CHECKPOINTS", "CRITERIA", "EPSILON_CRITERIA", "LOG_FLOORS", "LAW_COORDINATES",
+    "CHECKPOINTS", "CRITERIA", "EPSILON_CRITERIA", "COMBINE", "LOG_FLOORS", "LAW_COORDINATES",
     "DEFAULT_REFERENCES", "Target", "ParameterSpace", "SearchSettings", "SearchPlan", "Batch",
     "epsilon", "ecdf_curve", "deposit_distributions", "mean_curve", "centre_of_gravity",
     "split_events", "target_from_deposits", "score", "apply_parameters", "law_coordinates",
@@ -65,6 +65,8 @@ CRITERIA = EPSILON_CRITERIA + ("cog_m", "fragments_rel")
 DEFAULT_WEIGHTS = {"rbsd": 1.0, "runout": 1.0, "cumulative_volume": 1.0, "cog_m": 0.0,
                    "fragments_rel": 0.0}
 
+#: How :func:`score` combines the errors into the objective.
+COMBINE = ("sum", "product", "log")
 #: Errors below these count as these in the ``"log"`` objective (epsilons; m; fraction).
 LOG_FLOORS = {"rbsd": 1e-5, "runout": 1e-5, "cumulative_volume": 1e-5, "cog_m": 0.01,
               "fragments_rel": 0.01}
@@ -284,7 +286,7 @@ def score(deposits: np.ndarray, target: Target, weights: dict | None = None,
         out["objective"] = float(sum(w[k] * math.log10(out[k] + LOG_FLOORS[k])
                                      for k in CRITERIA if w[k]))
     else:
-        raise ParameterError(f"combine must be 'sum', 'product' or 'log', got {combine!r}")
+        raise ParameterError(f"combine must be one of {COMBINE}, got {combine!r}")
     out["fragments"] = sim.fragments
     return out
 
@@ -435,11 +437,15 @@ class ParameterSpace:
             v["q2"] = v.pop("q_ref") - v["q1"] * ref["r_ref"]
         return v
 
+    def coordinates_of(self, values: dict) -> dict:
+        """The search coordinates ({name: float}) of simulator parameters ``values``."""
+        law = law_coordinates(values, self.references)
+        return {k: float(law[k] if k in LAW_COORDINATES else values[k]) for k in self.names}
+
     def unit(self, values: dict) -> np.ndarray:
-        """The unit-cube point of simulator parameters (or of search coordinates)."""
-        c = law_coordinates(values, self.references) if any(
-            k in values for k, _ in LAW_COORDINATES.values()) else values
-        v = np.array([float(c[k]) for k in self.names])
+        """The unit-cube point of simulator parameters ``values``."""
+        c = self.coordinates_of(values)
+        v = np.array([c[k] for k in self.names])
         return (v - self.low) / (self.high - self.low)
 
     def to_json(self) -> dict:

@@ -14,23 +14,9 @@ from risk.models import CalibrationEvaluation, CalibrationRun, Status
 from simulator import calibration as cal
 from simulator import simulate
 from simulator.scene import scene_from_dict
+from tests.simulator.sim_scenes import RAMP_SCENE
 
-SCENE = dict(
-    name="ramp",
-    terrain=dict(
-        synthetic=dict(
-            kind="profile",
-            crs="EPSG:2056",
-            cell_size=1.0,
-            width=20.0,
-            segments=[dict(length=20.0, slope_deg=40.0), dict(length=50.0, slope_deg=0.0)],
-        )
-    ),
-    releases=dict(
-        points=[[2.0, 10.0]], volumes=[1.0, 2.0], height=4.0, jitter=0.3, speed_jitter=0.3
-    ),
-    params=dict(min_fragment_volume=1e-3, default_material=dict(slope_var=0.2, break_ratio=0.3)),
-)
+SCENE = RAMP_SCENE
 RANGES = {"a2": [0.6, 0.9], "et05": [10.0, 40.0]}
 SEARCH = {"n_lhs": 6, "refine_batches": 1, "population": 4, "sensitivity_points": 2}
 

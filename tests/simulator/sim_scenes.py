@@ -25,3 +25,23 @@ def profile(slope_deg=40.0, slope_len=60.0, flat_len=60.0, ny=30, cs=1.0):
 
 
 SMOOTH = Material(slope_var=0.0, aspect_var=0.0)
+
+
+#: A small ramp scene (scene_from_dict form): a 40 degree slope onto a flat run-out, one source,
+#: two blocks; the calibration tests (simulator and risk) recover parameters on it.
+RAMP_SCENE = dict(
+    name="ramp",
+    terrain=dict(
+        synthetic=dict(
+            kind="profile",
+            crs="EPSG:2056",
+            cell_size=1.0,
+            width=20.0,
+            segments=[dict(length=20.0, slope_deg=40.0), dict(length=50.0, slope_deg=0.0)],
+        )
+    ),
+    releases=dict(
+        points=[[2.0, 10.0]], volumes=[1.0, 2.0], height=4.0, jitter=0.3, speed_jitter=0.3
+    ),
+    params=dict(min_fragment_volume=1e-3, default_material=dict(slope_var=0.2, break_ratio=0.3)),
+)

@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 import pytest
+from sim_scenes import RAMP_SCENE
 
 from simulator import DEPOSIT_DTYPE, simulate
 from simulator import calibration as cal
@@ -190,6 +191,8 @@ def test_law_coordinates_give_simulator_parameters_and_invert():
     assert values["q1"] * 0.4 + values["q2"] == pytest.approx(coords["q_ref"])
     np.testing.assert_allclose(space.unit(values), u)
     assert cal.law_coordinates(values, space.references) == pytest.approx(coords)
+    plain = cal.ParameterSpace({"a1": [0.002, 0.004], "a2": [0.7, 0.8]})  # a1 searched as a1
+    np.testing.assert_allclose(plain.unit({"a1": 0.0025, "a2": 0.78}), [0.25, 0.8])
     for bad, message in [
         ({"b_ref": [1, 2]}, "needs b1"),
         ({"b_ref": [1, 2], "b1": [-2, -1], "b2": [2, 3]}, "replaces b2"),
@@ -212,22 +215,6 @@ def test_bad_ranges_and_settings_are_parameter_errors():
 
 
 # --- recovery on a small synthetic target ------------------------------------------------------
-SMALL_SCENE = dict(
-    name="ramp",
-    terrain=dict(
-        synthetic=dict(
-            kind="profile",
-            crs="EPSG:2056",
-            cell_size=1.0,
-            width=20.0,
-            segments=[dict(length=20.0, slope_deg=40.0), dict(length=50.0, slope_deg=0.0)],
-        )
-    ),
-    releases=dict(
-        points=[[2.0, 10.0]], volumes=[1.0, 2.0], height=4.0, jitter=0.3, speed_jitter=0.3
-    ),
-    params=dict(min_fragment_volume=1e-3, default_material=dict(slope_var=0.2, break_ratio=0.3)),
-)
 TRUTH = {"a2": 0.7562, "et05": 22.6}
 RANGES = {"a2": [0.6, 0.9], "et05": [10.0, 40.0]}
 
@@ -238,7 +225,7 @@ RANGES = {"a2": [0.6, 0.9], "et05": [10.0, 40.0]}
 def test_search_recovers_known_parameters_on_a_small_synthetic_target(
     refine, batches, population, budget
 ):
-    scene = scene_from_dict(SMALL_SCENE)
+    scene = scene_from_dict(RAMP_SCENE)
     params = cal.apply_parameters(scene.params, TRUTH)
     res = simulate(scene.terrain, scene.releases, params, seed=11, n_releases=60)
     target = cal.target_from_deposits(res.deposits)

@@ -86,15 +86,17 @@ def test_every_block_has_its_own_stream_common_random_numbers():
     (each flies on its own stream): with the first block smaller, so bouncing differently, the
     second block lands exactly where it did."""
     t, rel, p, lines, fences = _scene()
-    a = simulate(t, rel, p, fragmentation=False, seed=3, n_releases=2)
+    a = simulate(t, rel, p, fragmentation=False, seed=3, n_releases=4)
     other = Releases(
         [[3.0, 15.0], [4.0, 25.0], [2.5, 20.0]],
         volumes=[0.3, 1.5],  # the first block smaller
         height=2.0,
         velocity=(1.0, 0.0, 0.0),
     )
-    b = simulate(t, other, p, fragmentation=False, seed=3, n_releases=2)
-    for release in (0, 1):
+    b = simulate(t, other, p, fragmentation=False, seed=3, n_releases=4)
+    # with one stream per release (before ADR 0007) the second block's draws moved with the
+    # first's number of impacts: four releases make a coincidence of all four unlikely
+    for release in range(4):
         rows_a = a.deposits[a.deposits["release"] == release]
         rows_b = b.deposits[b.deposits["release"] == release]
         assert (
