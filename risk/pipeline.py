@@ -466,13 +466,16 @@ def analysis_finalize_if_complete(*, analysis_id: int) -> bool:
         analysis.status = Status.DONE
         analysis.finished = timezone.now()
         analysis.save(update_fields=["status", "finished"])
-    _risk_snapshots_after(analysis)
+        # in the same transaction: whoever sees the analysis done sees its risk history too
+        # (a magnitude-frequency change right after cannot slip in before the snapshots)
+        _risk_snapshots_after(analysis)
     return True
 
 
 def _risk_snapshots_after(analysis: Analysis) -> None:
-    """Store the new QRA with its versions (the risk history). A failure here is logged: the
-    analysis is done either way, and the next re-run writes the snapshots."""
+    """Store the new QRA with its versions (the risk history), in a savepoint of the caller's
+    transaction. A failure here is logged and rolled back to the savepoint: the analysis is
+    done either way, and the next re-run writes the snapshots."""
     from .reruns import risk_snapshots_write
 
     try:
