@@ -629,12 +629,17 @@ def analysis_request(*, site: Site, user=None, trigger: str = "manual") -> Analy
 
 
 def analysis_start(*, site: Site, user=None) -> Analysis:
-    """Request an analysis and hand it to the pipeline (sent to the workers after commit)."""
+    """Request an analysis and hand it to the pipeline (sent to the workers after commit).
+
+    The analysis is returned as the database holds it after the hand-off: ``running`` once the
+    pipeline took it (the API's answer and the next poll then agree).
+    """
     with transaction.atomic():
         analysis = analysis_request(site=site, user=user)
         enqueue = _pipeline_enqueue()
         if enqueue is not None:
             enqueue(analysis.id)
+            analysis.refresh_from_db()
     return analysis
 
 

@@ -461,13 +461,14 @@ def test_admin_starts_an_analysis_and_sees_its_progress(
 ):
     """The POST is real (CSRF, permissions, services, the hand-off to Celery): the chunks are
     published to the real broker, on the test's own queue, which no worker consumes, so the
-    test moves the progress itself. Progress comes from polling the API."""
+    test moves the progress itself. Progress comes from polling the API. The state waited for
+    is the stable one (running: handed to the workers), not a transient one a poll can overwrite."""
     from risk import models
 
     page, log = new_page()
     open_map(page, live_server, analysed.site, username="admin")
     page.get_by_role("button", name="Start analysis").click()
-    page.wait_for_selector("#analysis[data-status=queued]")
+    page.wait_for_selector("#analysis[data-status=running]")
     progress = page.locator("#analysis-progress")
     assert progress.is_visible()
     analysis = models.Analysis.objects.filter(site=analysed.site).order_by("-id").first()
@@ -479,7 +480,6 @@ def test_admin_starts_an_analysis_and_sees_its_progress(
     models.Chunk.objects.filter(pk__in=[c.pk for c in chunks[: len(chunks) // 2]]).update(
         status=models.Status.DONE
     )
-    models.Analysis.objects.filter(pk=analysis.pk).update(status=models.Status.RUNNING)
     page.wait_for_function("() => document.getElementById('analysis-progress').value === 50")
     assert any(url.endswith(f"/api/analyses/{analysis.pk}/") for url in log.requests)
     screenshot(page, "analysis-progress")

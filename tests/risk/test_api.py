@@ -159,6 +159,7 @@ def test_analyse_starts_an_analysis_and_enqueues_it(
         response = admin_client.post(f"/api/sites/{site_with_classes.pk}/analyse/")
     assert response.status_code == 202, response.content
     body = response.json()
+    assert body["status"] == "running"  # the answer agrees with the next poll
     assert sorted(broker_queue.args("risk.run_chunk")) == f.chunk_ids(body["analysis_id"])
     assert body["scenarios"] == 24 and body["chunks"] == 24 * 3
     progress = admin_client.get(f"/api/analyses/{body['analysis_id']}/").json()

@@ -342,3 +342,4 @@ def test_analysis_start_hands_the_analysis_to_the_pipeline(
     with django_capture_on_commit_callbacks(execute=True):
         analysis = services.analysis_start(site=site_with_classes)
     assert sorted(broker_queue.args("risk.run_chunk")) == f.chunk_ids(analysis.pk)
+    assert analysis.status == Status.RUNNING and analysis.started is not None
