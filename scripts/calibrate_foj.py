@@ -76,11 +76,14 @@ def parse(argv=None):
     ap.add_argument("--offset-seed", type=int, default=1,
                     help="seed of the ranges' shifts (-1: ranges centred on the article)")
     ap.add_argument("--coordinates", default="law", choices=["law", "simulator"])
-    ap.add_argument("--n-lhs", type=int, default=40)
+    ap.add_argument("--n-lhs", type=int, default=64)
     ap.add_argument("--refine", default="cmaes", choices=["cmaes", "compass"])
     ap.add_argument("--refine-batches", type=int, default=150)
     ap.add_argument("--population", type=int, default=16)
     ap.add_argument("--restarts", type=int, default=3)
+    ap.add_argument("--restart-from", default="lhs", choices=cal.RESTART_FROM,
+                    help="where a CMA-ES restart starts: the next Latin-hypercube set (another "
+                    "basin) or the best set so far")
     ap.add_argument("--stall-batches", type=int, default=12)
     ap.add_argument("--polish-batches", type=int, default=20)
     ap.add_argument("--combine", default="log", choices=cal.COMBINE)
@@ -99,6 +102,8 @@ def parse(argv=None):
     ap.add_argument("--workers", type=int, default=2, help="with --celery: worker processes")
     ap.add_argument("--json", help="write the full report (with every evaluation) here")
     ap.add_argument("--svg", help="write the sensitivity plot here")
+    ap.add_argument("--log", help="append a progress line here every 100 evaluations (a run "
+                    "takes about an hour on one core)")
     return ap.parse_args(argv)
 
 
@@ -106,9 +111,19 @@ def _in_process(args, scene, target, weights, settings, ranges, references):
     evaluate = cal.scene_evaluator(scene, target, repetitions=args.repetitions,
                                    seed=args.eval_seed, combine=args.combine, weights=weights)
 
+    best = [float("inf")]
+    t0 = time.perf_counter()
+
     def progress(i, h):
+        o = h.get("objective")
+        if o is not None and o < best[0]:
+            best[0] = o
         if sys.stderr.isatty():
             sys.stderr.write(f"\r{i} evaluations ({h['stage']})")
+        if args.log and i % 100 == 0:
+            with open(args.log, "a") as fh:
+                fh.write(f"{time.perf_counter() - t0:8.0f} s  {i:6d} evaluations  "
+                         f"{h['stage']} batch {h['batch']}  best objective {best[0]:.4f}\n")
 
     out = cal.calibrate(evaluate, ranges, settings, progress=progress, references=references)
     if sys.stderr.isatty():
@@ -189,7 +204,8 @@ def main(argv=None) -> int:
                                   weights=weights)(ARTICLE)
     settings = cal.SearchSettings(
         n_lhs=args.n_lhs, refine=args.refine, refine_batches=args.refine_batches,
-        population=args.population, restarts=args.restarts, stall_batches=args.stall_batches,
+        population=args.population, restarts=args.restarts, restart_from=args.restart_from,
+        stall_batches=args.stall_batches,
         polish_batches=args.polish_batches, initial_step=args.initial_step,
         min_step=args.min_step, sensitivity_points=args.sensitivity_points,
         sensitivity_span=args.sensitivity_span, seed=args.seed)

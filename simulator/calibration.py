@@ -48,8 +48,9 @@ from simulator.errors import ParameterError
 from simulator.params import Material, SimulationParams
 
 __all__ = [
-    "CHECKPOINTS", "CRITERIA", "EPSILON_CRITERIA", "COMBINE", "LOG_FLOORS", "LAW_COORDINATES",
-    "DEFAULT_REFERENCES", "Target", "ParameterSpace", "SearchSettings", "SearchPlan", "Batch",
+    "CHECKPOINTS", "CRITERIA", "EPSILON_CRITERIA", "COMBINE", "RESTART_FROM", "LOG_FLOORS",
+    "LAW_COORDINATES", "DEFAULT_REFERENCES", "Target", "ParameterSpace", "SearchSettings",
+    "SearchPlan", "Batch",
     "epsilon", "ecdf_curve", "deposit_distributions", "mean_curve", "centre_of_gravity",
     "split_events", "target_from_deposits", "score", "apply_parameters", "law_coordinates",
     "scene_evaluator", "latin_hypercube", "calibrate", "sensitivity_table", "sensitivity_svg",
@@ -67,6 +68,8 @@ DEFAULT_WEIGHTS = {"rbsd": 1.0, "runout": 1.0, "cumulative_volume": 1.0, "cog_m"
 
 #: How :func:`score` combines the errors into the objective.
 COMBINE = ("sum", "product", "log")
+#: Where a CMA-ES restart starts (``SearchSettings.restart_from``).
+RESTART_FROM = ("best", "lhs")
 #: Errors below these count as these in the ``"log"`` objective (epsilons; m; fraction).
 LOG_FLOORS = {"rbsd": 1e-5, "runout": 1e-5, "cumulative_volume": 1e-5, "cog_m": 0.01,
               "fragments_rel": 0.01}
@@ -466,9 +469,13 @@ class SearchSettings:
     refine_batches : refinement batches (generations) after the Latin hypercube.
     polish_batches : compass batches after a CMA-ES refinement, from its best set (0: none).
     restarts : CMA-ES restarts (IPOP, Auger & Hansen 2005): when a strategy has converged
-        (see ``min_step``) or has not improved the best set for ``stall_batches`` batches
-        (0: no stall test), a new one starts at the best set so far with ``initial_step`` and
-        twice the population; the batches of all of them count in ``refine_batches``.
+        (see ``min_step``) or has not improved its own best set for ``stall_batches`` batches
+        (0: no stall test), a new one starts with ``initial_step`` and twice the population;
+        the batches of all of them count in ``refine_batches``.
+    restart_from : where a restart starts: ``"best"`` (default), the best set so far (it digs
+        the basin found); ``"lhs"``, the best Latin-hypercube set not started from yet (the
+        2nd, the 3rd, ...: another basin, as IPOP's random restarts but from sets of known
+        merit; the best set of all is kept and polished whichever strategy found it).
     population : sets per CMA-ES batch (0: 4 + 3 ln dim, at least 8).
     initial_step, min_step : initial step (compass) or sigma (CMA-ES) as a fraction of each
         range; the refinement stops when the step (compass) or sigma times the largest axis
@@ -485,6 +492,7 @@ class SearchSettings:
     population: int = 0
     polish_batches: int = 0
     restarts: int = 0
+    restart_from: str = "best"
     stall_batches: int = 0
     initial_step: float = 0.25
     min_step: float = 0.02
@@ -497,6 +505,9 @@ class SearchSettings:
             raise ParameterError(f"n_lhs must be >= 1, got {self.n_lhs}")
         if self.refine not in ("cmaes", "compass"):
             raise ParameterError(f"refine must be 'cmaes' or 'compass', got {self.refine!r}")
+        if self.restart_from not in RESTART_FROM:
+            raise ParameterError(f"restart_from must be one of {RESTART_FROM}, got "
+                                 f"{self.restart_from!r}")
         if self.population < 0 or self.population == 1:
             raise ParameterError(f"population must be 0 (automatic) or >= 2, got "
                                  f"{self.population}")
@@ -618,8 +629,10 @@ class SearchPlan:
         after the completed batches."""
         s = self.settings
         hist = sorted(history, key=lambda h: h["index"])
-        lhs = [h for h in hist if h["stage"] == "lhs"]
-        centre = min(lhs, key=lambda h: (_objective(h), h["index"]))
+        lhs = sorted((h for h in hist if h["stage"] == "lhs"),
+                     key=lambda h: (_objective(h), h["index"]))
+        centre = lhs[0]
+        starts = iter(lhs[1:])  # the starts of restarts with restart_from="lhs"
         refine = [h for h in hist if h["stage"] == "refine"]
         batches = sorted({h["batch"] for h in refine})
         members = {b: [h for h in refine if h["batch"] == b] for b in batches}
@@ -629,21 +642,25 @@ class SearchPlan:
         cma_batches = [b for b in batches if b <= s.refine_batches]
         cma = _CMAES(self.dim, np.asarray(centre["unit"], dtype=np.float64), s.initial_step,
                      s.population, s.seed)
-        restarts, stalled = 0, 0
+        restarts, stalled, own = 0, 0, _objective(centre)  # own: this strategy's best
         for b in cma_batches:
             rows = members[b]
             cma.tell([np.asarray(h["unit"]) for h in rows], [_objective(h) for h in rows])
             best = min(rows, key=lambda h: (_objective(h), h["index"]))
             if _objective(best) < _objective(centre):
-                centre, stalled = best, 0
+                centre = best
+            if _objective(best) < own:
+                own, stalled = _objective(best), 0
             else:
                 stalled += 1
             converged = cma.spread() < s.min_step or (s.stall_batches and
                                                       stalled >= s.stall_batches)
             if converged and restarts < s.restarts:
-                # IPOP: a new strategy at the best set so far, twice the population
-                restarts, stalled = restarts + 1, 0
-                cma = _CMAES(self.dim, np.asarray(centre["unit"], dtype=np.float64),
+                # IPOP: a new strategy, twice the population, at the best set so far or at
+                # the next Latin-hypercube set
+                start = centre if s.restart_from == "best" else next(starts, centre)
+                restarts, stalled, own = restarts + 1, 0, _objective(start)
+                cma = _CMAES(self.dim, np.asarray(start["unit"], dtype=np.float64),
                              s.initial_step, 2 * cma.lam, s.seed + 104729 * restarts)
         if len(cma_batches) < s.refine_batches and cma.spread() >= s.min_step:
             return centre, cma.ask(), len(batches)

@@ -178,6 +178,7 @@ def test_bad_inputs_are_refused(site):
         ({"combine": "mean"}, "combine must be"),
         ({"weights": {"volume": 1}}, "unknown objective weights"),
         ({"restarts": -1}, "restarts"),
+        ({"restart_from": "random"}, "restart_from must be"),
         ({"references": {"r": 0.5}}, "unknown references"),
     ]:
         with pytest.raises(ValidationError, match=message):
