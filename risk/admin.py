@@ -1082,16 +1082,18 @@ class CalibrationRunAdmin(admin.ModelAdmin):
         best = obj.best_parameters
         space = ParameterSpace(ranges, (obj.search or {}).get("references"))
         searched = space.coordinates_of(best)
+        edges = space.at_edges(best)
         rows = "".join(
             format_html(
-                "<tr><td>{}</td><td>{}</td><td>[{}, {}]</td></tr>",
+                "<tr><td>{}</td><td>{}</td><td>[{}, {}]</td><td>{}</td></tr>",
                 k,
                 f"{v:.6g}",
                 *(f"{b:.4g}" for b in ranges[k]),
+                f"at the {edges[k]} end: widen the range" if k in edges else "",
             )
             for k, v in sorted(searched.items())
         ) + "".join(  # simulator parameters set through a law coordinate
-            format_html("<tr><td>{}</td><td>{}</td><td>derived</td></tr>", k, f"{v:.6g}")
+            format_html("<tr><td>{}</td><td>{}</td><td>derived</td><td></td></tr>", k, f"{v:.6g}")
             for k, v in sorted(best.items())
             if k not in searched
         )
@@ -1110,7 +1112,7 @@ class CalibrationRunAdmin(admin.ModelAdmin):
             if k in eps
         )
         return format_html(
-            "<table><tr><th>parameter</th><th>best</th><th>range</th></tr>{}</table>"
+            "<table><tr><th>parameter</th><th>best</th><th>range</th><th></th></tr>{}</table>"
             "<table><tr><th>criterion</th><th>value</th></tr>{}</table>",
             _mark_safe(rows),
             _mark_safe(erows),

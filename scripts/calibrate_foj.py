@@ -79,8 +79,8 @@ def parse(argv=None):
     ap.add_argument("--n-lhs", type=int, default=64)
     ap.add_argument("--refine", default="cmaes", choices=["cmaes", "compass"])
     ap.add_argument("--refine-batches", type=int, default=150)
-    ap.add_argument("--population", type=int, default=16)
-    ap.add_argument("--restarts", type=int, default=3)
+    ap.add_argument("--population", type=int, default=64)
+    ap.add_argument("--restarts", type=int, default=0)
     ap.add_argument("--restart-from", default="lhs", choices=cal.RESTART_FROM,
                     help="where a CMA-ES restart starts: the next Latin-hypercube set (another "
                     "basin) or the best set so far")
@@ -225,7 +225,9 @@ def main(argv=None) -> int:
     search_evals = stages.get("lhs", 0) + stages.get("refine", 0)
     per_eval = out["wall_time_s"] / max(1, out["n_evaluations"])
     no_worse = {k: best[k] <= article[k] for k in cal.EPSILON_CRITERIA}
-    recovered = cal.ParameterSpace(ranges, references).coordinates_of(out["best_parameters"])
+    space = cal.ParameterSpace(ranges, references)
+    recovered = space.coordinates_of(out["best_parameters"])
+    edges = space.at_edges(out["best_parameters"])
 
     print(f"Foj calibration: target {args.target_events} events (seed {args.target_seed}, "
           f"{t_target:.1f} s), {target.fragments:.0f} fragments per event; each set scored on "
@@ -245,7 +247,8 @@ def main(argv=None) -> int:
         lo, hi = ranges[k]
         rel = (recovered[k] - centre[k]) / abs(centre[k])
         print(f"{k:<14}{centre[k]:>12.5g}{recovered[k]:>12.5g}{rel:>12.2%}"
-              f"{f'[{lo:.5g}, {hi:.5g}]':>26}")
+              f"{f'[{lo:.5g}, {hi:.5g}]':>26}" + (f"  at the {edges[k]} end" if k in edges
+                                                  else ""))
     if args.coordinates == "law":
         print("simulator parameters: " + ", ".join(
             f"{k} {ARTICLE[k]:.5g} -> {out['best_parameters'][k]:.5g}" for k in sorted(ARTICLE)))

@@ -451,6 +451,16 @@ class ParameterSpace:
         v = np.array([c[k] for k in self.names])
         return (v - self.low) / (self.high - self.low)
 
+    def at_edges(self, values: dict, tolerance: float = 0.01) -> dict:
+        """{name: "low" | "high"} of the coordinates of ``values`` (simulator parameters)
+        within ``tolerance`` (a fraction of the range) of an end of their range. A best set
+        there says the objective may go on falling outside the box: widen that range and
+        search again (the searched ranges are a choice, not a property of the site)."""
+        u = self.unit(values)
+        return {k: ("low" if x <= tolerance else "high")
+                for k, x in zip(self.names, u, strict=True)
+                if x <= tolerance or x >= 1.0 - tolerance}
+
     def to_json(self) -> dict:
         return {k: [float(a), float(b)] for k, a, b in zip(self.names, self.low, self.high,
                                                              strict=True)}

@@ -158,6 +158,12 @@ def test_law_coordinates_are_searched_and_simulator_parameters_applied(site, adm
     page = admin_client.get(f"/admin/risk/calibrationrun/{run.pk}/change/").content.decode()
     assert "<td>b_ref</td>" in page and "<td>b2</td>" in page and "derived" in page
     assert page.count("<polyline") == 6  # sensitivity of b_ref and b1, three epsilons each
+    # a best set at the top of b_ref's range is flagged (the search may be boxed in)
+    b1 = run.best_parameters["b1"]
+    run.best_parameters = {"b1": b1, "b2": 1.9 - 0.4 * b1}
+    run.save(update_fields=["best_parameters"])
+    page = admin_client.get(f"/admin/risk/calibrationrun/{run.pk}/change/").content.decode()
+    assert page.count("widen the range") == 1 and "at the high end" in page
 
 
 @pytest.mark.django_db

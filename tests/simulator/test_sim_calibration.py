@@ -204,6 +204,15 @@ def test_restarts_from_the_latin_hypercube_start_at_its_next_best_sets():
         cal.SearchSettings(restart_from="random")
 
 
+def test_a_best_set_at_the_end_of_a_range_is_flagged():
+    space = cal.ParameterSpace({"et05": [10.0, 40.0], "a2": [0.5, 1.0], "kna": [15.0, 25.0]})
+    edges = space.at_edges({"et05": 10.2, "a2": 0.999, "kna": 20.0})
+    assert edges == {"et05": "low", "a2": "high"}
+    assert space.at_edges({"et05": 10.2, "a2": 0.9, "kna": 20.0}, tolerance=0.001) == {}
+    law = cal.ParameterSpace({"b_ref": [1.5, 1.9], "b1": [-1.8, -1.4]})
+    assert law.at_edges({"b1": -1.6, "b2": 1.9 + 1.6 * 0.5}) == {"b_ref": "high"}
+
+
 def test_law_coordinates_give_simulator_parameters_and_invert():
     ranges = {
         "log10_na_ref": [1.0, 1.5],
