@@ -11,7 +11,8 @@
    (``simulator.calibration.LAW_COORDINATES``: log10 N_a at ek_ref, b and q at r_ref, with a2,
    b1, q1); ``--coordinates simulator`` searches a1, b2, q2 themselves. Every parameter set is
    scored on ``--repetitions`` events of *another* seed (the same events for every set): a
-   Latin hypercube, CMA-ES with restarts, compass polish, a one-at-a-time sensitivity.
+   Latin hypercube, one long CMA-ES (64 sets per batch; docs/adr/0008 for the configurations
+   tried), a compass polish, a one-at-a-time sensitivity.
 3. The article's set scored on the same evaluation events: the recovered set must be no worse
    on each of the three epsilons.
 
