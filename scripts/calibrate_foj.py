@@ -78,13 +78,13 @@ def parse(argv=None):
                     help="seed of the ranges' shifts (-1: ranges centred on the article)")
     ap.add_argument("--coordinates", default="law", choices=["law", "simulator"])
     ap.add_argument("--n-lhs", type=int, default=64)
-    ap.add_argument("--refine", default="cmaes", choices=["cmaes", "compass"])
+    ap.add_argument("--refine", default="cmaes", choices=cal.REFINE)
     ap.add_argument("--refine-batches", type=int, default=150)
     ap.add_argument("--population", type=int, default=64)
     ap.add_argument("--restarts", type=int, default=0)
-    ap.add_argument("--restart-from", default="lhs", choices=cal.RESTART_FROM,
-                    help="where a CMA-ES restart starts: the next Latin-hypercube set (another "
-                    "basin) or the best set so far")
+    ap.add_argument("--restart-from", default="best", choices=cal.RESTART_FROM,
+                    help="with --restarts: where a CMA-ES restart starts, the best set so far "
+                    "or the next Latin-hypercube set (another basin)")
     ap.add_argument("--stall-batches", type=int, default=12)
     ap.add_argument("--polish-batches", type=int, default=20)
     ap.add_argument("--combine", default="log", choices=cal.COMBINE)
@@ -104,7 +104,7 @@ def parse(argv=None):
     ap.add_argument("--json", help="write the full report (with every evaluation) here")
     ap.add_argument("--svg", help="write the sensitivity plot here")
     ap.add_argument("--log", help="append a progress line here every 100 evaluations (a run "
-                    "takes about an hour on one core)")
+                    "takes about 45 min on one core)")
     return ap.parse_args(argv)
 
 

@@ -48,9 +48,9 @@ from simulator.errors import ParameterError
 from simulator.params import Material, SimulationParams
 
 __all__ = [
-    "CHECKPOINTS", "CRITERIA", "EPSILON_CRITERIA", "COMBINE", "RESTART_FROM", "LOG_FLOORS",
-    "LAW_COORDINATES", "DEFAULT_REFERENCES", "Target", "ParameterSpace", "SearchSettings",
-    "SearchPlan", "Batch",
+    "CHECKPOINTS", "CRITERIA", "EPSILON_CRITERIA", "COMBINE", "REFINE", "RESTART_FROM",
+    "LOG_FLOORS", "LAW_COORDINATES", "DEFAULT_REFERENCES", "Target", "ParameterSpace",
+    "SearchSettings", "SearchPlan", "Batch",
     "epsilon", "ecdf_curve", "deposit_distributions", "mean_curve", "centre_of_gravity",
     "split_events", "target_from_deposits", "score", "apply_parameters", "law_coordinates",
     "scene_evaluator", "latin_hypercube", "calibrate", "sensitivity_table", "sensitivity_svg",
@@ -68,6 +68,8 @@ DEFAULT_WEIGHTS = {"rbsd": 1.0, "runout": 1.0, "cumulative_volume": 1.0, "cog_m"
 
 #: How :func:`score` combines the errors into the objective.
 COMBINE = ("sum", "product", "log")
+#: How the search refines after the Latin hypercube (``SearchSettings.refine``).
+REFINE = ("cmaes", "compass")
 #: Where a CMA-ES restart starts (``SearchSettings.restart_from``).
 RESTART_FROM = ("best", "lhs")
 #: Errors below these count as these in the ``"log"`` objective (epsilons; m; fraction).
@@ -513,8 +515,8 @@ class SearchSettings:
     def __post_init__(self):
         if self.n_lhs < 1:
             raise ParameterError(f"n_lhs must be >= 1, got {self.n_lhs}")
-        if self.refine not in ("cmaes", "compass"):
-            raise ParameterError(f"refine must be 'cmaes' or 'compass', got {self.refine!r}")
+        if self.refine not in REFINE:
+            raise ParameterError(f"refine must be one of {REFINE}, got {self.refine!r}")
         if self.restart_from not in RESTART_FROM:
             raise ParameterError(f"restart_from must be one of {RESTART_FROM}, got "
                                  f"{self.restart_from!r}")

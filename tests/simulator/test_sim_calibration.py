@@ -254,6 +254,8 @@ def test_bad_ranges_and_settings_are_parameter_errors():
         cal.ParameterSpace({"nonsense": [0, 1]})
     with pytest.raises(ParameterError, match="unknown search settings"):
         cal.SearchSettings.from_json({"n_lsh": 3})
+    with pytest.raises(ParameterError, match="refine must be one of"):
+        cal.SearchSettings(refine="bayes")
 
 
 # --- recovery on a small synthetic target ------------------------------------------------------
