@@ -243,30 +243,21 @@ cdef inline void normalize(double* v) noexcept nogil:
 # --------------------------------------------------------------------------------------------
 # Rebound (thesis Eq. 4.1-4.13, Gischig et al. 2015 with Wyllie's K_n).
 # --------------------------------------------------------------------------------------------
-cdef double rebound(double* v, double* w, const double* n, double R, double V,
-                    const MaterialC* m, double u_slope, double u_aspect,
-                    double* knkt) noexcept nogil:
-    """Reflect the velocity ``v`` (IN/OUT, m/s) and spin ``w`` (IN/OUT, rad/s) of a sphere of
-    radius ``R`` (m) and volume ``V`` (m3) at a surface of unit normal ``n`` (IN).
+cdef inline double rough_normal(const double* v, const double* n, double V, const MaterialC* m,
+                                double u_slope, double u_aspect, double* nn) noexcept nogil:
+    """The roughness-perturbed unit normal ``nn`` (OUT, 3) of the true normal ``n`` (IN, 3)
+    met by the velocity ``v`` (IN, 3, m/s) of a block of volume ``V`` (m3); returns the normal
+    velocity ``v . nn`` (m/s, <= 0).
 
-    ``u_slope``, ``u_aspect`` are U[0,1) draws (IN) for the roughness tilt; ``knkt`` (OUT, 4)
-    receives K_n, K_t, theta (deg) and the capping flag. Returns the reflected normal velocity
-    v_N^r (m/s, >= 0) in the perturbed local frame, the one the fragmentation law uses.
-    See :func:`simulator.rebound_velocity` for the full reading and the caps.
-    """
-    cdef double nn[3]
+    Slope tilt about v x z (tilts the normal against the motion) by
+    ``slope_var exp(-0.05 V) u_slope``, then aspect tilt about the horizontal direction of v by
+    ``aspect_var (2 u_aspect - 1)`` (rad). A tilt that turns the surface away from the block
+    (``v . nn >= 0``) falls back to the true normal."""
     cdef double ax[3]
-    cdef double eL[3]
-    cdef double eT[3]
-    cdef double vn, speed2, speed, h, alpha, beta, tx, ty, tz, vL, theta, kn, kt, ed
-    cdef double wL, wT, vLr, vTr, RwLr, RwTr, vNr, e_in, e_tan, e_out, cap_flag, nd
+    cdef double h, alpha, beta, vn
     nn[0] = n[0]
     nn[1] = n[1]
     nn[2] = n[2]
-    speed2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2]
-    speed = sqrt(speed2)
-    # Roughness: slope tilt about v x z (tilts the normal against the motion), then aspect tilt
-    # about the horizontal direction of v.
     h = sqrt(v[0] * v[0] + v[1] * v[1])
     if h > 1e-12:
         alpha = m.slope_var * exp(-0.05 * V) * u_slope
@@ -284,25 +275,30 @@ cdef double rebound(double* v, double* w, const double* n, double R, double V,
         normalize(nn)
     vn = v[0] * nn[0] + v[1] * nn[1] + v[2] * nn[2]
     if vn >= 0.0:
-        # The tilt turned the surface away from the block: use the unperturbed normal.
         nn[0] = n[0]
         nn[1] = n[1]
         nn[2] = n[2]
         vn = v[0] * nn[0] + v[1] * nn[1] + v[2] * nn[2]
         if vn > 0.0:
             vn = 0.0
-    # Local frame e_L (along the tangential incident velocity), e_T = e_N x e_L, e_N.
-    tx = v[0] - vn * nn[0]
-    ty = v[1] - vn * nn[1]
-    tz = v[2] - vn * nn[2]
-    vL = sqrt(tx * tx + ty * ty + tz * tz)
+    return vn
+
+
+cdef inline double local_frame(const double* v, const double* nn, double vn, double* eL,
+                               double* eT) noexcept nogil:
+    """The local frame of an impact: ``eL`` (OUT, 3) along the tangential incident velocity,
+    ``eT = nn x eL`` (OUT, 3); returns the tangential speed v_L (m/s, >= 0). At normal
+    incidence eL is any tangent (the x axis projected on the plane, else the y axis)."""
+    cdef double tx = v[0] - vn * nn[0]
+    cdef double ty = v[1] - vn * nn[1]
+    cdef double tz = v[2] - vn * nn[2]
+    cdef double vL = sqrt(tx * tx + ty * ty + tz * tz)
     if vL > 1e-12:
         eL[0] = tx / vL
         eL[1] = ty / vL
         eL[2] = tz / vL
     else:
         vL = 0.0
-        # normal incidence: any tangent (the x axis projected on the plane, else the y axis)
         if fabs(nn[0]) < 0.9:
             eL[0] = 1.0 - nn[0] * nn[0]
             eL[1] = -nn[0] * nn[1]
@@ -315,24 +311,59 @@ cdef double rebound(double* v, double* w, const double* n, double R, double V,
     eT[0] = nn[1] * eL[2] - nn[2] * eL[1]
     eT[1] = nn[2] * eL[0] - nn[0] * eL[2]
     eT[2] = nn[0] * eL[1] - nn[1] * eL[0]
-    wL = w[0] * eL[0] + w[1] * eL[1] + w[2] * eL[2]
-    wT = w[0] * eT[0] + w[1] * eT[1] + w[2] * eT[2]
-    # Restitution factors.
+    return vL
+
+
+cdef inline double restitution(const MaterialC* m, double speed, double vn, double R,
+                               double* kn, double* kt) noexcept nogil:
+    """Restitution factors of an impact at normal velocity ``vn`` (m/s, <= 0) and speed
+    ``speed`` (m/s) of a sphere of radius ``R`` (m): ``kn`` (OUT) = kna theta^knb capped at
+    kn_max (Wyllie), ``kt`` (OUT) = et05 / (R vn^2 + et05) (Gischig); returns the incidence
+    angle theta (deg) between the velocity and the perturbed surface."""
+    cdef double theta, ed
     if speed > 0.0:
         theta = asin(min(1.0, -vn / speed)) * (180.0 / M_PI)
     else:
         theta = 0.0
     if theta > 1e-9:
-        kn = m.kna * pow(theta, m.knb)
-        if kn > m.kn_max:
-            kn = m.kn_max
+        kn[0] = m.kna * pow(theta, m.knb)
+        if kn[0] > m.kn_max:
+            kn[0] = m.kn_max
     else:
-        kn = m.kn_max
-    if kn < 0.0:
-        kn = 0.0
+        kn[0] = m.kn_max
+    if kn[0] < 0.0:
+        kn[0] = 0.0
     ed = R * vn * vn
-    kt = m.et05 / (ed + m.et05)
-    # Non-slip sphere (Eq. 4.4, 4.5 in a right-handed L, T, N frame; v_T^i = 0 by construction).
+    kt[0] = m.et05 / (ed + m.et05)
+    return theta
+
+
+cdef double rebound(double* v, double* w, const double* n, double R, double V,
+                    const MaterialC* m, double u_slope, double u_aspect,
+                    double* knkt) noexcept nogil:
+    """Reflect the velocity ``v`` (IN/OUT, m/s) and spin ``w`` (IN/OUT, rad/s) of a sphere of
+    radius ``R`` (m) and volume ``V`` (m3) at a surface of unit normal ``n`` (IN).
+
+    ``u_slope``, ``u_aspect`` are U[0,1) draws (IN) for the roughness tilt; ``knkt`` (OUT, 4)
+    receives K_n, K_t, theta (deg) and the capping flag. Returns the reflected normal velocity
+    v_N^r (m/s, >= 0) in the perturbed local frame, the one the fragmentation law uses.
+    Steps: :func:`rough_normal`, :func:`local_frame`, :func:`restitution`, then the non-slip
+    sphere (Eq. 4.4, 4.5 in a right-handed L, T, N frame; v_T^i = 0 by construction), the
+    energy cap and the return to global axes (Eq. 4.9, 4.10). See
+    :func:`simulator.rebound_velocity` for the full reading and the caps.
+    """
+    cdef double nn[3]
+    cdef double eL[3]
+    cdef double eT[3]
+    cdef double vn, speed2, speed, vL, theta, kn, kt
+    cdef double wL, wT, vLr, vTr, RwLr, RwTr, vNr, e_in, e_tan, e_out, cap_flag, nd
+    speed2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2]
+    speed = sqrt(speed2)
+    vn = rough_normal(v, n, V, m, u_slope, u_aspect, nn)
+    vL = local_frame(v, nn, vn, eL, eT)
+    wL = w[0] * eL[0] + w[1] * eL[1] + w[2] * eL[2]
+    wT = w[0] * eT[0] + w[1] * eT[1] + w[2] * eT[2]
+    theta = restitution(m, speed, vn, R, &kn, &kt)
     vTr = kt * (-(2.0 / 7.0) * R * wL)
     RwLr = -vTr
     vLr = kt * ((5.0 / 7.0) * vL + (2.0 / 7.0) * R * wT)
@@ -347,7 +378,7 @@ cdef double rebound(double* v, double* w, const double* n, double R, double V,
         cap_flag = 1.0
         nd = 2.0 * (e_in - e_tan) * (1.0 - 1e-14)
         vNr = sqrt(nd) if nd > 0.0 else 0.0
-    # Back to global axes (Eq. 4.9, 4.10); omega_N^r = 0 (Eq. 4.8).
+    # Back to global axes; omega_N^r = 0 (Eq. 4.8).
     v[0] = vLr * eL[0] + vTr * eT[0] + vNr * nn[0]
     v[1] = vLr * eL[1] + vTr * eT[1] + vNr * nn[1]
     v[2] = vLr * eL[2] + vTr * eT[2] + vNr * nn[2]
@@ -995,8 +1026,359 @@ cdef int fence_event(Ctx* c, Block* b, int64_t release, int64_t fence, double ma
     return RC_OK
 
 
+cdef struct Flight:
+    # What the steps of one fragment's flight share (``fly``'s state); SI units.
+    double mass              # kg
+    double erot              # J, rotational kinetic energy
+    double h0                # m, height above the ground at the start of the step
+    double px, py, pz        # m, previous contact point (the rolling friction's distance)
+    double skip_eps          # m, ignore a fence crossing this close to the step start
+    double v_ref             # m/s, speed at the first of the current run of small hops
+    int64_t small            # consecutive small hops
+    int64_t mark             # release + 1: the rasters' "touched by this release" mark
+    int64_t release          # global release index
+    int64_t f_line           # the fence the step ends on
+    int keep                 # 1: record the trajectory
+    int status               # -1 in flight, else ST_*
+
+
+cdef struct Step:
+    # One flight step: from the block's state over tau, possibly cut short.
+    double tau               # s
+    double x1, y1, z1        # m, end of the step
+    double h1                # m, height above the ground at the end
+    double s_end             # (0, 1], the fraction of tau flown (a fence or the edge cut it)
+    int contact              # 1: the step ends on the ground (an impact follows)
+    int exit_flag            # 1: no ground found at the contact; 2: left the grid on the way
+    int fence_hit            # 1: the step ends on fence ``Flight.f_line``
+
+
+cdef inline double step_length(const Ctx* c, const Block* b, double h0) noexcept nogil:
+    """The step (s): dt near the ground, a provably contact-free longer one above it.
+
+    With adaptive steps the ground can rise along the path at most ``a`` m/s relative to the
+    block (the largest directional slope of the tile under it times the horizontal speed, less
+    the vertical speed); the root of ``h0 - a t - g t^2 / 2 = 0`` bounds the time to a contact,
+    90 % of it is taken, capped by the tile's reach and ``max_step``."""
+    cdef const ParamsC* p = &c.p
+    cdef const Grid* g = &c.grid
+    cdef double tau = p.dt
+    cdef double vh, hmax, a, tfx, tfy, disc, tsafe
+    cdef const double* tb
+    if p.adaptive:
+        vh = sqrt(b.vx * b.vx + b.vy * b.vy)
+        hmax = INFINITY
+        a = g.grad_max * vh - b.vz
+        if g.tiles != NULL:
+            # directional bound: the ground rises along the path at most max(grad . v_h)
+            tfx = ((b.x - g.x0) * g.inv_cs - 0.5) / g.tile
+            tfy = ((g.y0 - b.y) * g.inv_cs - 0.5) / g.tile
+            if tfx >= 0.0 and tfy >= 0.0 and tfx < g.ntx and tfy < g.nty:
+                tb = g.tiles + 4 * ((<int64_t> tfy) * g.ntx + <int64_t> tfx)
+                a = (tb[1] * b.vx if b.vx > 0.0 else tb[0] * b.vx) + \
+                    (tb[3] * b.vy if b.vy > 0.0 else tb[2] * b.vy) - b.vz
+                if vh > 0.0:
+                    hmax = g.tile_reach / vh
+        disc = a * a + 2.0 * p.g * h0
+        if a >= 0.0:
+            tsafe = 2.0 * h0 / (a + sqrt(disc))
+        else:
+            tsafe = (-a + sqrt(disc)) / p.g
+        tsafe *= 0.9
+        if tsafe > hmax:
+            tsafe = hmax
+        if tsafe > tau:
+            tau = tsafe if tsafe < p.max_step else p.max_step
+    if b.t + tau > p.max_time:
+        tau = p.max_time - b.t
+    return tau
+
+
+cdef inline void contact_search(Ctx* c, const Block* b, Step* s, double h0) noexcept nogil:
+    """End of the ballistic step ``s.tau`` (IN/OUT); when it ends below the ground (or over no
+    ground), bisect on time for the first contact: "below ground" and "no ground" both go to
+    the upper end. Sets ``s.x1 .. s.h1``, ``s.contact`` and ``s.exit_flag`` (1: the bisection
+    converged onto the edge of the DEM or a nodata hole)."""
+    cdef const ParamsC* p = &c.p
+    cdef const Grid* g = &c.grid
+    cdef double tau = s.tau
+    cdef double lo, hi, hlo, sb, mid, xm, ym, zm, hm
+    cdef int _it
+    s.x1 = b.x + b.vx * tau
+    s.y1 = b.y + b.vy * tau
+    s.z1 = b.z + b.vz * tau - 0.5 * p.g * tau * tau
+    s.h1 = s.z1 - ground_z(g, s.x1, s.y1)
+    s.contact = 0
+    s.exit_flag = 0
+    if s.h1 >= 0.0:
+        return
+    lo = 0.0
+    hi = tau
+    hlo = h0
+    sb = sqrt(b.vx * b.vx + b.vy * b.vy + b.vz * b.vz) + p.g * tau
+    for _it in range(64):
+        c.cnt.bisections += 1
+        mid = 0.5 * (lo + hi)
+        xm = b.x + b.vx * mid
+        ym = b.y + b.vy * mid
+        zm = b.z + b.vz * mid - 0.5 * p.g * mid * mid
+        hm = zm - ground_z(g, xm, ym)
+        if hm >= 0.0:
+            lo = mid
+            hlo = hm
+        else:
+            hi = mid
+        if (hi - lo) * sb < p.tol and hlo < p.tol:
+            break
+    tau = lo
+    s.tau = tau
+    s.h1 = hlo
+    s.x1 = b.x + b.vx * tau
+    s.y1 = b.y + b.vy * tau
+    s.z1 = b.z + b.vz * tau - 0.5 * p.g * tau * tau
+    if hlo < p.tol:
+        s.contact = 1
+    else:
+        hm = b.z + b.vz * hi - 0.5 * p.g * hi * hi - ground_z(
+            g, b.x + b.vx * hi, b.y + b.vy * hi)
+        if hm != hm:
+            s.exit_flag = 1
+        else:
+            s.contact = 1
+
+
+cdef inline void fence_search(const Ctx* c, const Block* b, Step* s, Flight* f) noexcept nogil:
+    """The earliest fence crossing of the step's horizontal segment ends the step there:
+    ``s.s_end`` (the fraction of tau), ``s.fence_hit`` and ``f.f_line``. A crossing within
+    ``f.skip_eps`` (m) of the start is the fence the step started on."""
+    cdef double vh, sf_cand, u_cand
+    cdef int64_t li, k
+    s.s_end = 1.0
+    s.fence_hit = 0
+    if c.fe.nlines > 0 and box_overlap(c.fe.box, b.x, b.y, s.x1, s.y1):
+        vh = vh_len(b)
+        for li in range(c.fe.nlines):
+            if not box_overlap(c.fe.lbox + 4 * li, b.x, b.y, s.x1, s.y1):
+                continue
+            for k in range(c.fe.line_s0[li], c.fe.line_s0[li + 1]):
+                if seg_hit(&c.fe, k, b.x, b.y, b.vx * s.tau, b.vy * s.tau, &sf_cand, &u_cand):
+                    if sf_cand * s.tau * vh <= f.skip_eps:
+                        continue
+                    if (not s.fence_hit) or sf_cand < s.s_end:
+                        s.s_end = sf_cand
+                        f.f_line = li
+                        s.fence_hit = 1
+    f.skip_eps = 0.0
+
+
+cdef inline int step_advance(Ctx* c, Block* b, Flight* f, Step* s) noexcept nogil:
+    """Walk the rasters along the step (which may find the terrain's edge and cut the step),
+    record the control-line crossings, and move the block to the step's end. Sets
+    ``f.status = ST_EXITED`` when the block left the terrain. Returns RC_*."""
+    cdef const ParamsC* p = &c.p
+    cdef double s_x, tc, zg1, e
+    s_x = dda(c, b, s.tau, s.s_end, f.mark, f.mass, f.erot)
+    if s_x <= s.s_end:
+        s.s_end = s_x
+        s.fence_hit = 0
+        s.exit_flag = 2
+    if s.fence_hit or s.exit_flag == 2:
+        s.contact = 0
+    if c.cl.nlines > 0 and box_overlap(c.cl.box, b.x, b.y, s.x1, s.y1):
+        if record_crossings(c, b, s.tau, 0.0, s.s_end, f.release, f.mass, f.erot) != RC_OK:
+            return RC_NOMEM
+    if s.s_end < 1.0:
+        tc = s.s_end * s.tau
+        s.x1 = b.x + b.vx * tc
+        s.y1 = b.y + b.vy * tc
+        s.z1 = b.z + b.vz * tc - 0.5 * p.g * tc * tc
+        s.tau = tc
+        zg1 = ground_z(&c.grid, s.x1, s.y1)
+        s.h1 = s.z1 - zg1 if zg1 == zg1 else 0.0
+        if s.h1 < 0.0:
+            s.z1 -= s.h1
+            s.h1 = 0.0
+    b.x = s.x1
+    b.y = s.y1
+    b.z = s.z1
+    b.vz -= p.g * s.tau
+    b.t += s.tau
+    c.cnt.flight_time += s.tau
+    if s.exit_flag:
+        f.status = ST_EXITED                 # left the terrain (edge of the DEM or nodata)
+        return RC_OK
+    f.h0 = s.h1
+    e = 0.5 * f.mass * (b.vx * b.vx + b.vy * b.vy + b.vz * b.vz) + f.erot
+    cell_update(c, cell_of(&c.grid, b.x, b.y), e, f.h0)
+    if f.keep:
+        return push_tpt(c, b.x, b.y, b.z)
+    return RC_OK
+
+
+cdef int break_up(Ctx* c, const Block* b, const MaterialC* m, const double* v, double sp,
+                  const double* nrm, int32_t* next_id) noexcept nogil:
+    """Push the fragments of ``b`` (volumes in ``c.fvols``) on the stack, in reverse so that it
+    pops them in creation order. Each leaves at the rebound speed ``sp`` (m/s) times
+    ``speed_keep`` in a direction of the ejection cone around the rebound velocity ``v``
+    (IN, 3), redrawn while it points within ``cone_limit_deg`` of the ground plane of normal
+    ``nrm`` (IN, 3), with ``spin_factor`` times the block's spin. Returns RC_*."""
+    cdef Rng* rng = &c.frng
+    cdef double axis[3]
+    cdef double d[3]
+    cdef double fspeed = sp * m.speed_keep
+    cdef double u, sk
+    cdef const double* fv
+    cdef int64_t nfr = <int64_t> c.fvols.n
+    cdef int64_t k, _k
+    cdef int tries
+    cdef Block* child
+    axis[0] = 0.0
+    axis[1] = 0.0
+    axis[2] = 1.0
+    if sp > 0.0:
+        axis[0] = v[0] / sp
+        axis[1] = v[1] / sp
+        axis[2] = v[2] / sp
+    for _k in range(nfr):
+        if buf_push(&c.stack) == NULL:
+            return RC_NOMEM
+    fv = <const double*> c.fvols.data
+    for k in range(nfr):
+        child = (<Block*> c.stack.data) + (c.stack.n - 1 - k)
+        child[0] = b[0]
+        child.volume = fv[k]
+        child.radius = pow(0.75 * fv[k] / M_PI, 1.0 / 3.0)
+        child.fragment = next_id[0]
+        next_id[0] += 1
+        child.parent = b.fragment
+        child.generation = b.generation + 1
+        child.key = rr_child_key(b.key, <uint64_t> k)
+        if sp > 0.0:
+            tries = 0
+            while True:
+                u = uni(rng)           # two statements: C leaves the order
+                sk = uni(rng)          # of argument evaluation unspecified
+                cone_dir(axis, m.cos_half_cone, u, sk, d)
+                tries += 1
+                if d[0] * nrm[0] + d[1] * nrm[1] + d[2] * nrm[2] >= m.sin_limit:
+                    break
+                if tries >= 64:
+                    d[0] = axis[0]
+                    d[1] = axis[1]
+                    d[2] = axis[2]
+                    break
+            child.vx = fspeed * d[0]
+            child.vy = fspeed * d[1]
+            child.vz = fspeed * d[2]
+        else:
+            child.vx = 0.0
+            child.vy = 0.0
+            child.vz = 0.0
+        child.wx = m.spin_factor * b.wx
+        child.wy = m.spin_factor * b.wy
+        child.wz = m.spin_factor * b.wz
+    return RC_OK
+
+
+cdef inline void settle_check(const Ctx* c, Flight* f, const double* v, const double* nrm,
+                              double sp) noexcept nogil:
+    """The stopping rules after a rebound of speed ``sp`` (m/s): below ``stop_speed``; or
+    ``settle_hops`` consecutive small hops (apex below ``settle_height`` m along the normal
+    ``nrm``) none faster than the first of them. Sets ``f.status = ST_STOPPED``."""
+    cdef double vnt, apex
+    if sp < c.p.stop_speed:
+        f.status = ST_STOPPED
+        return
+    vnt = v[0] * nrm[0] + v[1] * nrm[1] + v[2] * nrm[2]
+    apex = vnt * vnt / (2.0 * c.p.g)
+    if apex < c.p.settle_height:
+        if f.small == 0:
+            f.v_ref = sp
+        f.small += 1
+        if f.small >= c.p.settle_hops:
+            if sp <= f.v_ref:
+                f.status = ST_STOPPED
+                return
+            f.small = 0
+    else:
+        f.small = 0
+
+
+cdef inline int impact(Ctx* c, Block* b, Flight* f, int32_t* next_id) noexcept nogil:
+    """The block is on the ground: rolling resistance over the hop that ends here, rebound
+    off the cell's material, fragmentation, the stopping rules. Sets ``f.status`` when the
+    fragment ends (stopped, limit) or broke (its fragments pushed). Returns RC_*."""
+    cdef const ParamsC* p = &c.p
+    cdef const Grid* g = &c.grid
+    cdef const MaterialC* m
+    cdef double nrm[3]
+    cdef double v[3]
+    cdef double w[3]
+    cdef double work[8]
+    cdef double rf, u, sk, vnr, sp
+    cdef int64_t cell, k
+    cdef int rc
+    c.cnt.impacts += 1
+    b.impacts += 1
+    if b.impacts > p.max_impacts:
+        f.status = ST_LIMIT
+        return RC_OK
+    ground_zn(g, b.x, b.y, nrm)
+    cell = cell_of(g, b.x, b.y)
+    m = c.mats
+    if g.mat != NULL and cell >= 0:
+        m = c.mats + g.mat[cell]
+    v[0] = b.vx
+    v[1] = b.vy
+    v[2] = b.vz
+    w[0] = b.wx
+    w[1] = b.wy
+    w[2] = b.wz
+    # rolling resistance: the work over the hop that ends here, off the incoming state
+    if m.rolling_friction > 0.0:
+        rf = rolling_factor(v, w, nrm, b.radius, sqrt(
+            (b.x - f.px) * (b.x - f.px) + (b.y - f.py) * (b.y - f.py) +
+            (b.z - f.pz) * (b.z - f.pz)), m, p.g)
+        if rf == 0.0:
+            c.cnt.rolled += 1
+            f.status = ST_STOPPED            # the rolling friction used up the kinetic energy
+            return RC_OK
+        if rf < 1.0:
+            for k in range(3):
+                v[k] *= rf
+                w[k] *= rf
+    f.px = b.x                               # every impact (materials may change on the way)
+    f.py = b.y
+    f.pz = b.z
+    u = uni(&c.frng)
+    sk = uni(&c.frng)
+    vnr = rebound(v, w, nrm, b.radius, b.volume, m, u, sk, NULL)
+    b.vx = v[0]
+    b.vy = v[1]
+    b.vz = v[2]
+    b.wx = w[0]
+    b.wy = w[1]
+    b.wz = w[2]
+    f.erot = 0.2 * f.mass * b.radius * b.radius * (b.wx * b.wx + b.wy * b.wy + b.wz * b.wz)
+    sp = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    if p.fragmentation:
+        rc = LAWS[m.law](b.volume, 0.5 * f.mass * vnr * vnr, m, p.v_min, work, &c.fvols)
+        if rc != RC_OK:
+            return rc
+        if c.fvols.n >= 2:
+            c.cnt.breaks += 1
+            f.status = ST_BROKEN
+            return break_up(c, b, m, v, sp, nrm, next_id)
+    settle_check(c, f, v, nrm, sp)
+    return RC_OK
+
+
 cdef int fly(Ctx* c, Block* b, int64_t release, int32_t* next_id) noexcept nogil:
     """Simulate one fragment until it ends (deposit row) or breaks (children pushed).
+
+    A loop of steps: :func:`step_length`, :func:`contact_search`, :func:`fence_search`,
+    :func:`step_advance` (rasters, control lines, the move), then a fence event or an
+    :func:`impact` (rolling, rebound, :func:`break_up`, :func:`settle_check`).
 
     Its random draws (rebound roughness, its children's cone directions) come from its own
     stream, keyed by (seed, ``b.key``); a child's key hashes its parent's key and its index.
@@ -1005,318 +1387,74 @@ cdef int fly(Ctx* c, Block* b, int64_t release, int32_t* next_id) noexcept nogil
     Returns RC_*."""
     cdef const ParamsC* p = &c.p
     cdef const Grid* g = &c.grid
-    cdef const MaterialC* m
-    cdef double nrm[3]
-    cdef double v[3]
-    cdef double w[3]
-    cdef double axis[3]
-    axis[0] = 0.0
-    axis[1] = 0.0
-    axis[2] = 1.0
-    cdef double d[3]
-    cdef double work[8]
-    cdef double mass, erot, h0, h1, tau, vh, a, disc, tsafe, x1, y1, z1, zg1, lo, hi
-    cdef double hlo, mid, xm, ym, zm, hm, sb, s_end, s_x, sk, u, e, sp, vnr, apex
-    cdef double hmax, tfx, tfy
-    cdef const double* tb
-    cdef double vnt, v_ref = 0.0, tc, fspeed, skip_eps = 0.0
-    cdef int contact, exit_flag, status = -1, rc, _it, tries, keep, fence_hit
-    cdef int64_t small = 0, k, _k, li, f_line = -1, cell, mark = release + 1, nfr, q
-    cdef Block* child
-    cdef double* fv
-    cdef double sf_cand, u_cand
-    cdef double rf, px, py, pz       # rolling factor; previous contact point (m)
-    cdef Rng* rng = &c.frng            # fly never nests: one stream in the context
-    rr_seed(&rng.s0, c.seed, b.key)
-    keep = release < c.keep_upto
-    px = b.x
-    py = b.y
-    pz = b.z
-    mass = p.density * b.volume
-    erot = 0.2 * mass * b.radius * b.radius * (b.wx * b.wx + b.wy * b.wy + b.wz * b.wz)
+    cdef Flight f
+    cdef Step s
+    cdef int64_t cell
+    cdef int64_t* ti
+    cdef int rc
+    rr_seed(&c.frng.s0, c.seed, b.key)       # fly never nests: one stream in the context
+    f.release = release
+    f.mark = release + 1
+    f.keep = release < c.keep_upto
+    f.px = b.x
+    f.py = b.y
+    f.pz = b.z
+    f.skip_eps = 0.0
+    f.v_ref = 0.0
+    f.small = 0
+    f.f_line = -1
+    f.status = -1
+    f.mass = p.density * b.volume
+    f.erot = 0.2 * f.mass * b.radius * b.radius * (b.wx * b.wx + b.wy * b.wy + b.wz * b.wz)
     c.cnt.fragments += 1
-    h0 = b.z - ground_z(g, b.x, b.y)
+    f.h0 = b.z - ground_z(g, b.x, b.y)
     cell = cell_of(g, b.x, b.y)
-    if keep:
-        q = <int64_t> c.tpts.n
-        fv = <double*> buf_push(&c.tidx)
-        if fv == NULL:
+    if f.keep:
+        ti = <int64_t*> buf_push(&c.tidx)
+        if ti == NULL:
             return RC_NOMEM
-        (<int64_t*> fv)[0] = release
-        (<int64_t*> fv)[1] = b.fragment
-        (<int64_t*> fv)[2] = q
+        ti[0] = release
+        ti[1] = b.fragment
+        ti[2] = <int64_t> c.tpts.n
         if push_tpt(c, b.x, b.y, b.z) != RC_OK:
             return RC_NOMEM
-    if not (h0 == h0) or cell < 0 or isnan(g.z[cell]):
-        status = ST_EXITED
+    if not (f.h0 == f.h0) or cell < 0 or isnan(g.z[cell]):
+        f.status = ST_EXITED
     else:
-        if h0 < 0.0:
-            b.z -= h0
-            h0 = 0.0
-        cell_visit(c, cell, mark, 0.5 * mass * (b.vx * b.vx + b.vy * b.vy + b.vz * b.vz) + erot, h0)
-    while status < 0:
+        if f.h0 < 0.0:
+            b.z -= f.h0
+            f.h0 = 0.0
+        cell_visit(c, cell, f.mark,
+                   0.5 * f.mass * (b.vx * b.vx + b.vy * b.vy + b.vz * b.vz) + f.erot, f.h0)
+    while f.status < 0:
         if b.t >= p.max_time:
-            status = ST_LIMIT
+            f.status = ST_LIMIT
             break
-        # ---- step length: dt near the ground, a provably contact-free longer step above it.
-        tau = p.dt
-        if p.adaptive:
-            vh = sqrt(b.vx * b.vx + b.vy * b.vy)
-            hmax = INFINITY
-            a = g.grad_max * vh - b.vz
-            if g.tiles != NULL:
-                # directional bound: the ground rises along the path at most max(grad . v_h)
-                tfx = ((b.x - g.x0) * g.inv_cs - 0.5) / g.tile
-                tfy = ((g.y0 - b.y) * g.inv_cs - 0.5) / g.tile
-                if tfx >= 0.0 and tfy >= 0.0 and tfx < g.ntx and tfy < g.nty:
-                    tb = g.tiles + 4 * ((<int64_t> tfy) * g.ntx + <int64_t> tfx)
-                    a = (tb[1] * b.vx if b.vx > 0.0 else tb[0] * b.vx) + \
-                        (tb[3] * b.vy if b.vy > 0.0 else tb[2] * b.vy) - b.vz
-                    if vh > 0.0:
-                        hmax = g.tile_reach / vh
-            disc = a * a + 2.0 * p.g * h0
-            # root of h0 - a t - g t^2/2 = 0, the lower bound of height over the step
-            if a >= 0.0:
-                tsafe = 2.0 * h0 / (a + sqrt(disc))
-            else:
-                tsafe = (-a + sqrt(disc)) / p.g
-            tsafe *= 0.9
-            if tsafe > hmax:
-                tsafe = hmax
-            if tsafe > tau:
-                tau = tsafe if tsafe < p.max_step else p.max_step
-        if b.t + tau > p.max_time:
-            tau = p.max_time - b.t
+        s.tau = step_length(c, b, f.h0)
         c.cnt.steps += 1
-        x1 = b.x + b.vx * tau
-        y1 = b.y + b.vy * tau
-        z1 = b.z + b.vz * tau - 0.5 * p.g * tau * tau
-        zg1 = ground_z(g, x1, y1)
-        h1 = z1 - zg1
-        contact = 0
-        exit_flag = 0
-        if not (h1 >= 0.0):
-            # ---- bisection on time; "below ground" and "no ground" both go to hi.
-            lo = 0.0
-            hi = tau
-            hlo = h0
-            sb = sqrt(b.vx * b.vx + b.vy * b.vy + b.vz * b.vz) + p.g * tau
-            for _it in range(64):
-                c.cnt.bisections += 1
-                mid = 0.5 * (lo + hi)
-                xm = b.x + b.vx * mid
-                ym = b.y + b.vy * mid
-                zm = b.z + b.vz * mid - 0.5 * p.g * mid * mid
-                hm = zm - ground_z(g, xm, ym)
-                if hm >= 0.0:
-                    lo = mid
-                    hlo = hm
-                else:
-                    hi = mid
-                if (hi - lo) * sb < p.tol and hlo < p.tol:
-                    break
-            tau = lo
-            h1 = hlo
-            x1 = b.x + b.vx * tau
-            y1 = b.y + b.vy * tau
-            z1 = b.z + b.vz * tau - 0.5 * p.g * tau * tau
-            if h1 < p.tol:
-                contact = 1
-            else:
-                # converged onto the edge of the DEM / a nodata hole
-                hm = b.z + b.vz * hi - 0.5 * p.g * hi * hi - ground_z(
-                    g, b.x + b.vx * hi, b.y + b.vy * hi)
-                if hm != hm:
-                    exit_flag = 1
-                else:
-                    contact = 1
-        # ---- fences (earliest crossing in the step ends the step there)
-        s_end = 1.0
-        fence_hit = 0
-        if c.fe.nlines > 0 and box_overlap(c.fe.box, b.x, b.y, x1, y1):
-            vh = vh_len(b)
-            for li in range(c.fe.nlines):
-                if not box_overlap(c.fe.lbox + 4 * li, b.x, b.y, x1, y1):
-                    continue
-                for k in range(c.fe.line_s0[li], c.fe.line_s0[li + 1]):
-                    if seg_hit(&c.fe, k, b.x, b.y, b.vx * tau, b.vy * tau, &sf_cand, &u_cand):
-                        if sf_cand * tau * vh <= skip_eps:
-                            continue             # the fence the step started on
-                        if (not fence_hit) or sf_cand < s_end:
-                            s_end = sf_cand
-                            f_line = li
-                            fence_hit = 1
-        skip_eps = 0.0
-        # ---- rasters along the step (and "no ground" met on the way)
-        s_x = dda(c, b, tau, s_end, mark, mass, erot)
-        if s_x <= s_end:
-            s_end = s_x
-            fence_hit = 0
-            exit_flag = 2
-        if fence_hit or exit_flag == 2:
-            contact = 0
-        # ---- control lines
-        if c.cl.nlines > 0 and box_overlap(c.cl.box, b.x, b.y, x1, y1):
-            rc = record_crossings(c, b, tau, 0.0, s_end, release, mass, erot)
-            if rc != RC_OK:
-                return rc
-        # ---- advance the state to s_end * tau
-        if s_end < 1.0:
-            tc = s_end * tau
-            x1 = b.x + b.vx * tc
-            y1 = b.y + b.vy * tc
-            z1 = b.z + b.vz * tc - 0.5 * p.g * tc * tc
-            tau = tc
-            zg1 = ground_z(g, x1, y1)
-            h1 = z1 - zg1 if zg1 == zg1 else 0.0
-            if h1 < 0.0:
-                z1 -= h1
-                h1 = 0.0
-        b.x = x1
-        b.y = y1
-        b.z = z1
-        b.vz -= p.g * tau
-        b.t += tau
-        c.cnt.flight_time += tau
-        if exit_flag:
-            status = ST_EXITED               # left the terrain (edge of the DEM or nodata)
+        contact_search(c, b, &s, f.h0)
+        fence_search(c, b, &s, &f)
+        rc = step_advance(c, b, &f, &s)
+        if rc != RC_OK:
+            return rc
+        if f.status >= 0:
             break
-        h0 = h1
-        e = 0.5 * mass * (b.vx * b.vx + b.vy * b.vy + b.vz * b.vz) + erot
-        cell_update(c, cell_of(g, b.x, b.y), e, h0)
-        if keep:
-            if push_tpt(c, b.x, b.y, b.z) != RC_OK:
-                return RC_NOMEM
-        if fence_hit:
-            rc = fence_event(c, b, release, f_line, mass, &erot, h0, &status)
+        if s.fence_hit:
+            rc = fence_event(c, b, release, f.f_line, f.mass, &f.erot, f.h0, &f.status)
             if rc != RC_OK:
                 return rc
-            skip_eps = 1e-9
+            f.skip_eps = 1e-9
             continue
-        if not contact:
-            continue
-        # ---- impact
-        c.cnt.impacts += 1
-        b.impacts += 1
-        if b.impacts > p.max_impacts:
-            status = ST_LIMIT
-            break
-        zg1 = ground_zn(g, b.x, b.y, nrm)
-        cell = cell_of(g, b.x, b.y)
-        m = c.mats
-        if g.mat != NULL and cell >= 0:
-            m = c.mats + g.mat[cell]
-        v[0] = b.vx
-        v[1] = b.vy
-        v[2] = b.vz
-        w[0] = b.wx
-        w[1] = b.wy
-        w[2] = b.wz
-        # ---- rolling resistance: the work over the hop that ends here, off the incoming state
-        if m.rolling_friction > 0.0:
-            rf = rolling_factor(v, w, nrm, b.radius, sqrt(
-                (b.x - px) * (b.x - px) + (b.y - py) * (b.y - py) + (b.z - pz) * (b.z - pz)),
-                m, p.g)
-            if rf == 0.0:
-                c.cnt.rolled += 1
-                status = ST_STOPPED          # the rolling friction used up the kinetic energy
-                break
-            if rf < 1.0:
-                for k in range(3):
-                    v[k] *= rf
-                    w[k] *= rf
-        px = b.x                             # every impact (materials may change on the way)
-        py = b.y
-        pz = b.z
-        u = uni(rng)
-        sk = uni(rng)
-        vnr = rebound(v, w, nrm, b.radius, b.volume, m, u, sk, NULL)
-        b.vx = v[0]
-        b.vy = v[1]
-        b.vz = v[2]
-        b.wx = w[0]
-        b.wy = w[1]
-        b.wz = w[2]
-        erot = 0.2 * mass * b.radius * b.radius * (b.wx * b.wx + b.wy * b.wy + b.wz * b.wz)
-        sp = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-        # ---- fragmentation
-        if p.fragmentation:
-            rc = LAWS[m.law](b.volume, 0.5 * mass * vnr * vnr, m, p.v_min, work, &c.fvols)
+        if s.contact:
+            rc = impact(c, b, &f, next_id)
             if rc != RC_OK:
                 return rc
-            nfr = <int64_t> c.fvols.n
-            if nfr >= 2:
-                c.cnt.breaks += 1
-                fspeed = sp * m.speed_keep
-                if sp > 0.0:
-                    axis[0] = v[0] / sp
-                    axis[1] = v[1] / sp
-                    axis[2] = v[2] / sp
-                # children are pushed in reverse so the stack pops them in creation order
-                for _k in range(nfr):
-                    child = <Block*> buf_push(&c.stack)
-                    if child == NULL:
-                        return RC_NOMEM
-                fv = <double*> c.fvols.data
-                for k in range(nfr):
-                    child = (<Block*> c.stack.data) + (c.stack.n - 1 - k)
-                    child[0] = b[0]
-                    child.volume = fv[k]
-                    child.radius = pow(0.75 * fv[k] / M_PI, 1.0 / 3.0)
-                    child.fragment = next_id[0]
-                    next_id[0] += 1
-                    child.parent = b.fragment
-                    child.generation = b.generation + 1
-                    child.key = rr_child_key(b.key, <uint64_t> k)
-                    if sp > 0.0:
-                        tries = 0
-                        while True:
-                            u = uni(rng)           # two statements: C leaves the order
-                            sk = uni(rng)          # of argument evaluation unspecified
-                            cone_dir(axis, m.cos_half_cone, u, sk, d)
-                            tries += 1
-                            if d[0] * nrm[0] + d[1] * nrm[1] + d[2] * nrm[2] >= m.sin_limit:
-                                break
-                            if tries >= 64:
-                                d[0] = axis[0]
-                                d[1] = axis[1]
-                                d[2] = axis[2]
-                                break
-                        child.vx = fspeed * d[0]
-                        child.vy = fspeed * d[1]
-                        child.vz = fspeed * d[2]
-                    else:
-                        child.vx = 0.0
-                        child.vy = 0.0
-                        child.vz = 0.0
-                    child.wx = m.spin_factor * b.wx
-                    child.wy = m.spin_factor * b.wy
-                    child.wz = m.spin_factor * b.wz
-                status = ST_BROKEN
-                break
-        # ---- stopping
-        if sp < p.stop_speed:
-            status = ST_STOPPED
-            break
-        vnt = v[0] * nrm[0] + v[1] * nrm[1] + v[2] * nrm[2]
-        apex = vnt * vnt / (2.0 * p.g)
-        if apex < p.settle_height:
-            if small == 0:
-                v_ref = sp
-            small += 1
-            if small >= p.settle_hops:
-                if sp <= v_ref:
-                    status = ST_STOPPED
-                    break
-                small = 0
-        else:
-            small = 0
-    if status != ST_BROKEN:
-        if status == ST_STOPPED or status == ST_FENCE:
+    if f.status != ST_BROKEN:
+        if f.status == ST_STOPPED or f.status == ST_FENCE:
             b.vx = 0.0
             b.vy = 0.0
             b.vz = 0.0
-        return push_deposit(c, b, release, status)
+        return push_deposit(c, b, release, f.status)
     return RC_OK
 
 
