@@ -761,7 +761,7 @@ cdef struct Lines:
 
 
 cdef struct Rasters:
-    int64_t* passages
+    double* passages         # real fragments' entries (weights)
     int64_t* reach
     double* max_e
     double* max_h
@@ -770,6 +770,7 @@ cdef struct Rasters:
 
 cdef struct Counters:
     int64_t steps, impacts, fragments, breaks, cells, bisections
+    double represented       # real fragments the flown particles stand for (sum of weights)
     int64_t rolled           # fragments stopped by the rolling friction (energy used up)
     double flight_time
 
@@ -830,9 +831,15 @@ cdef inline int box_overlap(const double* b, double x0, double y0, double x1,
     return not (xmax < b[0] or xmin > b[2] or ymax < b[1] or ymin > b[3])
 
 
-cdef inline void cell_visit(Ctx* c, int64_t cell, int64_t mark, double e, double h) noexcept nogil:
-    """A fragment enters ``cell``: count a passage, a reached release, the maxima."""
-    c.ras.passages[cell] += 1
+cdef inline void cell_visit(Ctx* c, const Block* b, int64_t cell, int64_t mark, double e,
+                            double h) noexcept nogil:
+    """Particle ``b`` enters ``cell`` with energy ``e`` (J) at height ``h`` (m): count its
+    passages (its weight), and, when it is at least ``raster_volume`` big, a reached release
+    and the maxima."""
+    c.ras.passages[cell] += b.weight
+    c.cnt.cells += 1
+    if b.volume < c.p.raster_volume:
+        return
     if c.ras.mark[cell] != mark:
         c.ras.mark[cell] = mark
         c.ras.reach[cell] += 1
@@ -840,11 +847,12 @@ cdef inline void cell_visit(Ctx* c, int64_t cell, int64_t mark, double e, double
         c.ras.max_e[cell] = e
     if h > c.ras.max_h[cell]:
         c.ras.max_h[cell] = h
-    c.cnt.cells += 1
 
 
-cdef inline void cell_update(Ctx* c, int64_t cell, double e, double h) noexcept nogil:
-    if cell >= 0:
+cdef inline void cell_update(Ctx* c, const Block* b, int64_t cell, double e,
+                             double h) noexcept nogil:
+    """The maxima of ``cell`` at a step's end (no passage: the cell was entered before)."""
+    if cell >= 0 and b.volume >= c.p.raster_volume:
         if e > c.ras.max_e[cell]:
             c.ras.max_e[cell] = e
         if h > c.ras.max_h[cell]:
@@ -920,7 +928,7 @@ cdef double dda(Ctx* c, const Block* b, double t1, double s_end, int64_t mark,
         zz = b.z + b.vz * t - 0.5 * c.p.g * t * t
         zg = ground_z(g, b.x + dx * s, b.y + dy * s)
         e = 0.5 * mass * (b.vx * b.vx + b.vy * b.vy + vz * vz) + erot
-        cell_visit(c, cell, mark, e, zz - zg if zg == zg else 0.0)
+        cell_visit(c, b, cell, mark, e, zz - zg if zg == zg else 0.0)
         if col == ecol and row == erow:
             break
     return 2.0
@@ -960,6 +968,7 @@ cdef int record_crossings(Ctx* c, const Block* b, double t1, double s_lo, double
                 r.vz = vz
                 r.chainage = L.seg_ch0[k] + u * L.seg_len[k]
                 r.time = b.t + t
+                r.weight = b.weight
     return RC_OK
 
 
@@ -977,6 +986,7 @@ cdef int push_deposit(Ctx* c, const Block* b, int64_t release, int status) noexc
     d.parent = b.parent
     d.generation = b.generation
     d.status = status
+    d.weight = b.weight
     return RC_OK
 
 
@@ -1008,6 +1018,7 @@ cdef int fence_event(Ctx* c, Block* b, int64_t release, int64_t fence, double ma
     r.fragment = b.fragment
     r.energy = e
     r.height = h
+    r.weight = b.weight
     if h > c.fe.height[fence]:
         r.outcome = 2
     elif e < c.fe.capacity[fence]:
@@ -1209,10 +1220,113 @@ cdef inline int step_advance(Ctx* c, Block* b, Flight* f, Step* s) noexcept nogi
         return RC_OK
     f.h0 = s.h1
     e = 0.5 * f.mass * (b.vx * b.vx + b.vy * b.vy + b.vz * b.vz) + f.erot
-    cell_update(c, cell_of(&c.grid, b.x, b.y), e, f.h0)
+    cell_update(c, b, cell_of(&c.grid, b.x, b.y), e, f.h0)
     if f.keep:
         return push_tpt(c, b.x, b.y, b.z)
     return RC_OK
+
+
+cdef enum:
+    NBIN = 32                # most bundles one break makes (volume bins)
+
+cdef double TWO_M53 = 1.0 / 9007199254740992.0     # 2^-53: 53 random bits -> U[0, 1)
+
+cdef extern from *:
+    """
+    #define RR_BUNDLE_SALT 0x5851F42D4C957F2DULL
+    #define RR_ROULETTE_SALT 0x14057B7EF767814FULL
+    """
+    uint64_t RR_BUNDLE_SALT
+    uint64_t RR_ROULETTE_SALT
+
+
+cdef inline double dyadic_weight(double w) noexcept nogil:
+    """``w`` rounded to a multiple of 2^-10: sums of such weights below 2^43 are exact in
+    doubles, in any order, so passage rasters add over chunks bit for bit."""
+    return ffloor(w * 1024.0 + 0.5) * (1.0 / 1024.0)
+
+
+cdef inline double hash_uniform(uint64_t key, int64_t j) noexcept nogil:
+    """U[0, 1) from a hash of (``key``, ``j``): draws that spend no stream."""
+    return <double> (rr_child_key(key, <uint64_t> j) >> 11) * TWO_M53
+
+
+cdef inline int64_t bundle_bin(const ParamsC* p, const Block* b, double v) noexcept nogil:
+    """The bundle of a fragment of volume ``v`` (m3) of the particle ``b`` (bounded tracking):
+    -1 when it flies one by one (``b`` flies one by one and ``v`` is at least its lineage's
+    track volume); else the volume bin ``floor(ln(track / v) / ln(bundle_ratio))``."""
+    cdef int64_t j
+    if b.weight == 1.0 and v >= b.track:
+        return -1
+    j = <int64_t> (log(b.track / v) * p.inv_log_ratio)
+    if j < 0:
+        return 0
+    if j >= NBIN:
+        return NBIN - 1
+    return j
+
+
+cdef struct BundlePlan:
+    # How one break's small fragments fly in bounded tracking (see ``bundle_plan``).
+    int64_t count[NBIN]      # members of each bundle (0 once its member is picked)
+    int64_t last[NBIN]       # index of each bundle's last member
+    double vol[NBIN]         # m^3, each bundle's total volume
+    double keep[NBIN]        # probability that the bundle flies at all (Russian roulette)
+    double draw[NBIN]        # U[0, 1) that picks each bundle's member
+    double cum[NBIN]         # running sum of the members' pick probabilities
+
+
+cdef inline int64_t bundle_plan(const ParamsC* p, const Block* b, const double* fv, int64_t nfr,
+                                BundlePlan* plan) noexcept nogil:
+    """Sort the ``nfr`` fragments (volumes ``fv``, m3) of ``b`` into one-by-one fragments and
+    bundles (:func:`bundle_bin`). A bundle of total volume V_j stands for the real volume
+    ``M_j = b.weight V_j``; below the volume quantum q of the release it flies only with the
+    probability ``M_j / q`` (Russian roulette, drawn from a hash of (``b.key``, bundle)).
+    Returns the number of particles that will fly."""
+    cdef int64_t k, j, npush = 0
+    cdef double mass
+    memset(plan.count, 0, sizeof(plan.count))
+    memset(plan.vol, 0, sizeof(plan.vol))
+    memset(plan.cum, 0, sizeof(plan.cum))
+    for k in range(nfr):
+        j = bundle_bin(p, b, fv[k])
+        if j < 0:
+            npush += 1
+        else:
+            plan.count[j] += 1
+            plan.vol[j] += fv[k]
+            plan.last[j] = k
+    for j in range(NBIN):
+        if plan.count[j] == 0:
+            continue
+        mass = b.weight * plan.vol[j]
+        plan.keep[j] = 1.0 if mass >= p.quantum else mass / p.quantum
+        if plan.keep[j] < 1.0 and hash_uniform(b.key ^ RR_ROULETTE_SALT, j) >= plan.keep[j]:
+            plan.count[j] = 0                # the roulette ended this bundle
+            continue
+        npush += 1
+        plan.draw[j] = hash_uniform(b.key ^ RR_BUNDLE_SALT, j)
+    return npush
+
+
+cdef inline double bundle_take(const ParamsC* p, const Block* b, BundlePlan* plan, int64_t k,
+                               double v) noexcept nogil:
+    """Fragment ``k`` of volume ``v`` (m3), in creation order: the weight it flies with, or 0
+    when it does not fly (another member flies for its bundle, or the bundle lost the
+    roulette). A bundle of volume V_j flies member k with the probability ``v_k / V_j`` and
+    the weight ``b.weight (V_j / v_k) / keep_j`` (Horvitz-Thompson), rounded to a multiple of
+    2^-10 (:func:`dyadic_weight`): it carries the bundle's real volume exactly, its count
+    within a factor ``bundle_ratio``."""
+    cdef int64_t j = bundle_bin(p, b, v)
+    if j < 0:
+        return b.weight
+    if plan.count[j] == 0:
+        return 0.0
+    plan.cum[j] += v / plan.vol[j]
+    if plan.cum[j] <= plan.draw[j] and k != plan.last[j]:
+        return 0.0
+    plan.count[j] = 0
+    return dyadic_weight(b.weight * (plan.vol[j] / v) / plan.keep[j])
 
 
 cdef int break_up(Ctx* c, const Block* b, const MaterialC* m, const double* v, double sp,
@@ -1221,38 +1335,47 @@ cdef int break_up(Ctx* c, const Block* b, const MaterialC* m, const double* v, d
     pops them in creation order. Each leaves at the rebound speed ``sp`` (m/s) times
     ``speed_keep`` in a direction of the ejection cone around the rebound velocity ``v``
     (IN, 3), redrawn while it points within ``cone_limit_deg`` of the ground plane of normal
-    ``nrm`` (IN, 3), with ``spin_factor`` times the block's spin. Returns RC_*."""
+    ``nrm`` (IN, 3), with ``spin_factor`` times the block's spin.
+
+    Bounded tracking (docs/adr/0010): fragments at least the lineage's track volume (of a
+    particle flown one by one) fly one by one; the others are grouped in bundles, volume bins
+    of ratio ``bundle_ratio``; a bundle standing for less than the release's volume quantum
+    flies only with a probability (:func:`bundle_plan`), and one member flies for each bundle
+    (:func:`bundle_take`: Horvitz-Thompson weights, so every count, volume and sum over
+    fragments stays unbiased). Every fragment's cone
+    direction is drawn, flown or not, so the stream, the keys and so every fragment flown one
+    by one are exactly those of the full simulation. Returns RC_*."""
     cdef Rng* rng = &c.frng
+    cdef BundlePlan plan
     cdef double axis[3]
     cdef double d[3]
     cdef double fspeed = sp * m.speed_keep
-    cdef double u, sk
-    cdef const double* fv
+    cdef double u, sk, weight
+    cdef const double* fv = <const double*> c.fvols.data
     cdef int64_t nfr = <int64_t> c.fvols.n
-    cdef int64_t k, _k
+    cdef int64_t k, _k, npush, pushed
+    cdef int32_t first_id = next_id[0]
     cdef int tries
     cdef Block* child
     axis[0] = 0.0
     axis[1] = 0.0
     axis[2] = 1.0
+    d[0] = 0.0
+    d[1] = 0.0
+    d[2] = 0.0
     if sp > 0.0:
         axis[0] = v[0] / sp
         axis[1] = v[1] / sp
         axis[2] = v[2] / sp
-    for _k in range(nfr):
+    npush = nfr
+    if c.p.bounded:
+        npush = bundle_plan(&c.p, b, fv, nfr, &plan)
+    for _k in range(npush):
         if buf_push(&c.stack) == NULL:
             return RC_NOMEM
-    fv = <const double*> c.fvols.data
+    next_id[0] += <int32_t> nfr
+    pushed = 0
     for k in range(nfr):
-        child = (<Block*> c.stack.data) + (c.stack.n - 1 - k)
-        child[0] = b[0]
-        child.volume = fv[k]
-        child.radius = pow(0.75 * fv[k] / M_PI, 1.0 / 3.0)
-        child.fragment = next_id[0]
-        next_id[0] += 1
-        child.parent = b.fragment
-        child.generation = b.generation + 1
-        child.key = rr_child_key(b.key, <uint64_t> k)
         if sp > 0.0:
             tries = 0
             while True:
@@ -1267,6 +1390,22 @@ cdef int break_up(Ctx* c, const Block* b, const MaterialC* m, const double* v, d
                     d[1] = axis[1]
                     d[2] = axis[2]
                     break
+        weight = b.weight
+        if c.p.bounded:
+            weight = bundle_take(&c.p, b, &plan, k, fv[k])
+            if weight == 0.0:
+                continue                     # another member flies for its bundle
+        child = (<Block*> c.stack.data) + (c.stack.n - 1 - pushed)
+        pushed += 1
+        child[0] = b[0]
+        child.volume = fv[k]
+        child.radius = pow(0.75 * fv[k] / M_PI, 1.0 / 3.0)
+        child.fragment = first_id + <int32_t> k
+        child.parent = b.fragment
+        child.generation = b.generation + 1
+        child.key = rr_child_key(b.key, <uint64_t> k)
+        child.weight = weight
+        if sp > 0.0:
             child.vx = fspeed * d[0]
             child.vy = fspeed * d[1]
             child.vz = fspeed * d[2]
@@ -1278,6 +1417,34 @@ cdef int break_up(Ctx* c, const Block* b, const MaterialC* m, const double* v, d
         child.wy = m.spin_factor * b.wy
         child.wz = m.spin_factor * b.wz
     return RC_OK
+
+
+def _bundles(double[::1] volumes, double track, double weight=1.0, double quantum=0.0,
+             double bundle_ratio=4.0, uint64_t key=0):
+    """Test hook: which fragments of one break fly in bounded tracking, for a parent of weight
+    ``weight`` whose lineage's track volume is ``track`` (m3), in a release of volume quantum
+    ``quantum`` (m3): (indices, weights)."""
+    cdef ParamsC p
+    cdef Block b
+    cdef BundlePlan plan
+    cdef Py_ssize_t k
+    cdef double wk
+    memset(&p, 0, sizeof(ParamsC))
+    memset(&b, 0, sizeof(Block))
+    p.bounded = 1
+    p.inv_log_ratio = 1.0 / log(bundle_ratio)
+    p.quantum = quantum
+    b.weight = weight
+    b.track = track
+    b.key = key
+    bundle_plan(&p, &b, &volumes[0], volumes.shape[0], &plan)
+    idx, wts = [], []
+    for k in range(volumes.shape[0]):
+        wk = bundle_take(&p, &b, &plan, k, volumes[k])
+        if wk != 0.0:
+            idx.append(k)
+            wts.append(wk)
+    return np.asarray(idx, dtype=np.int64), np.asarray(wts, dtype=np.float64)
 
 
 cdef inline void settle_check(const Ctx* c, Flight* f, const double* v, const double* nrm,
@@ -1407,6 +1574,7 @@ cdef int fly(Ctx* c, Block* b, int64_t release, int32_t* next_id) noexcept nogil
     f.mass = p.density * b.volume
     f.erot = 0.2 * f.mass * b.radius * b.radius * (b.wx * b.wx + b.wy * b.wy + b.wz * b.wz)
     c.cnt.fragments += 1
+    c.cnt.represented += b.weight
     f.h0 = b.z - ground_z(g, b.x, b.y)
     cell = cell_of(g, b.x, b.y)
     if f.keep:
@@ -1424,7 +1592,7 @@ cdef int fly(Ctx* c, Block* b, int64_t release, int32_t* next_id) noexcept nogil
         if f.h0 < 0.0:
             b.z -= f.h0
             f.h0 = 0.0
-        cell_visit(c, cell, f.mark,
+        cell_visit(c, b, cell, f.mark,
                    0.5 * f.mass * (b.vx * b.vx + b.vy * b.vy + b.vz * b.vz) + f.erot, f.h0)
     while f.status < 0:
         if b.t >= p.max_time:
@@ -1496,6 +1664,12 @@ cdef int run_release(Ctx* c, int64_t release) noexcept nogil:
         blk.parent = -1
         blk.generation = 0
         blk.key = rr_child_key(~(<uint64_t> release), <uint64_t> k)
+        blk.weight = 1
+        blk.track = 0.0
+        if c.p.bounded:
+            blk.track = blk.volume / <double> c.p.fragment_budget
+            if blk.track < c.p.track_volume:
+                blk.track = c.p.track_volume
         if isnan(blk.z):
             # released over nodata / outside: an exited block (counted, not simulated)
             blk.z = 0.0
@@ -1518,13 +1692,14 @@ cdef int run_release(Ctx* c, int64_t release) noexcept nogil:
 
 
 DEPOSIT_RAW = np.dtype([("x", "f8"), ("y", "f8"), ("z", "f8"), ("volume", "f8"),
-                        ("runout", "f8"), ("release", "i8"), ("fragment", "i8"),
+                        ("runout", "f8"), ("weight", "f8"), ("release", "i8"), ("fragment", "i8"),
                         ("parent", "i8"), ("generation", "i8"), ("status", "i8")])
 CROSSING_RAW = np.dtype([("volume", "f8"), ("radius", "f8"), ("energy", "f8"), ("height", "f8"),
                          ("vx", "f8"), ("vy", "f8"), ("vz", "f8"), ("chainage", "f8"),
-                         ("time", "f8"), ("line", "i8"), ("release", "i8"), ("fragment", "i8")])
-FENCE_RAW = np.dtype([("energy", "f8"), ("height", "f8"), ("fence", "i8"), ("release", "i8"),
-                      ("fragment", "i8"), ("outcome", "i8")])
+                         ("time", "f8"), ("weight", "f8"), ("line", "i8"), ("release", "i8"),
+                         ("fragment", "i8")])
+FENCE_RAW = np.dtype([("energy", "f8"), ("height", "f8"), ("weight", "f8"), ("fence", "i8"),
+                      ("release", "i8"), ("fragment", "i8"), ("outcome", "i8")])
 
 
 cdef object buf_to_array(Buf* b, object dtype):
@@ -1599,6 +1774,12 @@ cdef class Engine:
         c.p.settle_hops = params["settle_hops"]
         c.p.adaptive = params["adaptive"]
         c.p.fragmentation = params["fragmentation"]
+        c.p.raster_volume = params["raster_volume"]
+        c.p.bounded = params["bounded"]
+        c.p.track_volume = params["track_volume"]
+        c.p.fragment_budget = params["fragment_budget"]
+        c.p.inv_log_ratio = 1.0 / log(params["bundle_ratio"])
+        c.p.particle_budget = params["particle_budget"]
         self._set_lines(&c.cl, lines)
         self._set_lines(&c.fe, fences)
         cdef const double[:, ::1] src = releases["points"]
@@ -1608,6 +1789,7 @@ cdef class Engine:
         c.nsrc = src.shape[0]
         c.vols = &vols[0]
         c.nvol = vols.shape[0]
+        c.p.quantum = float(np.sum(releases["volumes"])) / c.p.particle_budget
         c.rel_height = releases["height"]
         c.jitter = releases["jitter"]
         c.speed_jitter = releases["speed_jitter"]
@@ -1617,13 +1799,13 @@ cdef class Engine:
             c.w0[k] = releases["spin"][k]
         c.seed = seed
         c.keep_upto = keep_upto
-        self.passages = np.zeros((ny, nx), dtype=np.int64)
+        self.passages = np.zeros((ny, nx), dtype=np.float64)
         self.reach_count = np.zeros((ny, nx), dtype=np.int64)
         self.max_energy = np.zeros((ny, nx), dtype=np.float64)
         self.max_height = np.zeros((ny, nx), dtype=np.float64)
         mark = np.zeros((ny, nx), dtype=np.int64)
         self._keep.append(mark)
-        cdef int64_t[:, ::1] a1 = self.passages
+        cdef double[:, ::1] a1 = self.passages
         cdef int64_t[:, ::1] a2 = self.reach_count
         cdef double[:, ::1] a3 = self.max_energy
         cdef double[:, ::1] a4 = self.max_height
@@ -1701,7 +1883,8 @@ cdef class Engine:
         """Work counters (steps, impacts, fragments, breaks, cell entries, bisections, flight
         time in s, fragments stopped by the rolling friction) of everything run so far."""
         cdef Counters* t = &self.c.cnt
-        return dict(steps=t.steps, impacts=t.impacts, fragments=t.fragments, breaks=t.breaks,
+        return dict(steps=t.steps, impacts=t.impacts, fragments=t.fragments,
+                    represented_fragments=t.represented, breaks=t.breaks,
                     cells=t.cells, bisections=t.bisections, flight_time=t.flight_time,
                     rolling_stops=t.rolled)
 

@@ -73,8 +73,17 @@ cdef struct ParamsC:
     double settle_height     # m, a hop whose apex is below this is "small"
     int64_t max_impacts      # per lineage (fragments inherit their parent's count)
     int64_t settle_hops      # consecutive small non-accelerating hops that mean "stopped"
+    double raster_volume     # m^3, the reach and maxima rasters count fragments >= it
     int adaptive             # 1: safe steps longer than dt high above ground
     int fragmentation        # 1: blocks may break
+    # Bounded tracking (docs/adr/0010-bounded-fragment-population.md); bounded = 0 is the full
+    # simulation: every fragment flown, every weight 1.
+    int bounded              # 1: fragments below a lineage's track volume fly as bundles
+    double track_volume      # m^3, fragments at least this big fly one by one, ...
+    int64_t fragment_budget  # ... and at least V / K for a released block of volume V
+    double inv_log_ratio     # 1 / ln(bundle_ratio): bundles are volume bins of that ratio
+    int64_t particle_budget  # B: bundles standing for less than the quantum play a roulette
+    double quantum           # m^3, the release's volume / B: the real volume a bundle carries
 
 
 cdef struct Block:
@@ -90,19 +99,22 @@ cdef struct Block:
     int32_t parent           # -1 for a released block
     int32_t generation       # 0 for a released block
     uint64_t key             # its random stream: (seed, key); children hash (key, index)
+    double weight            # real fragments this particle stands for (1: flown one by one)
+    double track             # m^3, the lineage's track volume (bounded tracking)
 
 
 # Output records: 8-byte fields only, so the numpy view needs no padding rules.
+# ``weight``: the number of real fragments the record stands for (1 in the full simulation).
 cdef struct DepositRec:
-    double x, y, z, volume, runout
+    double x, y, z, volume, runout, weight
     int64_t release, fragment, parent, generation, status
 
 cdef struct CrossingRec:
-    double volume, radius, energy, height, vx, vy, vz, chainage, time
+    double volume, radius, energy, height, vx, vy, vz, chainage, time, weight
     int64_t line, release, fragment
 
 cdef struct FenceRec:
-    double energy, height
+    double energy, height, weight
     int64_t fence, release, fragment, outcome
 
 

@@ -322,7 +322,8 @@ def scene_evaluator(scene, target: Target, *, repetitions: int, seed: int,
     from simulator.core import simulate
 
     def evaluate(values: dict) -> dict:
-        params = apply_parameters(scene.params, values)
+        # calibration scores the full simulation: every fragment flown (docs/adr/0010)
+        params = dataclasses.replace(apply_parameters(scene.params, values), tracking="full")
         res = simulate(scene.terrain, scene.releases, params, fences=scene.fences,
                        control_lines=scene.control_lines, fragmentation=fragmentation,
                        seed=seed, release_start=0, n_releases=repetitions)

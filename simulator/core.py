@@ -183,4 +183,5 @@ def simulate(terrain: Terrain, releases: Releases, params: SimulationParams | No
         trajectory_ids=np.ascontiguousarray(tidx[:, :2]) if len(tidx) else
         np.empty((0, 2), np.int64),
         stats=stats, meta=dict(origin=terrain.origin, cell_size=terrain.cell_size,
-                               seed=int(seed), fragmentation=bool(fragmentation)))
+                               seed=int(seed), fragmentation=bool(fragmentation),
+                               tracking=params.tracking))

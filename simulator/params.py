@@ -14,7 +14,10 @@ import numpy as np
 
 from simulator.errors import ParameterError
 
-__all__ = ["Material", "SimulationParams", "Releases", "Fence", "ControlLine"]
+__all__ = ["Material", "SimulationParams", "Releases", "Fence", "ControlLine", "TRACKING_MODES"]
+
+#: How fragments are followed (``SimulationParams.tracking``; docs/adr/0010).
+TRACKING_MODES = ("bounded", "full")
 
 
 def _num(name, value, lo=None, hi=None, lo_open=False, hi_open=False, unit=""):
@@ -170,6 +173,31 @@ class SimulationParams:
     settle_height, settle_hops : float (m), int
         A block whose last ``settle_hops`` rebounds all had an apex below ``settle_height``
         above the local plane, without gaining speed over them, has settled (stopped).
+    tracking : {"bounded", "full"}
+        How fragments are followed (docs/adr/0010-bounded-fragment-population.md).
+        ``"full"`` flies every fragment (the thesis's simulation; the Foj validation and the
+        calibration use it). ``"bounded"`` (default) flies one by one every fragment at least
+        its lineage's track volume, ``max(track_volume, V / fragment_budget)`` with V the
+        released block's volume (m3); the smaller fragments of each break are grouped into
+        volume bins of ratio ``bundle_ratio`` and one member of each bin flies for all,
+        carrying their number as its ``weight``. Fragments flown one by one are bit-identical
+        to the full simulation's; counts, passages, deposits and volumes are unbiased; the
+        cost per release hardly grows with the block volume.
+    track_volume : float
+        m3, >= 0; in bounded tracking every fragment at least this big flies one by one.
+        Choose it at or below the smallest fragment that can harm (the site's harm volume).
+    fragment_budget : int
+        >= 1; a released block of volume V flies at most about ``2 fragment_budget``
+        fragments one by one (its lineage's track volume is at least V / fragment_budget, m3).
+    bundle_ratio : float
+        > 1; the volume ratio of a bundle's bin.
+    particle_budget : int
+        >= 1; B: a bundle that stands for less than (released volume) / B of real volume flies
+        only with a probability (Russian roulette, re-weighted), so about B bundles of a
+        release are in flight at a time.
+    raster_volume : float
+        m3, >= 0; the reach, maximum-energy and maximum-height rasters count fragments at least
+        this big (0: all; passages and deposits always count every fragment).
     """
 
     dt: float = 0.01
@@ -186,6 +214,12 @@ class SimulationParams:
     max_step: float = 0.5
     settle_height: float = 0.02
     settle_hops: int = 10
+    tracking: str = "bounded"
+    track_volume: float = 1e-3
+    fragment_budget: int = 256
+    bundle_ratio: float = 4.0
+    particle_budget: int = 512
+    raster_volume: float = 0.0
 
     def __post_init__(self):
         self.validate()
@@ -205,6 +239,16 @@ class SimulationParams:
         _num("settle_height", self.settle_height, 0.0, unit="m")
         if int(self.settle_hops) != self.settle_hops or self.settle_hops < 1:
             raise ParameterError(f"settle_hops must be a positive integer, got {self.settle_hops}")
+        if self.tracking not in TRACKING_MODES:
+            raise ParameterError(
+                f"tracking must be one of {', '.join(TRACKING_MODES)}, got {self.tracking!r}")
+        _num("track_volume", self.track_volume, 0.0, unit="m3")
+        for name in ("fragment_budget", "particle_budget"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or int(value) != value or not (1 <= value <= 10**7):
+                raise ParameterError(f"{name} must be an integer in [1, 10000000], got {value!r}")
+        _num("bundle_ratio", self.bundle_ratio, 1.0, 1e6, lo_open=True)
+        _num("raster_volume", self.raster_volume, 0.0, unit="m3")
         if not isinstance(self.default_material, Material):
             raise ParameterError("default_material must be a Material")
         if not isinstance(self.materials, dict):
@@ -223,7 +267,13 @@ class SimulationParams:
                     density=float(self.density), max_time=float(self.max_time),
                     max_step=float(self.max_step), settle_height=float(self.settle_height),
                     max_impacts=int(self.max_impacts), settle_hops=int(self.settle_hops),
-                    adaptive=int(bool(self.adaptive)), fragmentation=int(bool(fragmentation)))
+                    adaptive=int(bool(self.adaptive)), fragmentation=int(bool(fragmentation)),
+                    raster_volume=float(self.raster_volume),
+                    bounded=int(self.tracking == "bounded"),
+                    track_volume=float(self.track_volume),
+                    fragment_budget=int(self.fragment_budget),
+                    bundle_ratio=float(self.bundle_ratio),
+                    particle_budget=int(self.particle_budget))
 
 
 def _vec3(name, v, unit):

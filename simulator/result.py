@@ -7,28 +7,94 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["SimulationResult", "merge_results", "DEPOSIT_DTYPE", "CROSSING_DTYPE",
-           "FENCE_EVENT_DTYPE", "STATUS_STOPPED", "STATUS_FENCE", "STATUS_EXITED",
-           "STATUS_LIMIT", "STATUS_NAMES"]
+__all__ = [
+    "SimulationResult",
+    "merge_results",
+    "weighted_percentile",
+    "DEPOSIT_DTYPE",
+    "CROSSING_DTYPE",
+    "FENCE_EVENT_DTYPE",
+    "STATUS_STOPPED",
+    "STATUS_FENCE",
+    "STATUS_EXITED",
+    "STATUS_LIMIT",
+    "STATUS_NAMES",
+]
 
 STATUS_STOPPED = 0
 STATUS_FENCE = 1
 STATUS_EXITED = 2
 STATUS_LIMIT = 3
-STATUS_NAMES = {STATUS_STOPPED: "stopped", STATUS_FENCE: "stopped_by_fence",
-                STATUS_EXITED: "exited", STATUS_LIMIT: "limit"}
+STATUS_NAMES = {
+    STATUS_STOPPED: "stopped",
+    STATUS_FENCE: "stopped_by_fence",
+    STATUS_EXITED: "exited",
+    STATUS_LIMIT: "limit",
+}
 
-DEPOSIT_DTYPE = np.dtype([("x", "f8"), ("y", "f8"), ("z", "f8"), ("volume", "f8"),
-                          ("release", "i8"), ("fragment", "i4"), ("parent", "i4"),
-                          ("generation", "i2"), ("status", "i1"), ("runout", "f8")])
-CROSSING_DTYPE = np.dtype([("line", "i4"), ("release", "i8"), ("fragment", "i4"),
-                           ("volume", "f8"), ("radius", "f8"), ("energy", "f8"),
-                           ("height", "f8"), ("vx", "f8"), ("vy", "f8"), ("vz", "f8"),
-                           ("chainage", "f8"), ("time", "f8")])
-FENCE_EVENT_DTYPE = np.dtype([("fence", "i4"), ("release", "i8"), ("fragment", "i4"),
-                              ("energy", "f8"), ("outcome", "i1"), ("height", "f8")])
-RASTER_NAMES = ("passages", "reach_count", "max_energy", "max_height", "deposit_count",
-                "deposit_volume")
+DEPOSIT_DTYPE = np.dtype(
+    [
+        ("x", "f8"),
+        ("y", "f8"),
+        ("z", "f8"),
+        ("volume", "f8"),
+        ("release", "i8"),
+        ("fragment", "i4"),
+        ("parent", "i4"),
+        ("generation", "i2"),
+        ("status", "i1"),
+        ("runout", "f8"),
+        ("weight", "f8"),
+    ]
+)
+CROSSING_DTYPE = np.dtype(
+    [
+        ("line", "i4"),
+        ("release", "i8"),
+        ("fragment", "i4"),
+        ("volume", "f8"),
+        ("radius", "f8"),
+        ("energy", "f8"),
+        ("height", "f8"),
+        ("vx", "f8"),
+        ("vy", "f8"),
+        ("vz", "f8"),
+        ("chainage", "f8"),
+        ("time", "f8"),
+        ("weight", "f8"),
+    ]
+)
+FENCE_EVENT_DTYPE = np.dtype(
+    [
+        ("fence", "i4"),
+        ("release", "i8"),
+        ("fragment", "i4"),
+        ("energy", "f8"),
+        ("outcome", "i1"),
+        ("height", "f8"),
+        ("weight", "f8"),
+    ]
+)
+RASTER_NAMES = (
+    "passages",
+    "reach_count",
+    "max_energy",
+    "max_height",
+    "deposit_count",
+    "deposit_volume",
+)
+
+
+def weighted_percentile(values, q, weights):
+    """The ``q``-th percentile (0-100) of ``values`` where row i counts ``weights[i]`` times.
+
+    With every weight 1 it is ``numpy.percentile`` (linear interpolation); otherwise the
+    inverted-CDF percentile of the weighted sample (numpy's ``method="inverted_cdf"``)."""
+    values = np.asarray(values, dtype=np.float64)
+    weights = np.asarray(weights)
+    if weights.size == 0 or np.all(weights == 1):
+        return np.percentile(values, q)
+    return np.percentile(values, q, weights=weights.astype(np.float64), method="inverted_cdf")
 
 
 def _cast(raw, dtype):
@@ -39,8 +105,9 @@ def _cast(raw, dtype):
 
 
 def deposit_rasters(deposits, shape, origin, cell_size):
-    """deposit_count (int64) and deposit_volume (m3) rasters from the deposit rows, summed in
-    row order (so a merged result equals the unchunked one bit for bit)."""
+    """deposit_count (real fragments: the rows' weights) and deposit_volume (m3,
+    weight x volume) rasters from the deposit rows, summed in row order (so a merged result
+    equals the unchunked one bit for bit)."""
     ny, nx = shape
     x0, y0 = origin
     inv = 1.0 / cell_size
@@ -48,8 +115,11 @@ def deposit_rasters(deposits, shape, origin, cell_size):
     row = np.floor((y0 - deposits["y"]) * inv)
     ok = (col >= 0) & (row >= 0) & (col < nx) & (row < ny)
     flat = (row[ok] * nx + col[ok]).astype(np.int64)
-    count = np.bincount(flat, minlength=ny * nx).astype(np.int64).reshape(ny, nx)
-    vol = np.bincount(flat, weights=deposits["volume"][ok], minlength=ny * nx).reshape(ny, nx)
+    weight = deposits["weight"][ok]
+    count = np.bincount(flat, weights=weight, minlength=ny * nx).reshape(ny, nx)
+    vol = np.bincount(flat, weights=deposits["volume"][ok] * weight, minlength=ny * nx).reshape(
+        ny, nx
+    )
     return count, vol
 
 
@@ -61,7 +131,9 @@ class SimulationResult:
     Attributes
     ----------
     deposits : structured ndarray (DEPOSIT_DTYPE)
-        One row per final fragment: x, y, z (m), volume (m3), release (global index),
+        One row per final particle (a fragment, or in bounded tracking the member that flew for
+        a bundle; ``weight`` is the number of real fragments it stands for, 1 when flown one by
+        one): x, y, z (m), volume (m3), release (global index),
         fragment (index within its release, creation order), parent (-1 for a released
         block), generation, status (STATUS_*), runout (m, horizontal from its release point).
     crossings : structured ndarray (CROSSING_DTYPE)
@@ -72,9 +144,10 @@ class SimulationResult:
         fence, release, fragment, energy (J before), outcome (0 stopped, 1 broken through,
         2 overflown), height (m).
     rasters : dict of (ny, nx) ndarrays on the DEM grid
-        passages (int64, fragment entries into the cell), reach_count (int64, releases
-        reaching the cell), max_energy (J), max_height (m above ground), deposit_count
-        (int64), deposit_volume (m3).
+        passages (float64: real fragments' entries into the cell, the particles' weights),
+        reach_count (int64, releases reaching the cell), max_energy (J), max_height (m above
+        ground), deposit_count (float64, real fragments), deposit_volume (m3). The reach and
+        maxima count fragments of at least ``SimulationParams.raster_volume``.
     trajectories : list of (m, 3) ndarrays
         Kept polylines (x, y, z, m); ``trajectory_ids`` (k, 2) gives (release, fragment).
     stats : dict
@@ -102,58 +175,94 @@ class SimulationResult:
         return self.rasters["reach_count"] / float(self.n_releases)
 
     def summary(self) -> dict:
-        """Summary statistics (plain JSON-able dict; energies in kJ where shown)."""
+        """Summary statistics (plain JSON-able dict; energies in kJ where shown).
+
+        Counts, the block size distribution, runout percentiles and the centre of gravity
+        weigh each deposit row by its ``weight`` (the real fragments it stands for)."""
         d = self.deposits
         n = len(d)
         vols = d["volume"]
-        status = {name: int(np.sum(d["status"] == code)) for code, name in STATUS_NAMES.items()}
-        out = dict(release_start=int(self.release_start), n_releases=int(self.n_releases),
-                   fragment_count=int(n),
-                   fragments_per_release=(n / self.n_releases) if self.n_releases else 0.0,
-                   status=status, total_volume_m3=float(vols.sum()) if n else 0.0)
+        w = d["weight"].astype(np.float64)
+        represented = float(d["weight"].sum()) if n else 0.0
+        status = {
+            name: float(d["weight"][d["status"] == code].sum())
+            for code, name in STATUS_NAMES.items()
+        }
+        out = dict(
+            release_start=int(self.release_start),
+            n_releases=int(self.n_releases),
+            fragment_count=represented,
+            particles=int(n),
+            fragments_per_release=(represented / self.n_releases) if self.n_releases else 0.0,
+            status=status,
+            total_volume_m3=float((vols * w).sum()) if n else 0.0,
+            tracking=self.meta.get("tracking", "full"),
+        )
         if n:
             out["largest_fragment_m3"] = float(vols.max())
-            edges = np.logspace(np.floor(np.log10(vols.min())), np.ceil(np.log10(vols.max())),
-                                num=int(np.ceil(np.log10(vols.max())) -
-                                        np.floor(np.log10(vols.min()))) * 2 + 1)
+            edges = np.logspace(
+                np.floor(np.log10(vols.min())),
+                np.ceil(np.log10(vols.max())),
+                num=int(np.ceil(np.log10(vols.max())) - np.floor(np.log10(vols.min()))) * 2 + 1,
+            )
             if len(edges) < 2:
                 edges = np.array([vols.min(), vols.max() * (1 + 1e-12)])
-            counts, _ = np.histogram(vols, bins=edges)
+            counts, _ = np.histogram(vols, bins=edges, weights=d["weight"])
             srt = np.sort(vols)[::-1]
-            out["rbsd"] = dict(bin_edges_m3=edges.tolist(), counts=counts.tolist(),
-                               exceedance_volume_m3=srt[:: max(1, n // 50)].tolist())
+            out["rbsd"] = dict(
+                bin_edges_m3=edges.tolist(),
+                counts=counts.tolist(),
+                exceedance_volume_m3=srt[:: max(1, n // 50)].tolist(),
+            )
             ro = d["runout"]
-            out["runout_m"] = {k: float(np.percentile(ro, p)) for k, p in
-                               (("min", 0), ("p10", 10), ("p50", 50), ("p90", 90),
-                                ("p95", 95), ("p99", 99), ("max", 100))}
-            w = vols / vols.sum()
-            out["deposit_centre_of_gravity"] = dict(x=float(np.sum(w * d["x"])),
-                                                    y=float(np.sum(w * d["y"])),
-                                                    z=float(np.sum(w * d["z"])))
+            out["runout_m"] = {
+                k: float(weighted_percentile(ro, p, d["weight"]))
+                for k, p in (
+                    ("min", 0),
+                    ("p10", 10),
+                    ("p50", 50),
+                    ("p90", 90),
+                    ("p95", 95),
+                    ("p99", 99),
+                    ("max", 100),
+                )
+            }
+            share = vols * w / (vols * w).sum()
+            out["deposit_centre_of_gravity"] = dict(
+                x=float(np.sum(share * d["x"])),
+                y=float(np.sum(share * d["y"])),
+                z=float(np.sum(share * d["z"])),
+            )
             out["generations_max"] = int(d["generation"].max())
         if len(self.crossings):
             c = self.crossings
             lines = {}
             for li in np.unique(c["line"]):
                 s = c[c["line"] == li]
-                lines[int(li)] = dict(crossings=int(len(s)),
-                                      releases=int(len(np.unique(s["release"]))),
-                                      max_energy_kj=float(s["energy"].max() / 1e3),
-                                      max_height_m=float(s["height"].max()))
+                lines[int(li)] = dict(
+                    crossings=int(len(s)),
+                    releases=int(len(np.unique(s["release"]))),
+                    max_energy_kj=float(s["energy"].max() / 1e3),
+                    max_height_m=float(s["height"].max()),
+                )
             out["control_lines"] = lines
         if len(self.fence_events):
             f = self.fence_events
-            out["fences"] = {int(fi): {k: int(np.sum((f["fence"] == fi) & (f["outcome"] == o)))
-                                       for o, k in ((0, "stopped"), (1, "broken"),
-                                                    (2, "overflown"))}
-                             for fi in np.unique(f["fence"])}
+            out["fences"] = {
+                int(fi): {
+                    k: int(np.sum((f["fence"] == fi) & (f["outcome"] == o)))
+                    for o, k in ((0, "stopped"), (1, "broken"), (2, "overflown"))
+                }
+                for fi in np.unique(f["fence"])
+            }
         rp = self.reach_probability()
         out["reached_cells"] = int(np.count_nonzero(self.rasters["reach_count"]))
         out["max_reach_probability"] = float(rp.max()) if rp.size else 0.0
         out["max_energy_kj"] = float(self.rasters["max_energy"].max() / 1e3)
         if self.stats:
-            out["kernel"] = {k: (float(v) if isinstance(v, float) else int(v))
-                             for k, v in self.stats.items()}
+            out["kernel"] = {
+                k: (float(v) if isinstance(v, float) else int(v)) for k, v in self.stats.items()
+            }
         return out
 
     # ---- persistence --------------------------------------------------------------------
@@ -162,14 +271,25 @@ class SimulationResult:
         extra = {}
         for i, t in enumerate(self.trajectories):
             extra[f"trajectory_{i}"] = t
-        meta = dict(release_start=int(self.release_start), n_releases=int(self.n_releases),
-                    transform=list(self.transform)[:6] if self.transform is not None else None,
-                    crs=self.crs.to_wkt() if self.crs is not None else None,
-                    n_trajectories=len(self.trajectories), stats=self.stats, meta=self.meta)
-        np.savez_compressed(path, deposits=self.deposits, crossings=self.crossings,
-                            fence_events=self.fence_events, trajectory_ids=self.trajectory_ids,
-                            meta=np.array(json.dumps(meta, default=float)),
-                            **{f"raster_{k}": v for k, v in self.rasters.items()}, **extra)
+        meta = dict(
+            release_start=int(self.release_start),
+            n_releases=int(self.n_releases),
+            transform=list(self.transform)[:6] if self.transform is not None else None,
+            crs=self.crs.to_wkt() if self.crs is not None else None,
+            n_trajectories=len(self.trajectories),
+            stats=self.stats,
+            meta=self.meta,
+        )
+        np.savez_compressed(
+            path,
+            deposits=self.deposits,
+            crossings=self.crossings,
+            fence_events=self.fence_events,
+            trajectory_ids=self.trajectory_ids,
+            meta=np.array(json.dumps(meta, default=float)),
+            **{f"raster_{k}": v for k, v in self.rasters.items()},
+            **extra,
+        )
 
     @classmethod
     def load_npz(cls, path) -> SimulationResult:
@@ -179,20 +299,29 @@ class SimulationResult:
 
         with np.load(path, allow_pickle=False) as z:
             meta = json.loads(str(z["meta"]))
-            rasters = {k[len("raster_"):]: z[k] for k in z.files if k.startswith("raster_")}
+            rasters = {k[len("raster_") :]: z[k] for k in z.files if k.startswith("raster_")}
             trajs = [z[f"trajectory_{i}"] for i in range(meta["n_trajectories"])]
-            return cls(deposits=z["deposits"], crossings=z["crossings"],
-                       fence_events=z["fence_events"], rasters=rasters,
-                       release_start=meta["release_start"], n_releases=meta["n_releases"],
-                       transform=Affine(*meta["transform"]) if meta["transform"] else None,
-                       crs=CRS.from_wkt(meta["crs"]) if meta["crs"] else None,
-                       trajectories=trajs, trajectory_ids=z["trajectory_ids"],
-                       stats=meta["stats"], meta=meta["meta"])
+            return cls(
+                deposits=z["deposits"],
+                crossings=z["crossings"],
+                fence_events=z["fence_events"],
+                rasters=rasters,
+                release_start=meta["release_start"],
+                n_releases=meta["n_releases"],
+                transform=Affine(*meta["transform"]) if meta["transform"] else None,
+                crs=CRS.from_wkt(meta["crs"]) if meta["crs"] else None,
+                trajectories=trajs,
+                trajectory_ids=z["trajectory_ids"],
+                stats=meta["stats"],
+                meta=meta["meta"],
+            )
 
     def __repr__(self):
-        return (f"SimulationResult(releases [{self.release_start}, "
-                f"{self.release_start + self.n_releases}), {len(self.deposits)} fragments, "
-                f"{len(self.crossings)} crossings, {len(self.fence_events)} fence events)")
+        return (
+            f"SimulationResult(releases [{self.release_start}, "
+            f"{self.release_start + self.n_releases}), {len(self.deposits)} fragments, "
+            f"{len(self.crossings)} crossings, {len(self.fence_events)} fence events)"
+        )
 
 
 def merge_results(results) -> SimulationResult:
@@ -211,15 +340,15 @@ def merge_results(results) -> SimulationResult:
         if b.release_start != a.release_start + a.n_releases:
             raise ValueError(
                 f"release ranges are not adjacent: [{a.release_start}, "
-                f"{a.release_start + a.n_releases}) then [{b.release_start}, ...)")
+                f"{a.release_start + a.n_releases}) then [{b.release_start}, ...)"
+            )
         if b.rasters["passages"].shape != shape:
             raise ValueError("results are on different grids")
     first = results[0]
     dep = np.concatenate([r.deposits for r in results])
     rasters = {
-        "passages": np.sum([r.rasters["passages"] for r in results], axis=0, dtype=np.int64),
-        "reach_count": np.sum([r.rasters["reach_count"] for r in results], axis=0,
-                              dtype=np.int64),
+        "passages": np.sum([r.rasters["passages"] for r in results], axis=0, dtype=np.float64),
+        "reach_count": np.sum([r.rasters["reach_count"] for r in results], axis=0, dtype=np.int64),
         "max_energy": np.maximum.reduce([r.rasters["max_energy"] for r in results]),
         "max_height": np.maximum.reduce([r.rasters["max_height"] for r in results]),
     }
@@ -227,11 +356,11 @@ def merge_results(results) -> SimulationResult:
     cs = first.meta.get("cell_size")
     if origin is not None and cs is not None:
         rasters["deposit_count"], rasters["deposit_volume"] = deposit_rasters(
-            dep, shape, origin, cs)
+            dep, shape, origin, cs
+        )
     else:
         rasters["deposit_count"] = np.sum([r.rasters["deposit_count"] for r in results], axis=0)
-        rasters["deposit_volume"] = np.sum([r.rasters["deposit_volume"] for r in results],
-                                           axis=0)
+        rasters["deposit_volume"] = np.sum([r.rasters["deposit_volume"] for r in results], axis=0)
     stats = {}
     for r in results:
         for k, v in r.stats.items():
@@ -239,8 +368,16 @@ def merge_results(results) -> SimulationResult:
     trajs = [t for r in results for t in r.trajectories]
     tids = np.concatenate([r.trajectory_ids for r in results]).astype(np.int64).reshape(-1, 2)
     return SimulationResult(
-        deposits=dep, crossings=np.concatenate([r.crossings for r in results]),
-        fence_events=np.concatenate([r.fence_events for r in results]), rasters=rasters,
-        release_start=first.release_start, n_releases=sum(r.n_releases for r in results),
-        transform=first.transform, crs=first.crs, trajectories=trajs, trajectory_ids=tids,
-        stats=stats, meta=dict(first.meta))
+        deposits=dep,
+        crossings=np.concatenate([r.crossings for r in results]),
+        fence_events=np.concatenate([r.fence_events for r in results]),
+        rasters=rasters,
+        release_start=first.release_start,
+        n_releases=sum(r.n_releases for r in results),
+        transform=first.transform,
+        crs=first.crs,
+        trajectories=trajs,
+        trajectory_ids=tids,
+        stats=stats,
+        meta=dict(first.meta),
+    )

@@ -28,6 +28,7 @@ releases:
   speed_jitter: 0.0
   spin_jitter: 0.0
 params:
+  tracking: full                  # the validation flies every fragment (docs/adr/0010)
   dt: 0.01
   stop_speed: 0.5
   contact_tolerance: 0.01

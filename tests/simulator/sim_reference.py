@@ -484,3 +484,54 @@ def simulate_release(
         while stack:
             steps += fly(gr, stack.pop(), seed, P, m, grad_max, stack, next_id, out, tiles, tile)
     return out, steps
+
+
+# ---- bounded tracking (docs/adr/0010): which fragments of one break fly, and their weights
+BUNDLE_SALT = 0x5851F42D4C957F2D
+ROULETTE_SALT = 0x14057B7EF767814F
+NBIN = 32
+
+
+def hash_uniform(key: int, j: int) -> float:
+    """U[0, 1) from a hash of (key, j), as the kernel's hash_uniform."""
+    return (child_key(key & M64, j) >> 11) * 2.0**-53
+
+
+def bundles(volumes, track, weight=1.0, quantum=0.0, bundle_ratio=4.0, key=0):
+    """The fragments of one break that fly in bounded tracking: [(index, weight)].
+
+    A fragment at least ``track`` (m3) big of a parent of weight 1 flies one by one with
+    weight 1. The others fall in volume bins j = floor(ln(track / v) / ln(bundle_ratio)); a
+    bin of total volume V_j stands for the real volume weight * V_j, flies with probability
+    min(1, weight * V_j / quantum), and then as its member k picked with probability
+    v_k / V_j (the first k whose running sum of v / V_j exceeds a hashed uniform), with the
+    weight weight * (V_j / v_k) / keep_j rounded to a multiple of 2^-10."""
+    members = {}
+    for k, v in enumerate(volumes):
+        if weight == 1.0 and v >= track:
+            continue
+        j = int(math.log(track / v) * (1.0 / math.log(bundle_ratio)))  # as the kernel
+        j = min(max(j, 0), NBIN - 1)
+        members.setdefault(j, []).append(k)
+    chosen = {}
+    for j, ks in members.items():
+        vol = sum(volumes[k] for k in ks)
+        mass = weight * vol
+        keep = 1.0 if mass >= quantum else mass / quantum
+        if keep < 1.0 and hash_uniform(key ^ ROULETTE_SALT, j) >= keep:
+            continue
+        draw = hash_uniform(key ^ BUNDLE_SALT, j)
+        cum = 0.0
+        for k in ks:
+            cum += volumes[k] / vol
+            if cum > draw or k == ks[-1]:
+                w = weight * (vol / volumes[k]) / keep
+                chosen[k] = math.floor(w * 1024.0 + 0.5) / 1024.0
+                break
+    out = []
+    for k, v in enumerate(volumes):
+        if weight == 1.0 and v >= track:
+            out.append((k, weight))
+        elif k in chosen:
+            out.append((k, chosen[k]))
+    return out

@@ -43,5 +43,9 @@ RAMP_SCENE = dict(
     releases=dict(
         points=[[2.0, 10.0]], volumes=[1.0, 2.0], height=4.0, jitter=0.3, speed_jitter=0.3
     ),
-    params=dict(min_fragment_volume=1e-3, default_material=dict(slope_var=0.2, break_ratio=0.3)),
+    params=dict(
+        tracking="full",  # calibration scores the full simulation (docs/adr/0010)
+        min_fragment_volume=1e-3,
+        default_material=dict(slope_var=0.2, break_ratio=0.3),
+    ),
 )

@@ -192,7 +192,7 @@ def test_fences_with_fragmentation_keep_volume():
     r = simulate(
         t,
         rel,
-        SimulationParams(),
+        SimulationParams(tracking="full"),
         fences=[_fence_at(55.0, 3.0, 50.0)],
         fragmentation=True,
         seed=4,

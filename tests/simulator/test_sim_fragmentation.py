@@ -95,7 +95,12 @@ def test_kernel_run_conserves_volume_per_release():
     vols = [0.5, 1.2, 2.0]
     rel = Releases([[3.0, 15.0]], volumes=vols, height=8.0)
     r = simulate(
-        t, rel, SimulationParams(min_fragment_volume=1e-4), fragmentation=True, seed=5, n_releases=4
+        t,
+        rel,
+        SimulationParams(min_fragment_volume=1e-4, tracking="full"),
+        fragmentation=True,
+        seed=5,
+        n_releases=4,
     )
     d = r.deposits
     assert r.stats["breaks"] > 0

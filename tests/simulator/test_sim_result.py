@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+import pytest
 from sim_scenes import profile
 
 from simulator import (
@@ -22,7 +23,7 @@ def _run(n=8, **kw):
     return t, simulate(
         t,
         rel,
-        SimulationParams(min_fragment_volume=1e-3),
+        SimulationParams(min_fragment_volume=1e-3, tracking="full"),
         control_lines=[ControlLine([[45.0, 0.5], [45.0, 29.5]])],
         seed=1,
         n_releases=n,
@@ -43,9 +44,12 @@ def test_rasters_and_summary():
     }
     for v in ras.values():
         assert v.shape == t.shape
-    assert ras["passages"].dtype == np.int64 and ras["reach_count"].dtype == np.int64
-    assert ras["deposit_count"].sum() == len(r.deposits)
-    assert np.isclose(ras["deposit_volume"].sum(), r.deposits["volume"].sum())
+    # passages and deposit counts are real fragments (weights); reach counts releases
+    assert ras["passages"].dtype == np.float64 and ras["reach_count"].dtype == np.int64
+    assert ras["deposit_count"].sum() == pytest.approx(r.deposits["weight"].sum())
+    assert np.isclose(
+        ras["deposit_volume"].sum(), (r.deposits["volume"] * r.deposits["weight"]).sum()
+    )
     assert np.all(ras["reach_count"] <= r.n_releases)
     assert np.all(ras["reach_count"] <= ras["passages"])
     rp = r.reach_probability()
