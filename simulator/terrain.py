@@ -17,7 +17,10 @@ from rasterio.crs import CRS
 
 from simulator.errors import TerrainError
 
-__all__ = ["Terrain"]
+__all__ = ["Terrain", "MAX_ABS_ELEVATION"]
+
+#: m; a DEM height beyond this is not terrain (a nodata value left unset, a unit error).
+MAX_ABS_ELEVATION = 100_000.0
 
 
 def _check_crs(crs) -> CRS:
@@ -101,6 +104,13 @@ class Terrain:
             invalid |= z == self.nodata
         if np.isinf(z[~invalid]).any():
             raise TerrainError("the DEM contains infinite heights")
+        if (~invalid).any():
+            worst = float(np.abs(z[~invalid]).max())
+            if worst > MAX_ABS_ELEVATION:
+                raise TerrainError(
+                    f"the DEM has a height of {worst:g} m: heights beyond "
+                    f"+-{MAX_ABS_ELEVATION:g} m are not terrain (an unset nodata value?)"
+                )
         if invalid.all():
             raise TerrainError("every DEM cell is nodata: there is no ground to simulate on")
         z[invalid] = np.nan

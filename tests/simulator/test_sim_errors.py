@@ -62,6 +62,10 @@ def test_bad_dem_shapes_and_values():
         z = Z.copy()
         z[0, 0] = np.inf
         Terrain.from_array(z, origin_x=0, origin_y=0, crs="EPSG:2056")
+    with pytest.raises(TerrainError, match="1e\\+30 m"):
+        z = Z.copy()
+        z[1, 1] = 1e30  # an unset nodata value: every step would be a cliff of 1e30 m
+        Terrain.from_array(z, origin_x=0, origin_y=0, crs="EPSG:2056")
     with pytest.raises(TerrainError, match="cell_size"):
         Terrain.from_array(Z, origin_x=0, origin_y=0, cell_size=-1, crs="EPSG:2056")
     with pytest.raises(TerrainError, match="land-cover"):
