@@ -9,6 +9,8 @@ PY=${VENV:-.venv}/bin/python
 mkdir -p bench-results
 echo "==> simulator benchmark"
 "$PY" scripts/bench_simulator.py --out bench-results/simulator.json
+echo "==> real-site cost per release (ROCKRISK_REAL_DEM)"
+"$PY" scripts/bench_real_site.py --out bench-results/real-site.json
 echo "==> pipeline benchmark (database rockrisk_bench)"
 BENCH_DB=rockrisk_bench
 psql -h 127.0.0.1 -U postgres -qtA -d postgres -c "DROP DATABASE IF EXISTS $BENCH_DB" >/dev/null

@@ -5,7 +5,7 @@ Scenes
   a  40 deg planar slope, 200 m horizontal, 150 m flat runout, 1 m cells, 1 m3 blocks,
      dt 0.01 s, stop speed 0.5 m/s, fragmentation off
   b  the same with fragmentation (breakage threshold 0.25, minimum fragment 1e-4 m3), 300
-     releases
+     releases, every fragment flown (tracking "full": a kernel speed benchmark)
   c  the Foj quarry scene (simulator/scenes/foj.yaml), 21 blocks per event
   d  (only with ROCKRISK_REAL_DEM=/path/avaGar_5m.tif) releases on the real DEM's cliffs
   e  (on request: --scenes e) the synthetic demo site (risk.demo_terrain, 2 m cells), 2 m3
@@ -51,7 +51,7 @@ def scene_ab(fragmentation: bool):
                            crs="EPSG:2056")
     rel = Releases([[5.0, 50.0]], volumes=[1.0], height=1.0, velocity=(1.0, 0.0, 0.0),
                    jitter=2.0, speed_jitter=0.2, spin_jitter=0.2)
-    p = SimulationParams(dt=0.01, stop_speed=0.5, min_fragment_volume=1e-4,
+    p = SimulationParams(dt=0.01, stop_speed=0.5, min_fragment_volume=1e-4, tracking="full",
                          default_material=Material(break_ratio=0.25))
     return t, rel, p, fragmentation
 
