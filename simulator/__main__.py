@@ -1,4 +1,5 @@
-"""Command line: ``python -m simulator run scene.yaml --out DIR`` and ``foj-report``."""
+"""Command line: ``python -m simulator run scene.yaml --out DIR``, ``foj-report`` and
+``authume-report`` (the field-data validation, docs/adr/0009)."""
 
 from __future__ import annotations
 
@@ -67,6 +68,23 @@ def _foj(args) -> int:
     return 0
 
 
+def _authume(args) -> int:
+    from pathlib import Path
+
+    from simulator.authume import DATA_FILES, authume_report, default_data_dir, format_report
+
+    data = Path(args.data) if args.data else default_data_dir()
+    if not all((data / f).exists() for f in DATA_FILES):
+        print(f"skipped: data not found at {data} (expects {', '.join(DATA_FILES)}; "
+              f"pass --data or set ROCKRISK_AUTHUME_DATA)")
+        return 0
+    r = authume_report(data, events=args.events, seed=args.seed, mapping=args.mapping,
+                       density=args.density, out=args.out, figures=not args.no_figures,
+                       progress=Progress("Authume", True if args.progress else None))
+    print(format_report(r))
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m simulator",
                                  description="RockRisk rockfall trajectory simulator")
@@ -86,6 +104,20 @@ def main(argv=None) -> int:
     f.add_argument("--json", help="also write the report as JSON here")
     f.add_argument("--progress", action="store_true")
     f.set_defaults(func=_foj)
+    a = sub.add_parser("authume-report",
+                       help="Authume P1 field data, uncalibrated: runouts against 41 stops")
+    a.add_argument("--data", help="folder of the Authume data (default: "
+                                  "$ROCKRISK_AUTHUME_DATA or ../shared/data/authume)")
+    a.add_argument("--out", default="var/authume-report",
+                   help="folder for report.json, report.txt and the PNG figures")
+    a.add_argument("--events", type=int, default=40, help="drops of the 41 blocks")
+    a.add_argument("--seed", type=int, default=1)
+    a.add_argument("--mapping", help="land-cover mapping file (YAML/JSON) for the library run "
+                                     "(default: simulator/landcover/authume.yaml)")
+    a.add_argument("--density", type=float, default=2650.0, help="kg/m3")
+    a.add_argument("--no-figures", action="store_true")
+    a.add_argument("--progress", action="store_true")
+    a.set_defaults(func=_authume)
     args = ap.parse_args(argv)
     from simulator.errors import SimulatorError
 

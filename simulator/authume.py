@@ -1,0 +1,417 @@
+"""Validation on field data: profile P1 of the Authume quarry tests (issue 13).
+
+``python -m simulator authume-report [--data DIR] [--out DIR] [--events N] [--mapping FILE]``
+runs the 41 measured blocks of P1 (Garcia et al. 2022, Data in Brief; the data stay outside
+the project, in ``../shared/data/authume``) on the quarry's DEM, UNCALIBRATED, twice:
+
+- ``current defaults``: today's ``Material()`` on every cell (rolling resistance off);
+- ``library``: the material library on the three substrate classes of the zones raster
+  (1 vegetated slope, 2 hard ground: rock wall and compacted quarry floor, 3 rocky slope or
+  scree), by a land-cover mapping file (``simulator/landcover/authume.yaml`` unless
+  ``--mapping``).
+
+It compares the runout distribution with the 41 measured stops: median, 10th and 90th
+percentiles, and epsilon of the thesis's Eq. 4.21 on the runout curve
+(:func:`simulator.calibration.epsilon`), against the issue's targets (median within +-20 %,
+percentiles within +-30 %), and writes ``report.json``, ``report.txt`` and two figures
+(``runout_cdf.png``, ``stops_hillshade.png``) into the output folder.
+
+The experiment as it is simulated (each choice stated, none fitted):
+
+- Blocks: the CSV's masses; volume = mass / density with the stated density (2650 kg/m3,
+  limestone; the blocks' bounding boxes give a median of 1,940 kg/m3, so they are not the
+  volumes); no fragmentation (the data are stop points of whole blocks).
+- Release: the data set gives one point per block, the centre of the four drop positions of
+  the published simulations, a 4 x 4 m square, 6.56 m above the DEM (the CSV): event k drops
+  all 41 blocks from corner k % 4, each within 0.5 m of it, from rest (0.2 m/s and 0.2 rad/s
+  perturbations: the ``Releases`` defaults).
+- Runout: the horizontal distance from the CSV's release point, as the data set measures it.
+- Events: releases 0..N-1 of one seed, each with its own random streams (ADR 0007).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from simulator import calibration as cal
+from simulator.errors import ParameterError
+from simulator.params import Material, Releases, SimulationParams
+from simulator.terrain import Terrain
+
+__all__ = ["AuthumeData", "load_authume", "default_data_dir", "authume_report",
+           "format_report", "AUTHUME_DIR", "DEFAULT_MAPPING", "FIELD_SUMMARY", "TARGETS",
+           "DATA_FILES"]
+
+DATA_FILES = ("authume_dem_0p5m.tif", "authume_zones_0p5m.tif", "authume_P1_blocks.csv")
+#: The data set's own summary of P1 (README): m.
+FIELD_SUMMARY = dict(p10=36.4, p50=40.7, p90=61.8, min=3.5, max=70.5)
+#: Issue 13's uncalibrated targets: relative tolerances on the median and the percentiles.
+TARGETS = dict(p50=0.20, p10=0.30, p90=0.30)
+#: The library's Authume mapping (class -> preset).
+DEFAULT_MAPPING = Path(__file__).parent / "landcover" / "authume.yaml"
+ZONE_NAMES = {1: "vegetated slope", 2: "hard ground (rock wall, compacted floor)",
+              3: "rocky slope / scree"}
+DENSITY = 2650.0          # kg/m3
+DROP_SQUARE = 4.0         # m, side of the square of the four drop positions
+JITTER = 0.5              # m, around each drop position
+
+
+def default_data_dir() -> Path:
+    """``$ROCKRISK_AUTHUME_DATA``, else the first of ``<repo>/../shared/data/authume`` and
+    ``<repo>/../../shared/data/authume`` (a worktree) that exists, else the first."""
+    env = os.environ.get("ROCKRISK_AUTHUME_DATA")
+    if env:
+        return Path(env)
+    repo = Path(__file__).resolve().parent.parent
+    candidates = [repo.parent / "shared" / "data" / "authume",
+                  repo.parent.parent / "shared" / "data" / "authume"]
+    for c in candidates:
+        if c.is_dir():
+            return c
+    return candidates[0]
+
+
+AUTHUME_DIR = default_data_dir()
+
+
+@dataclass
+class AuthumeData:
+    """The Authume P1 experiment: terrain, blocks, release and measured stops.
+
+    Attributes
+    ----------
+    terrain : Terrain
+        DEM (m) with the zones raster as land cover (1, 2, 3; 0 outside).
+    mass_kg : ndarray of shape (n,)
+    dims_m : ndarray of shape (n, 3)
+        Bounding-box edges L1, L2, L3 (m).
+    release_point : tuple of float
+        (x, y), m: the centre of the four drop positions.
+    release_height : float
+        m above the DEM.
+    stops : ndarray of shape (n, 2)
+        Measured stop points (x, y), m.
+    source : str
+        Where the data came from.
+    """
+
+    terrain: Terrain
+    mass_kg: np.ndarray
+    dims_m: np.ndarray
+    release_point: tuple
+    release_height: float
+    stops: np.ndarray
+    source: str = ""
+
+    def __post_init__(self):
+        self.mass_kg = np.asarray(self.mass_kg, dtype=np.float64)
+        self.dims_m = np.asarray(self.dims_m, dtype=np.float64).reshape(-1, 3)
+        self.stops = np.asarray(self.stops, dtype=np.float64).reshape(-1, 2)
+        n = len(self.mass_kg)
+        if n == 0 or len(self.dims_m) != n or len(self.stops) != n:
+            raise ParameterError(f"Authume data: {n} masses, {len(self.dims_m)} dimension rows "
+                                 f"and {len(self.stops)} stops: they must match and be > 0")
+        if not np.all(self.mass_kg > 0):
+            raise ParameterError("Authume data: every block mass must be > 0 kg")
+        self.release_point = (float(self.release_point[0]), float(self.release_point[1]))
+        self.release_height = float(self.release_height)
+
+    @property
+    def n_blocks(self) -> int:
+        return len(self.mass_kg)
+
+    @property
+    def field_runout(self) -> np.ndarray:
+        """Horizontal runout (m) of the measured stops from the release point."""
+        return np.hypot(self.stops[:, 0] - self.release_point[0],
+                        self.stops[:, 1] - self.release_point[1])
+
+    def volumes(self, density: float = DENSITY) -> np.ndarray:
+        """Block volumes, m3: mass / density (kg/m3)."""
+        return self.mass_kg / float(density)
+
+    def bounding_box_density(self) -> float:
+        """Median of mass / (L1 L2 L3), kg/m3 (a bounding box exceeds the block's volume)."""
+        return float(np.median(self.mass_kg / np.prod(self.dims_m, axis=1)))
+
+    def drop_corners(self, side: float = DROP_SQUARE) -> np.ndarray:
+        """(4, 2) corners, m, of the square of drop positions around the release point."""
+        x, y = self.release_point
+        h = 0.5 * side
+        return np.array([[x - h, y - h], [x + h, y - h], [x + h, y + h], [x - h, y + h]])
+
+    def releases(self, density: float = DENSITY, jitter: float = JITTER) -> Releases:
+        """Event k: all blocks from drop corner k % 4 (see the module docstring)."""
+        return Releases(self.drop_corners(), volumes=self.volumes(density),
+                        height=self.release_height, velocity=(0.0, 0.0, 0.0), jitter=jitter)
+
+
+def _read_blocks(path: Path) -> dict:
+    need = ("mass_kg", "L1_m", "L2_m", "L3_m", "release_x", "release_y",
+            "release_height_above_dem_m", "stop_x", "stop_y")
+    with open(path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    if not rows:
+        raise ParameterError(f"{path}: no blocks")
+    missing = [c for c in need if c not in rows[0]]
+    if missing:
+        raise ParameterError(f"{path}: missing column(s) {missing}")
+    try:
+        cols = {c: np.array([float(r[c]) for r in rows]) for c in need}
+    except ValueError as exc:
+        raise ParameterError(f"{path}: a value is not a number: {exc}") from None
+    for c in ("release_x", "release_y", "release_height_above_dem_m"):
+        if np.ptp(cols[c]) > 1e-6:
+            raise ParameterError(f"{path}: the blocks have different {c}: this report "
+                                 f"expects one release point")
+    return cols
+
+
+def load_authume(data_dir=None) -> AuthumeData:
+    """Read the Authume P1 data from ``data_dir`` (default :func:`default_data_dir`).
+
+    Raises
+    ------
+    FileNotFoundError
+        When the folder or one of :data:`DATA_FILES` is missing.
+    """
+    d = Path(data_dir) if data_dir is not None else default_data_dir()
+    missing = [f for f in DATA_FILES if not (d / f).exists()]
+    if missing:
+        raise FileNotFoundError(f"Authume data not found at {d} (missing {', '.join(missing)})")
+    terrain = Terrain.from_geotiff(d / DATA_FILES[0], landcover=d / DATA_FILES[1])
+    b = _read_blocks(d / DATA_FILES[2])
+    return AuthumeData(terrain=terrain, mass_kg=b["mass_kg"],
+                       dims_m=np.stack([b["L1_m"], b["L2_m"], b["L3_m"]], axis=1),
+                       release_point=(b["release_x"][0], b["release_y"][0]),
+                       release_height=b["release_height_above_dem_m"][0],
+                       stops=np.stack([b["stop_x"], b["stop_y"]], axis=1), source=str(d))
+
+
+# --------------------------------------------------------------------------------------------
+# The report
+# --------------------------------------------------------------------------------------------
+def _percentiles(r) -> dict:
+    return {f"p{q}": float(np.percentile(r, q)) for q in (10, 50, 90)}
+
+
+def _within(sim: dict, fieldp: dict) -> dict:
+    return {k: abs(sim[k] / fieldp[k] - 1.0) <= tol for k, tol in TARGETS.items()}
+
+
+def _run(data: AuthumeData, params: SimulationParams, terrain: Terrain, *, events, seed,
+         density, progress=None) -> dict:
+    from simulator.core import simulate
+
+    t0 = time.perf_counter()
+    res = simulate(terrain, data.releases(density), params, fragmentation=False, seed=seed,
+                   n_releases=events, progress=progress)
+    secs = time.perf_counter() - t0
+    d = res.deposits
+    runout = np.hypot(d["x"] - data.release_point[0], d["y"] - data.release_point[1])
+    curves = [cal.ecdf_curve(runout[d["release"] == k]) for k in range(events)
+              if np.any(d["release"] == k)]
+    field_curve = cal.ecdf_curve(data.field_runout)
+    eps = cal.epsilon(cal.mean_curve(curves), field_curve)
+    status = np.bincount(d["status"].astype(np.int64), minlength=4)
+    zone = None
+    if terrain.landcover is not None:
+        rows, cols = terrain.cell_index(d["x"], d["y"])
+        ok = rows >= 0
+        z = np.zeros(len(d), dtype=np.int64)
+        z[ok] = terrain.landcover[rows[ok], cols[ok]]
+        zone = {str(k): int(np.sum(z == k)) for k in np.unique(z)}
+    return dict(runout=runout, x=d["x"], y=d["y"], percentiles=_percentiles(runout),
+                epsilon_runout=eps, seconds=secs, blocks=int(len(d)),
+                status=dict(stopped=int(status[0]), exited=int(status[2]),
+                            limit=int(status[3])),
+                stops_by_zone=zone, rolling_stops=int(res.stats.get("rolling_stops", 0)))
+
+
+def authume_report(data=None, *, events: int = 40, seed: int = 1, mapping=None,
+                   density: float = DENSITY, out=None, figures: bool = True,
+                   progress=None) -> dict:
+    """Run P1 uncalibrated with today's defaults and with the material library.
+
+    Parameters
+    ----------
+    data : AuthumeData or path, optional
+        The experiment, or the folder to read it from (default :func:`default_data_dir`).
+    events : int
+        Events (each one drop of every block).
+    seed : int
+    mapping : path or dict, optional
+        Land-cover mapping for the library run (default :data:`DEFAULT_MAPPING`).
+    density : float
+        kg/m3.
+    out : path, optional
+        Folder for ``report.json``, ``report.txt`` and the PNG figures.
+    figures : bool
+        Write the figures (needs matplotlib).
+
+    Returns
+    -------
+    dict
+        JSON-serialisable: field summary, per run the percentiles (m), epsilon, the verdict
+        per target, end states and stops per zone; the settings.
+    """
+    from simulator import materials
+
+    if events < 1:
+        raise ParameterError(f"events must be >= 1, got {events}")
+    if not isinstance(data, AuthumeData):
+        data = load_authume(data)
+    mapping_src = DEFAULT_MAPPING if mapping is None else mapping
+    lib = materials.load_mapping(mapping_src)
+    base = SimulationParams(density=density)
+    t = data.terrain
+    no_landcover = Terrain(t.elevation, t.transform, t.crs)
+    runs = {
+        "current defaults": (dataclasses.replace(base, default_material=Material()),
+                             no_landcover, {"all cells": "Material() (rockrisk-frictionless)"}),
+        "library": (lib.apply(base), t,
+                    {**{f"class {k} ({ZONE_NAMES.get(k, '?')})": v
+                        for k, v in sorted(lib.labels.items())},
+                     "other cells": lib.default_label}),
+    }
+    field_r = data.field_runout
+    fieldp = _percentiles(field_r)
+    report = dict(
+        data=data.source, blocks=data.n_blocks, events=events, seed=seed, density=density,
+        mapping=str(mapping_src) if not isinstance(mapping_src, dict) else "inline",
+        bounding_box_density=data.bounding_box_density(),
+        field=dict(**fieldp, min=float(field_r.min()), max=float(field_r.max())),
+        targets={k: f"+-{int(v * 100)} %" for k, v in TARGETS.items()}, runs={})
+    raw = {}
+    for label, (params, terrain, mats) in runs.items():
+        r = _run(data, params, terrain, events=events, seed=seed, density=density,
+                 progress=progress)
+        raw[label] = r
+        report["runs"][label] = dict(
+            materials=mats, percentiles=r["percentiles"], epsilon_runout=r["epsilon_runout"],
+            within_targets=_within(r["percentiles"], fieldp), status=r["status"],
+            stops_by_zone=r["stops_by_zone"], rolling_stops=r["rolling_stops"],
+            blocks=r["blocks"], seconds=r["seconds"])
+    if out is not None:
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        files = []
+        if figures:
+            files += _figures(data, raw, out)
+        report["files"] = [str(f) for f in files] + [str(out / "report.json"),
+                                                      str(out / "report.txt")]
+        (out / "report.json").write_text(json.dumps(report, indent=2))
+        (out / "report.txt").write_text(format_report(report) + "\n")
+    return report
+
+
+def format_report(r: dict) -> str:
+    f = r["field"]
+    lines = [
+        f"Authume P1, uncalibrated: {r['blocks']} blocks x {r['events']} events, density "
+        f"{r['density']:g} kg/m3, no fragmentation (data: {r['data']})",
+        "",
+        f"{'runout (m)':<22}{'p10':>8}{'p50':>8}{'p90':>8}{'epsilon':>10}  targets "
+        f"(p50 {r['targets']['p50']}, p10/p90 {r['targets']['p10']})",
+        f"{'field (' + str(r['blocks']) + ' stops)':<22}{f['p10']:>8.1f}{f['p50']:>8.1f}"
+        f"{f['p90']:>8.1f}",
+    ]
+    for label, run in r["runs"].items():
+        p, ok = run["percentiles"], run["within_targets"]
+        verdict = ", ".join(f"{k} {'ok' if ok[k] else 'OUT'}" for k in ("p10", "p50", "p90"))
+        lines.append(f"{label:<22}{p['p10']:>8.1f}{p['p50']:>8.1f}{p['p90']:>8.1f}"
+                     f"{run['epsilon_runout']:>10.4f}  {verdict}")
+    lines.append("")
+    for label, run in r["runs"].items():
+        mats = "; ".join(f"{k}: {v}" for k, v in run["materials"].items())
+        lines.append(f"{label}: {mats}")
+        lines.append(f"  end states {run['status']}, stops by zone {run['stops_by_zone']}, "
+                     f"rolling-friction stops {run['rolling_stops']}, {run['seconds']:.2f} s")
+    if r.get("files"):
+        lines.append("")
+        lines.append("wrote " + ", ".join(r["files"]))
+    return "\n".join(lines)
+
+
+def _hillshade(z: np.ndarray, cs: float, azimuth=315.0, altitude=45.0) -> np.ndarray:
+    gy, gx = np.gradient(z, cs)
+    slope = np.arctan(np.hypot(gx, gy))
+    aspect = np.arctan2(-gx, gy)
+    az, alt = np.radians(azimuth), np.radians(altitude)
+    return np.sin(alt) * np.cos(slope) + np.cos(alt) * np.sin(slope) * np.cos(az - aspect)
+
+
+def _figures(data: AuthumeData, raw: dict, out: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    files = []
+    # runout curves
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    fr = np.sort(data.field_runout)
+    ax.step(fr, np.arange(1, len(fr) + 1) / len(fr) * 100, where="post", color="k", lw=2,
+            label=f"field ({len(fr)} stops)")
+    for (label, r), c in zip(raw.items(), ("tab:blue", "tab:red", "tab:green"), strict=False):
+        s = np.sort(r["runout"])
+        ax.plot(s, np.arange(1, len(s) + 1) / len(s) * 100, color=c,
+                label=f"{label} (p50 {r['percentiles']['p50']:.1f} m, "
+                      f"eps {r['epsilon_runout']:.3f})")
+    fieldp = _percentiles(data.field_runout)
+    for q, v in fieldp.items():
+        tol = TARGETS[q]
+        ax.hlines(float(q[1:]), v * (1 - tol), v * (1 + tol), color="0.5", lw=6, alpha=0.35)
+    ax.set_xlabel("horizontal runout from the release point (m)")
+    ax.set_ylabel("blocks with runout <= r (%)")
+    ax.set_title("Authume P1: runout, uncalibrated (grey bars: the target bands)")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    p = out / "runout_cdf.png"
+    fig.savefig(p, dpi=120)
+    plt.close(fig)
+    files.append(p)
+    # stop points over a hillshade
+    t = data.terrain
+    z = np.array(t.elevation)
+    hs = _hillshade(np.where(np.isfinite(z), z, np.nanmin(z)), t.cell_size)
+    hs = np.where(np.isfinite(z), hs, np.nan)
+    xmin, ymin, xmax, ymax = t.bounds
+    fig, ax = plt.subplots(figsize=(9, 5.5))
+    ax.imshow(hs, extent=(xmin, xmax, ymin, ymax), cmap="gray", vmin=0, vmax=1,
+              interpolation="nearest")
+    for (label, r), c in zip(raw.items(), ("tab:blue", "tab:red", "tab:green"), strict=False):
+        k = np.random.default_rng(0).permutation(len(r["x"]))[:2000]
+        ax.scatter(r["x"][k], r["y"][k], s=3, color=c, alpha=0.35, label=f"{label} (sim)")
+    ax.scatter(data.stops[:, 0], data.stops[:, 1], s=30, marker="x", color="yellow",
+               label="field stops")
+    ax.scatter(*data.release_point, s=120, marker="*", color="magenta", label="release")
+    ax.set_aspect("equal")
+    ax.set_xlim(xmin, xmax)
+    ax.set_ylim(ymin, ymax)
+    ax.legend(loc="lower right", fontsize=8, markerscale=2)
+    ax.set_title("Authume P1: stop points over the DEM's hillshade")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    fig.tight_layout()
+    p = out / "stops_hillshade.png"
+    fig.savefig(p, dpi=120)
+    plt.close(fig)
+    files.append(p)
+    return files
+
+
+def _check_data_dir(path) -> Path | None:
+    """The data folder if it holds the data, else None."""
+    d = Path(path)
+    return d if all((d / f).exists() for f in DATA_FILES) else None
+

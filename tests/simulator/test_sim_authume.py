@@ -1,0 +1,313 @@
+"""The Authume field-data report (simulator.authume, ``authume-report``) on a synthetic
+Authume-like quarry built here: the real data are never needed (nor committed); the report on
+them is run by hand (``python -m simulator authume-report``, docs/adr/0009)."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+import rasterio
+from affine import Affine
+
+from simulator import ParameterError, Terrain, calibration
+from simulator import authume as A
+from simulator.__main__ import main
+
+CS = 0.5
+X0, Y0 = 888000.0, 6671300.0  # top-left corner, EPSG:2154 metres
+
+
+def quarry(nx=60, ny=120):
+    """A north-facing-down quarry profile (falling towards -y): a 30 degree vegetated slope
+    (class 1), a 10 m rock wall, a 6 m bench, a 6 m wall and a flat floor (class 2), a scree
+    strip in the east (class 3); one nodata cell all round."""
+    d = (np.arange(ny) + 0.5) * CS  # m from the north edge
+    z = np.where(d < 14.0, 40.0 - d * np.tan(np.radians(30.0)), 0.0)
+    top = 40.0 - 14.0 * np.tan(np.radians(30.0))
+    z = np.where((d >= 14.0) & (d < 15.0), top - 10.0 * (d - 14.0), z)  # wall 1
+    z = np.where((d >= 15.0) & (d < 21.0), top - 10.0, z)  # bench
+    z = np.where((d >= 21.0) & (d < 22.0), top - 10.0 - 6.0 * (d - 21.0), z)  # wall 2
+    z = np.where(d >= 22.0, top - 16.0 - 0.01 * (d - 22.0), z)  # floor
+    elev = np.tile(z[:, None], (1, nx))
+    zones = np.where(d < 14.0, 1, 2)[:, None] * np.ones((1, nx), dtype=np.uint8)
+    zones[:, -12:] = np.where(d[:, None] < 30.0, 3, zones[:, -12:])
+    elev[[0, -1], :] = -9999.0
+    elev[:, [0, -1]] = -9999.0
+    zones = zones.astype(np.uint8)
+    zones[elev == -9999.0] = 0
+    return elev, zones
+
+
+def synthetic_data(n_blocks=12) -> A.AuthumeData:
+    elev, zones = quarry()
+    t = Terrain.from_array(
+        elev,
+        origin_x=X0,
+        origin_y=Y0,
+        cell_size=CS,
+        crs="EPSG:2154",
+        nodata=-9999.0,
+        landcover=zones,
+    )
+    rng = np.random.default_rng(5)
+    mass = rng.uniform(260.0, 2000.0, n_blocks)
+    dims = np.stack(
+        [
+            rng.uniform(0.6, 1.2, n_blocks),
+            rng.uniform(0.5, 0.9, n_blocks),
+            rng.uniform(0.4, 0.7, n_blocks),
+        ],
+        axis=1,
+    )
+    release = (X0 + 15.0, Y0 - 3.0)
+    # "measured" stops: half on the bench (runout ~15 m), half on the floor (~25-35 m)
+    runout = np.r_[
+        rng.uniform(13.0, 17.0, n_blocks // 2), rng.uniform(22.0, 35.0, n_blocks - n_blocks // 2)
+    ]
+    stops = np.stack([release[0] + rng.uniform(-2, 2, n_blocks), release[1] - runout], axis=1)
+    return A.AuthumeData(
+        terrain=t,
+        mass_kg=mass,
+        dims_m=dims,
+        release_point=release,
+        release_height=6.56,
+        stops=stops,
+        source="synthetic",
+    )
+
+
+def write_data_folder(folder, data: A.AuthumeData, *, release_x=None):
+    folder.mkdir(parents=True, exist_ok=True)
+    t = data.terrain
+    profile = dict(
+        driver="GTiff",
+        width=t.shape[1],
+        height=t.shape[0],
+        count=1,
+        crs="EPSG:2154",
+        transform=t.transform,
+    )
+    with rasterio.open(
+        folder / A.DATA_FILES[0], "w", dtype="float32", nodata=-9999.0, **profile
+    ) as dst:
+        dst.write(np.where(np.isfinite(t.elevation), t.elevation, -9999.0).astype("float32"), 1)
+    with rasterio.open(folder / A.DATA_FILES[1], "w", dtype="uint8", nodata=0, **profile) as dst:
+        dst.write(t.landcover.astype("uint8"), 1)
+    with open(folder / A.DATA_FILES[2], "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(
+            [
+                "block",
+                "mass_kg",
+                "L1_m",
+                "L2_m",
+                "L3_m",
+                "release_x",
+                "release_y",
+                "release_z",
+                "release_height_above_dem_m",
+                "stop_x",
+                "stop_y",
+                "stop_z_dem",
+                "runout_horizontal_m",
+            ]
+        )
+        for i in range(data.n_blocks):
+            rx = data.release_point[0] if release_x is None or i == 0 else release_x
+            w.writerow(
+                [
+                    i + 1,
+                    data.mass_kg[i],
+                    *data.dims_m[i],
+                    rx,
+                    data.release_point[1],
+                    0.0,
+                    data.release_height,
+                    *data.stops[i],
+                    0.0,
+                    data.field_runout[i],
+                ]
+            )
+
+
+@pytest.fixture(scope="module")
+def data():
+    return synthetic_data()
+
+
+# ---- the experiment -------------------------------------------------------------------------
+def test_release_model(data):
+    c = data.drop_corners()
+    assert c.shape == (4, 2)
+    np.testing.assert_allclose(c.mean(axis=0), data.release_point)
+    np.testing.assert_allclose(np.ptp(c, axis=0), [A.DROP_SQUARE, A.DROP_SQUARE])
+    np.testing.assert_allclose(data.volumes(2500.0), data.mass_kg / 2500.0)
+    rel = data.releases(2650.0)
+    np.testing.assert_allclose(rel.points, c)
+    np.testing.assert_allclose(rel.volumes, data.mass_kg / 2650.0)
+    assert rel.height == 6.56 and rel.jitter == A.JITTER and rel.velocity == (0.0, 0.0, 0.0)
+    assert data.bounding_box_density() == pytest.approx(
+        np.median(data.mass_kg / np.prod(data.dims_m, axis=1))
+    )
+
+
+def test_bad_experiment():
+    d = synthetic_data(4)
+    with pytest.raises(ParameterError, match="must match"):
+        A.AuthumeData(
+            terrain=d.terrain,
+            mass_kg=d.mass_kg,
+            dims_m=d.dims_m[:3],
+            release_point=d.release_point,
+            release_height=6.56,
+            stops=d.stops,
+        )
+    with pytest.raises(ParameterError, match="mass must be > 0"):
+        A.AuthumeData(
+            terrain=d.terrain,
+            mass_kg=-d.mass_kg,
+            dims_m=d.dims_m,
+            release_point=d.release_point,
+            release_height=6.56,
+            stops=d.stops,
+        )
+
+
+# ---- the report -----------------------------------------------------------------------------
+def test_report_on_a_synthetic_quarry(data, tmp_path):
+    r = A.authume_report(data, events=4, seed=3, out=tmp_path)
+    assert list(r["runs"]) == ["current defaults", "library"]
+    assert r["blocks"] == data.n_blocks and r["events"] == 4
+    fp = r["field"]
+    assert fp["p50"] == pytest.approx(np.median(data.field_runout))
+    for run in r["runs"].values():
+        p = run["percentiles"]
+        assert 0.0 < p["p10"] <= p["p50"] <= p["p90"]
+        assert np.isfinite(run["epsilon_runout"]) and run["epsilon_runout"] >= 0.0
+        assert set(run["within_targets"]) == {"p10", "p50", "p90"}
+        for k, ok in run["within_targets"].items():
+            assert ok == (abs(p[k] / fp[k] - 1.0) <= A.TARGETS[k])
+        assert sum(run["status"].values()) == run["blocks"] == 4 * data.n_blocks
+    lib = r["runs"]["library"]
+    assert (
+        lib["materials"]["class 2 (hard ground (rock wall, compacted floor))"] == "rockyfor3d-soil5"
+    )
+    assert sum(lib["stops_by_zone"].values()) == lib["blocks"]
+    assert r["runs"]["current defaults"]["stops_by_zone"] is None  # no land cover
+    for name in ("runout_cdf.png", "stops_hillshade.png", "report.json", "report.txt"):
+        assert (tmp_path / name).stat().st_size > 0
+    for name in ("runout_cdf.png", "stops_hillshade.png"):
+        assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert json.loads((tmp_path / "report.json").read_text()) == json.loads(json.dumps(r))
+    text = (tmp_path / "report.txt").read_text()
+    assert "field (" in text and "library" in text and "epsilon" in text
+
+
+def test_epsilon_is_thesis_eq_4_21_on_the_runout_curve(data):
+    """One event whose 'field' stops are the simulated ones: epsilon 0, same percentiles; and
+    with other stops, the value calibration.epsilon gives by hand."""
+    from simulator import Material, SimulationParams
+
+    t = data.terrain
+    flat = Terrain(t.elevation, t.transform, t.crs)
+    run = A._run(
+        data,
+        SimulationParams(default_material=Material()),
+        flat,
+        events=1,
+        seed=7,
+        density=A.DENSITY,
+    )
+    same = A.AuthumeData(
+        terrain=t,
+        mass_kg=data.mass_kg,
+        dims_m=data.dims_m,
+        release_point=data.release_point,
+        release_height=6.56,
+        stops=np.stack([run["x"], run["y"]], axis=1),
+    )
+    r = A.authume_report(same, events=1, seed=7)
+    cur = r["runs"]["current defaults"]
+    assert cur["epsilon_runout"] == 0.0
+    assert cur["percentiles"] == pytest.approx({k: r["field"][k] for k in ("p10", "p50", "p90")})
+    by_hand = calibration.epsilon(
+        calibration.ecdf_curve(run["runout"]), calibration.ecdf_curve(data.field_runout)
+    )
+    assert run["epsilon_runout"] == pytest.approx(by_hand, rel=1e-12)
+
+
+def test_report_mapping_option(data):
+    r = A.authume_report(
+        data, events=2, mapping={"classes": {1: "rockyfor3d-soil0", 2: "rockyfor3d-soil0"}}
+    )
+    lib = r["runs"]["library"]
+    assert lib["materials"]["class 1 (vegetated slope)"] == "rockyfor3d-soil0"
+    # a penetrable ground everywhere: every block stops on the slope where it lands
+    assert lib["percentiles"]["p90"] < 8.0
+    with pytest.raises(ParameterError, match="class 1: unknown material"):
+        A.authume_report(data, events=1, mapping={"classes": {1: "granite"}})
+    with pytest.raises(ParameterError, match="events must be >= 1"):
+        A.authume_report(data, events=0)
+
+
+# ---- reading the data -----------------------------------------------------------------------
+def test_load_from_files(data, tmp_path):
+    write_data_folder(tmp_path / "authume", data)
+    got = A.load_authume(tmp_path / "authume")
+    np.testing.assert_allclose(got.mass_kg, data.mass_kg)
+    np.testing.assert_allclose(got.dims_m, data.dims_m)
+    np.testing.assert_allclose(got.stops, data.stops)
+    assert got.release_point == pytest.approx(data.release_point)
+    assert got.release_height == 6.56
+    np.testing.assert_array_equal(got.terrain.landcover, data.terrain.landcover)
+    assert got.terrain.transform == Affine(CS, 0, X0, 0, -CS, Y0)
+    np.testing.assert_allclose(got.field_runout, data.field_runout)
+
+
+def test_load_errors(data, tmp_path):
+    with pytest.raises(FileNotFoundError, match="Authume data not found at .*nowhere"):
+        A.load_authume(tmp_path / "nowhere")
+    write_data_folder(tmp_path / "two", data, release_x=data.release_point[0] + 5.0)
+    with pytest.raises(ParameterError, match="different release_x"):
+        A.load_authume(tmp_path / "two")
+
+
+def test_default_data_dir_from_the_environment(monkeypatch, tmp_path):
+    monkeypatch.setenv("ROCKRISK_AUTHUME_DATA", str(tmp_path))
+    assert A.default_data_dir() == tmp_path
+
+
+# ---- the command line -------------------------------------------------------------------------
+def test_cli_skips_cleanly_without_data(tmp_path, capsys):
+    missing = tmp_path / "no-data"
+    assert main(["authume-report", "--data", str(missing), "--out", str(tmp_path / "o")]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith(f"skipped: data not found at {missing}")
+    assert not (tmp_path / "o").exists()
+
+
+def test_cli_runs_on_a_data_folder(data, tmp_path, capsys):
+    write_data_folder(tmp_path / "authume", data)
+    out = tmp_path / "report"
+    assert (
+        main(
+            [
+                "authume-report",
+                "--data",
+                str(tmp_path / "authume"),
+                "--out",
+                str(out),
+                "--events",
+                "2",
+                "--seed",
+                "4",
+            ]
+        )
+        == 0
+    )
+    text = capsys.readouterr().out
+    assert "current defaults" in text and "library" in text
+    r = json.loads((out / "report.json").read_text())
+    assert r["events"] == 2 and r["seed"] == 4
+    assert (out / "runout_cdf.png").exists() and (out / "stops_hillshade.png").exists()
