@@ -206,6 +206,28 @@ def rolling_factor(v, w, n, R, dist, m, g):
     return math.sqrt(1.0 - wf / ek)
 
 
+def rolling_factor_layer(v, w, n, R, dist, m, g):
+    """PROPOSAL (docs/adr/0009), not in the kernel: ADR 0006's factor with a continuous
+    rolling regime. The friction acts on the part of the hop that runs within ``rolling_hop``
+    (h_r) of the ground: the whole chord when the hop's apex H = v_N^2 / (2 g cos beta) is at
+    most h_r (ADR 0006 unchanged), else the share 1 - sqrt(1 - h_r / H) of it (the horizontal
+    share of a parabola of apex H below the height h_r). No step at H = h_r; -> h_r / (2 H)
+    for high hops."""
+    mu = m.get("rolling_friction", 0.0)
+    if not mu > 0.0:
+        return 1.0
+    cosb = n[2]
+    vni = dot(v, n)
+    hop = m.get("rolling_hop", 0.5)
+    apex = vni * vni / (2.0 * g * cosb)
+    share = 1.0 if apex <= hop else 1.0 - math.sqrt(1.0 - hop / apex)
+    ek = 0.5 * dot(v, v) + 0.2 * R * R * dot(w, w)
+    wf = (mu + m.get("rolling_roughness", 0.0) / R) * g * cosb * dist * share
+    if not wf < ek:
+        return 0.0
+    return math.sqrt(1.0 - wf / ek)
+
+
 # ---- fragmentation (RockGIS reading) ----------------------------------------------------------
 def fragment_volumes(V, ekn, m, v_min):
     ia = 6.0 * V ** (2.0 / 3.0)
