@@ -408,10 +408,3 @@ def _figures(data: AuthumeData, raw: dict, out: Path) -> list[Path]:
     plt.close(fig)
     files.append(p)
     return files
-
-
-def _check_data_dir(path) -> Path | None:
-    """The data folder if it holds the data, else None."""
-    d = Path(path)
-    return d if all((d / f).exists() for f in DATA_FILES) else None
-

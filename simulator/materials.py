@@ -364,7 +364,7 @@ class LandCoverMapping:
 
 def _entry(where: str, value) -> tuple[Material, str]:
     if isinstance(value, str):
-        return get_for(where, value), value
+        return _get_for(where, value), value
     if not isinstance(value, dict):
         raise ParameterError(f"{where}: expected a material name or a mapping "
                              f"{{material: name, overrides: {{field: value}}}}, got {value!r}")
@@ -377,7 +377,7 @@ def _entry(where: str, value) -> tuple[Material, str]:
     name = value["material"]
     if not isinstance(name, str):
         raise ParameterError(f"{where}: 'material' must be a preset name, got {name!r}")
-    base = get_for(where, name)
+    base = _get_for(where, name)
     overrides = value.get("overrides") or {}
     if not isinstance(overrides, dict):
         raise ParameterError(f"{where}: 'overrides' must be a mapping of Material fields, got "
@@ -397,7 +397,7 @@ def _entry(where: str, value) -> tuple[Material, str]:
     return mat, f"{name} + overrides ({', '.join(sorted(map(str, overrides)))})"
 
 
-def get_for(where: str, name: str) -> Material:
+def _get_for(where: str, name: str) -> Material:
     try:
         return get(name)
     except ParameterError as exc:
