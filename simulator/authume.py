@@ -276,7 +276,7 @@ def authume_report(data=None, *, events: int = 40, seed: int = 1, mapping=None,
     no_landcover = Terrain(t.elevation, t.transform, t.crs)
     runs = {
         "current defaults": (dataclasses.replace(base, default_material=Material()),
-                             no_landcover, {"all cells": "Material() (rockrisk-frictionless)"}),
+                             no_landcover, {"all cells": "Material() (rockrisk-default)"}),
         "library": (lib.apply(base), t,
                     {**{f"class {k} ({ZONE_NAMES.get(k, '?')})": v
                         for k, v in sorted(lib.labels.items())},

@@ -15,8 +15,8 @@ Families:
 
 ``rockrisk``
     ``rockrisk-default``: the material recommended for an uncalibrated run (rolling resistance
-    on, ADR 0006 law; docs/adr/0009 for the value), and ``rockrisk-frictionless``: today's
-    ``Material()`` (rolling resistance off, the thesis/RockGIS behaviour).
+    on, ADR 0006 law; docs/adr/0009 for the value; ``Material()``'s defaults), and
+    ``rockrisk-frictionless``: rolling resistance off, the thesis/RockGIS behaviour.
 ``thesis``
     ``thesis-foj``: the Foj quarry calibration (Matas et al. 2020; ``scenes/foj.yaml``).
 ``rockyfor3d``
@@ -202,17 +202,19 @@ def _build() -> dict[str, Preset]:
                    "rolling_hop_m": DEFAULT_ROLLING_HOP},
         checked=True))
     add(Preset(
-        name="rockrisk-frictionless", family="rockrisk", material=Material(),
-        source="RockRisk Material() defaults (thesis ch. 4 rebound; ADR 0003)",
-        note=("Today's default: Wyllie's K_n (19.5, -1.03), E_t0.5 = 22.6, the Foj article's "
-              "fragmentation set, roughness tilt 0.15 / 0.10 rad, rolling resistance OFF: "
-              "nothing but the rebound and the roughness stops a rolling block."),
+        name="rockrisk-frictionless", family="rockrisk",
+        material=Material(rolling_friction=0.0),
+        source="RockRisk Material() defaults before ADR 0009 (thesis ch. 4 rebound; ADR 0003)",
+        note=("The thesis/RockGIS behaviour: Wyllie's K_n (19.5, -1.03), E_t0.5 = 22.6, the "
+              "Foj article's fragmentation set, roughness tilt 0.15 / 0.10 rad, rolling "
+              "resistance OFF: nothing but the rebound and the roughness stops a rolling "
+              "block."),
         published={}, checked=True))
     add(Preset(
         name="thesis-foj", family="thesis",
         material=Material(kna=19.54, knb=-1.03, et05=22.6, a1=0.0031, a2=0.7562, b1=-1.6125,
                           b2=2.4875, q1=-0.5125, q2=1.0, cone_deg=83.0, slope_var=0.5,
-                          aspect_var=0.1, break_ratio=0.3),
+                          aspect_var=0.1, break_ratio=0.3, rolling_friction=0.0),
         source=("Matas, G. et al. (2020). Simulation of full-scale rockfall tests with a "
                 "fragmentation model. Geosciences 10(5), 168, section 5; thesis ch. 4-5; "
                 "simulator/scenes/foj.yaml"),

@@ -66,19 +66,20 @@ class Material:
         energy_loss : share of the kinetic energy lost at breakage: every fragment leaves at
             the rebound speed times sqrt(1 - energy_loss) (Giacomini et al. 2009).
         spin_factor : fragment spin = spin_factor * rebound spin.
-    Rolling resistance (RockRisk extension, not in the thesis; off by default; see
-    ``docs/adr/0006-rolling-resistance.md``)
-        rolling_friction : mu_r = tan(phi_r), dimensionless, 0 <= mu_r <= 2; 0 switches it off
-            (the thesis/RockGIS behaviour). At an impact that ends a hop in the rolling regime,
-            the work of the rolling friction along that hop, W_f = mu_r m g cos(beta) d (J; m
-            the mass, kg; g, m/s2; beta the local slope, from the true ground normal at the
-            impact; d, m, the straight distance from the previous impact, or from the
-            fragment's start), is taken from the incoming kinetic energy E_k (translational +
-            rotational) before the rebound: velocity AND spin are both scaled by
-            sqrt(1 - W_f / E_k) (a rolling block stays rolling; energy never rises). When
-            W_f >= E_k the block stops there (STATUS_STOPPED). On a plane a rolling block gains
-            m g d sin(beta) per hop: it decelerates where tan(beta) < mu_r and keeps going
-            where tan(beta) > mu_r (less the rebound's own losses).
+    Rolling resistance (RockRisk extension, not in the thesis; see
+    ``docs/adr/0006-rolling-resistance.md``; on by default since ``docs/adr/0009``)
+        rolling_friction : mu_r = tan(phi_r), dimensionless, 0 <= mu_r <= 2; default 0.2 (phi_r =
+            11.3 deg, chosen on the Foj and Authume field data uncalibrated, ADR 0009); 0 switches
+            it off (the thesis/RockGIS behaviour). At an impact that ends a hop in the rolling
+            regime, the work of the rolling friction along that hop, W_f = mu_r m g cos(beta) d (J;
+            m the mass, kg; g, m/s2; beta the local slope, from the true ground normal at the
+            impact; d, m, the straight distance from the previous impact, or from the fragment's
+            start), is taken from the incoming kinetic energy E_k (translational + rotational)
+            before the rebound: velocity AND spin are both scaled by sqrt(1 - W_f / E_k) (a rolling
+            block stays rolling; energy never rises). When W_f >= E_k the block stops there
+            (STATUS_STOPPED). On a plane a rolling block gains m g d sin(beta) per hop: it
+            decelerates where tan(beta) < mu_r and keeps going where tan(beta) > mu_r (less the
+            rebound's own losses).
         rolling_hop : m, >= 0; the rolling (contact-like, small-hop) regime: the hop ending in
             the impact rose at most rolling_hop above the local plane,
             H = v_N^2 / (2 g cos(beta)) <= rolling_hop, v_N (m/s) the incoming speed along the
@@ -108,7 +109,7 @@ class Material:
     energy_loss: float = 0.2
     spin_factor: float = 0.5
     scale_exponent: float | None = None
-    rolling_friction: float = 0.0
+    rolling_friction: float = 0.2
     rolling_hop: float = 0.5
     rolling_roughness: float = 0.0
 

@@ -49,6 +49,7 @@ params:
     slope_var: 0.5
     aspect_var: 0.1
     break_ratio: 0.3
+    rolling_friction: 0.0         # the article's model: no rolling resistance (ADR 0009)
 run:
   n_releases: 100
   seed: 2020

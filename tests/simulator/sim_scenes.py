@@ -24,7 +24,8 @@ def profile(slope_deg=40.0, slope_len=60.0, flat_len=60.0, ny=30, cs=1.0):
     )
 
 
-SMOOTH = Material(slope_var=0.0, aspect_var=0.0)
+#: no roughness, no rolling resistance: the analytic cases
+SMOOTH = Material(slope_var=0.0, aspect_var=0.0, rolling_friction=0.0)
 
 
 #: A small ramp scene (scene_from_dict form): a 40 degree slope onto a flat run-out, one source,

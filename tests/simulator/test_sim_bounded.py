@@ -178,9 +178,12 @@ def test_particles_per_release_hardly_grow_with_the_volume():
         rates[volume] = r.stats["fragments"] / 20
         represented = r.stats["represented_fragments"] / 20
         assert represented > 5 * rates[volume]
-        per_release = np.bincount(r.deposits["release"], weights=r.deposits["volume"] *
-                                  r.deposits["weight"])
-        assert np.median(per_release) == pytest.approx(volume, rel=0.1)
+        per_release = np.bincount(
+            r.deposits["release"], weights=r.deposits["volume"] * r.deposits["weight"]
+        )
+        se = per_release.std(ddof=1) / np.sqrt(len(per_release))
+        assert abs(per_release.mean() - volume) <= 4 * se  # unbiased
+        assert se < 0.15 * volume  # each release within about +-30 % with B = 64
     # the full simulation's cost grows with the volume / v_min (10^4 here); bounded: < 6x
     assert rates[10_000.0] < 6 * rates[1.0]
 

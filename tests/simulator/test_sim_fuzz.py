@@ -108,7 +108,8 @@ def test_any_accepted_input_ends_finite_and_repeatable(
     for name, raster in r.rasters.items():
         assert np.all(np.isfinite(raster)), name
     # bounded work: no lineage past max_impacts, no fragment past max_time
-    assert r.stats["impacts"] <= p.max_impacts * max(1, r.stats["fragments"])
+    # (the impact past max_impacts is counted, then the lineage ends)
+    assert r.stats["impacts"] <= (p.max_impacts + 1) * max(1, r.stats["fragments"])
     assert r.stats["flight_time"] <= p.max_time * max(1, r.stats["fragments"]) + 1e-6
     assert np.all((d["status"] >= 0) & (d["status"] <= STATUS_LIMIT))
     # volume: exact in the full simulation; unbiased (so, here, loosely) in bounded tracking

@@ -102,7 +102,9 @@ def test_thesis_foj_is_the_foj_scene_material():
 
 
 def test_rockrisk_presets():
-    assert materials.get("rockrisk-frictionless") == Material()
+    assert materials.get("rockrisk-frictionless") == Material(rolling_friction=0.0)
+    # Material()'s defaults are the recommended material (ADR 0009)
+    assert materials.get(materials.DEFAULT) == Material()
     d = materials.get(materials.DEFAULT)
     assert d.rolling_friction == materials.DEFAULT_ROLLING_FRICTION > 0.0
     assert d == dataclasses.replace(
@@ -143,11 +145,12 @@ def test_load_yaml_and_json_mapping(tmp_path):
             materials.get("rockyfor3d-soil5"), rolling_friction=0.35, slope_var=0.3
         )
         assert m.labels[2] == "rockyfor3d-soil5 + overrides (rolling_friction, slope_var)"
-        assert m.default == Material() and m.default_label == "rockrisk-frictionless"
+        frictionless = materials.get("rockrisk-frictionless")
+        assert m.default == frictionless and m.default_label == "rockrisk-frictionless"
         json.dumps(m.to_json())
     params = m.apply(SimulationParams(density=2700.0))
     assert params.density == 2700.0 and params.materials == m.classes
-    assert params.default_material == Material()
+    assert params.default_material == materials.get("rockrisk-frictionless")
 
 
 def test_mapping_default_is_the_library_default():

@@ -53,7 +53,7 @@ def test_bad_rolling_parameters(kw, match):
 
 
 def test_defaults_and_bounds():
-    assert Material().rolling_friction == 0.0  # off: the thesis/RockGIS behaviour
+    assert Material().rolling_friction == 0.2  # on by default (ADR 0009); 0 = the thesis
     assert Material().rolling_hop == 0.5
     Material(rolling_friction=0.0)
     Material(rolling_friction=2.0, rolling_hop=0.0)
@@ -78,7 +78,7 @@ def test_factor_by_hand():
     v_high = np.array([3.0, 0.0, -math.sqrt(2 * G * 2.0)])
     assert K._rolling_factor(v_high, w, n, R, 2.0, m, G) == 1.0
     # off
-    m0 = Material().as_kernel_dict()
+    m0 = Material(rolling_friction=0.0).as_kernel_dict()
     assert K._rolling_factor(v, w, n, R, 2.0, m0, G) == 1.0
 
 
@@ -196,7 +196,7 @@ def test_zero_rolling_friction_changes_nothing():
     a = simulate(
         t,
         rel,
-        SimulationParams(min_fragment_volume=1e-3),
+        SimulationParams(min_fragment_volume=1e-3, default_material=Material(rolling_friction=0)),
         control_lines=lines,
         seed=3,
         n_releases=6,
