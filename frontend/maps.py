@@ -13,6 +13,9 @@ modification time and size, and the thin views that serve them:
 - ``GET /maps/sites/<id>/hillshade.png`` and ``.json``
 - ``GET /maps/scenarios/<id>/<kind>.png`` and ``.json``
 - ``GET /maps/sites/<id>/rasters.json``: the scenario rasters of the site's latest analysis.
+- ``GET /maps/scenarios/<id>/<kind>/value.json?lat=&lon=`` and
+  ``GET /maps/sites/<id>/elevation.json?lat=&lon=``: the stored GeoTIFF's value at a point
+  (the map's value on click), read from the file itself, not from the coloured image.
 
 The JSON companion is ``{"url", "bounds": [[south, west], [north, east]], "width", "height",
 "legend": {"label", "unit", "min", "max", "scale", "colors"}}``; ``url`` carries the cache key,
@@ -397,6 +400,39 @@ def render_raster(path: str | os.PathLike, kind: str) -> Rendered:
     return Rendered(png=png_bytes(rgba), meta=meta)
 
 
+def point_value(path: str | os.PathLike, *, lon: float, lat: float) -> dict:
+    """The value of band 1 of the GeoTIFF at ``path`` at a WGS84 point.
+
+    Parameters
+    ----------
+    path : path of a single-band GeoTIFF in a projected CRS (m)
+    lon, lat : float, degrees (EPSG:4326)
+
+    Returns
+    -------
+    dict
+        ``x``, ``y`` (m, the raster's CRS), ``row``, ``col`` (the cell that holds the point),
+        ``inside`` (whether it lies on the grid) and ``value`` (float; None outside the grid,
+        at nodata or NaN). Only that one cell is read.
+    """
+    import rasterio
+    from rasterio.warp import transform as transform_points
+    from rasterio.windows import Window
+
+    with rasterio.open(path) as dataset:
+        xs, ys = transform_points(WGS84, dataset.crs, [lon], [lat])
+        x, y = float(xs[0]), float(ys[0])
+        col_f, row_f = ~dataset.transform @ (x, y)
+        row, col = math.floor(row_f), math.floor(col_f)
+        inside = 0 <= row < dataset.height and 0 <= col < dataset.width
+        value = None
+        if inside:
+            cell = dataset.read(1, window=Window(col, row, 1, 1), masked=True)
+            if not np.ma.is_masked(cell[0, 0]) and np.isfinite(cell[0, 0]):
+                value = float(cell[0, 0])
+    return {"x": x, "y": y, "row": row, "col": col, "inside": inside, "value": value}
+
+
 def cache_key(path: Path) -> str:
     """What a cached image depends on: the source's mtime (ns), its size and RENDER_VERSION."""
     stat = path.stat()
@@ -508,6 +544,37 @@ def _scenario_raster(request, scenario_id: int, kind: str):
     return _render_or_404(_source_path(raster.file), kind, lambda path: render_raster(path, kind))
 
 
+def _point(request) -> tuple[float, float]:
+    """``(lon, lat)`` of ``?lat=&lon=`` (degrees); ValueError naming the bad parameter."""
+    point = {}
+    for name, limit in (("lat", 90.0), ("lon", 180.0)):
+        raw = request.GET.get(name, "")
+        try:
+            point[name] = float(raw)
+        except ValueError:
+            raise ValueError(f"{name} must be a number of degrees, got {raw!r}.") from None
+        if not (math.isfinite(point[name]) and -limit <= point[name] <= limit):
+            raise ValueError(f"{name} must lie in [-{limit:g}, {limit:g}] degrees, got {raw!r}.")
+    return point["lon"], point["lat"]
+
+
+def _value_response(request, path: Path, *, srid: int, **fields):
+    import rasterio
+    from django.http import Http404, JsonResponse
+
+    try:
+        lon, lat = _point(request)
+    except ValueError as exc:
+        return JsonResponse({"detail": str(exc)}, status=400)
+    try:
+        sample = point_value(path, lon=lon, lat=lat)
+    except rasterio.errors.RasterioIOError as exc:
+        raise Http404(f"Cannot read the raster: {exc}") from exc
+    response = JsonResponse({**fields, "lat": lat, "lon": lon, "srid": srid, **sample})
+    response["Cache-Control"] = "private, no-cache"
+    return response
+
+
 def _login_required(view):
     from django.contrib.auth.decorators import login_required
     from django.views.decorators.http import require_safe
@@ -544,6 +611,56 @@ def raster_json(request, scenario_id: int, kind: str):
 
 
 @_login_required
+def raster_value_json(request, scenario_id: int, kind: str):
+    """``GET /maps/scenarios/<id>/<kind>/value.json?lat=&lon=``: the stored value of the
+    scenario raster at a WGS84 point, in the kind's unit::
+
+        {"kind": "max_energy_kj", "label": ..., "unit": "kJ", "value": 412.5, "inside": true,
+         "x": 2600123.4, "y": 1200045.6, "srid": 2056, "row": 127, "col": 61, ...}
+
+    ``value`` is null outside the grid or at nodata; 0 where nothing reached the cell.
+    """
+    from django.http import Http404
+    from django.shortcuts import get_object_or_404
+
+    from risk.models import ScenarioRaster
+
+    if kind not in RASTER_STYLES:
+        raise Http404(f"Unknown raster kind {kind!r}.")
+    raster = get_object_or_404(
+        ScenarioRaster.objects.select_related("scenario__site"), scenario_id=scenario_id, kind=kind
+    )
+    style = RASTER_STYLES[kind]
+    return _value_response(
+        request,
+        _source_path(raster.file),
+        srid=raster.scenario.site.srid,
+        kind=kind,
+        label=style.label,
+        unit=style.unit,
+        scenario_id=scenario_id,
+    )
+
+
+@_login_required
+def elevation_json(request, site_id: int):
+    """``GET /maps/sites/<id>/elevation.json?lat=&lon=``: the DEM's elevation (m) at a point."""
+    from django.shortcuts import get_object_or_404
+
+    from risk.models import Site
+
+    site = get_object_or_404(Site, pk=site_id)
+    return _value_response(
+        request,
+        _source_path(site.dem),
+        srid=site.srid,
+        kind="elevation",
+        label="Elevation",
+        unit="m",
+    )
+
+
+@_login_required
 def site_rasters_json(request, site_id: int):
     """``GET /maps/sites/<id>/rasters.json``: the scenarios of the site's latest finished
     analysis and the raster layers each offers, for the map's raster picker::
@@ -551,7 +668,8 @@ def site_rasters_json(request, site_id: int):
         {"analysis_id": 3, "kinds": {"max_energy_kj": {"label": ..., "unit": "kJ"}, ...},
          "scenarios": [{"id": 12, "volume_class": 4, "label": "1-10 m3", "order": 1,
                         "fragmentation": true, "fences": false,
-                        "rasters": {"max_energy_kj": "/maps/scenarios/12/max_energy_kj.json"}}]}
+                        "rasters": {"max_energy_kj": "/maps/scenarios/12/max_energy_kj.json"},
+                        "values": {"max_energy_kj": ".../12/max_energy_kj/value.json"}}]}
     """
     from django.http import JsonResponse
     from django.shortcuts import get_object_or_404
@@ -578,6 +696,11 @@ def site_rasters_json(request, site_id: int):
                     "fences": scenario.fences,
                     "rasters": {
                         kind: reverse("frontend:raster-json", args=[scenario.pk, kind])
+                        for kind in MAP_RASTER_KINDS
+                        if kind in kinds
+                    },
+                    "values": {
+                        kind: reverse("frontend:raster-value", args=[scenario.pk, kind])
                         for kind in MAP_RASTER_KINDS
                         if kind in kinds
                     },

@@ -9,6 +9,23 @@ from django.views.decorators.http import require_safe
 from risk.models import Site
 
 
+def site_crs(srid: int) -> dict:
+    """What the page needs to show cursor coordinates in the site's CRS, computed here from
+    the local PROJ database (GDAL through GeoDjango; no network): ``{"srid", "name",
+    "proj4", "units"}``; ``proj4`` is empty when GDAL cannot express the CRS that way."""
+    from django.contrib.gis.gdal import SpatialReference
+    from django.contrib.gis.gdal.error import GDALException
+
+    try:
+        reference = SpatialReference(srid)
+        proj4 = reference.proj.strip()
+        name = reference.name or f"EPSG:{srid}"
+        units = reference.units[1] or ""
+    except GDALException:
+        return {"srid": srid, "name": f"EPSG:{srid}", "proj4": "", "units": ""}
+    return {"srid": srid, "name": name, "proj4": proj4, "units": units}
+
+
 @require_safe
 @login_required
 def site_list(request):
@@ -35,11 +52,14 @@ def site_map(request, site_id: int):
             "qra": f"{api}qra/",
             "analyse": f"{api}analyse/",
             "analysis": "/api/analyses/{id}/",
+            "section_qra": "/api/sections/{id}/qra/",
         },
         "maps": {
             "hillshade": reverse("frontend:hillshade-json", args=[site.pk]),
             "rasters": reverse("frontend:site-rasters", args=[site.pk]),
+            "elevation": reverse("frontend:elevation", args=[site.pk]),
         },
+        "crs": site_crs(site.srid),
     }
     tile_url = getattr(settings, "ROCKRISK_TILE_URL", "")
     if tile_url:  # only then: the page makes no request to another host by default

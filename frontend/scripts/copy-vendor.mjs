@@ -23,6 +23,8 @@ const FILES = [
   ["chart.js", "dist/chart.umd.min.js", "chart.js/chart.umd.min.js"],
   ["chart.js", "dist/chart.umd.min.js.map", "chart.js/chart.umd.min.js.map"],
   ["chart.js", "LICENSE.md", "chart.js/LICENSE.md"],
+  ["proj4", "dist/proj4.js", "proj4/proj4.js"],
+  ["proj4", "LICENSE.md", "proj4/LICENSE.md"],
 ];
 
 rmSync(vendor, { recursive: true, force: true });

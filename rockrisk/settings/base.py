@@ -8,6 +8,7 @@ Variables (all optional here; production requires SECRET_KEY and ALLOWED_HOSTS):
 
 from pathlib import Path
 
+from .content_security import content_security_policy
 from .env import database_from_url, env_bool, env_int, env_list, env_str
 from .gis import gis_libraries
 
@@ -29,6 +30,8 @@ INSTALLED_APPS = [
     "rest_framework",
     "rest_framework_gis",
     "drf_spectacular",
+    "drf_spectacular_sidecar",
+    "csp",
     "django_celery_beat",
     "risk",
     "frontend",
@@ -43,6 +46,7 @@ MIDDLEWARE = [
     "django.contrib.auth.middleware.AuthenticationMiddleware",
     "django.contrib.messages.middleware.MessageMiddleware",
     "django.middleware.clickjacking.XFrameOptionsMiddleware",
+    "rockrisk.csp.RockRiskCSPMiddleware",
 ]
 
 ROOT_URLCONF = "rockrisk.urls"
@@ -115,6 +119,9 @@ FILE_UPLOAD_MAX_MEMORY_SIZE = 10 * 1024 * 1024
 # An optional base-map tile URL for production (e.g. a national WMTS). Off by default; the
 # hillshade rendered from the site's DEM is always the offline base layer.
 ROCKRISK_TILE_URL = env_str("ROCKRISK_TILE_URL", "")
+# No inline script, nothing from another host but the optional tile server's images
+# (content_security.py; rockrisk/csp.py has the admin's one exception, for inline styles).
+CONTENT_SECURITY_POLICY = content_security_policy(tile_url=ROCKRISK_TILE_URL)
 
 # --- REST API ------------------------------------------------------------------------------
 REST_FRAMEWORK = {
@@ -132,6 +139,12 @@ SPECTACULAR_SETTINGS = {
     "VERSION": "0.1.0",
     "SERVE_INCLUDE_SCHEMA": False,
     "SERVE_PERMISSIONS": ["risk.api.permissions.EngineerReadAdminWrite"],
+    # Swagger UI and Redoc from the drf-spectacular-sidecar package (static files), never a CDN.
+    "SWAGGER_UI_DIST": "SIDECAR",
+    "SWAGGER_UI_FAVICON_HREF": "SIDECAR",
+    "REDOC_DIST": "SIDECAR",
+    # No badge from the public online validator (a request to another host).
+    "SWAGGER_UI_SETTINGS": {"deepLinking": True, "validatorUrl": None},
 }
 
 # --- Celery on Redis -----------------------------------------------------------------------

@@ -40,8 +40,20 @@ CLASSES = [
     ("0.05-0.5", 0.05, 0.5, [0.2], 0.25, 0.9),
     ("0.5-5", 0.5, 5.0, [2.0], 3.3e-2, 1.0),
 ]
+#: Six classes, a decade each, as a real inventory has (the panel must stay readable).
+SIX_CLASSES = [
+    (f"{lo:g}-{hi:g}", lo, hi, [(lo * hi) ** 0.5], n, v)
+    for (lo, hi), n, v in zip(
+        [(0.05, 0.5), (0.5, 5), (5, 50), (50, 500), (500, 5000), (5000, 50000)],
+        [0.25, 3.3e-2, 4e-3, 5e-4, 6e-5, 7e-6],
+        [0.9, 1.0, 1.0, 1.0, 1.0, 1.0],
+        strict=True,
+    )
+]
 N_RELEASES, CHUNK_SIZE = 30, 10
 RASTER_KINDS = ("max_energy_kj", "passages", "reach_probability")
+#: Trajectories stored per scenario: 2 + the class's index (so each class has its own count).
+TRAJECTORY_BASE = 2
 
 
 def offset_point(x: float, y: float) -> tuple[float, float]:
@@ -90,10 +102,12 @@ def reached_releases(
     return max(0, reached)
 
 
-def chunk_summary(section: int, klass: int, fragmentation: bool, fences: bool, chunk: int):
+def chunk_summary(
+    section: int, klass: int, fragmentation: bool, fences: bool, chunk: int, classes=CLASSES
+):
     """(counts, width_sums) of a chunk at a section, as ``risk.reach.section_reach_counts``."""
     reached = reached_releases(section, klass, fragmentation, fences, chunk)
-    diameter = 2.0 * (3.0 * CLASSES[klass][3][0] / (4.0 * np.pi)) ** (1.0 / 3.0)  # m
+    diameter = 2.0 * (3.0 * classes[klass][3][0] / (4.0 * np.pi)) ** (1.0 / 3.0)  # m
     if not fragmentation:
         counts = {0: CHUNK_SIZE - reached, 1: reached}
         widths = {0: 0.0, 1: reached * diameter}
@@ -115,8 +129,20 @@ class AnalysedSite:
     scenarios: list = field(default_factory=list)
 
 
-def build_analysed_site(work_dir: Path, *, name: str = "Testhang") -> AnalysedSite:
-    """Create the site through ``risk.services`` and store the results of a finished analysis."""
+def build_analysed_site(
+    work_dir: Path,
+    *,
+    name: str = "Testhang",
+    classes=CLASSES,
+    section_names: list[str] | None = None,
+    fence_name: str | None = None,
+    source_name: str = "Cliff",
+) -> AnalysedSite:
+    """Create the site through ``risk.services`` and store the results of a finished analysis.
+
+    ``classes`` (label, bounds, volumes, N_i, V per class), ``section_names``, ``fence_name``
+    and ``source_name`` replace the defaults; the names go through the services unchanged
+    (the XSS test gives hostile ones)."""
     from django.conf import settings
     from django.contrib.gis.geos import LineString, Point, Polygon
     from django.utils import timezone
@@ -131,8 +157,9 @@ def build_analysed_site(work_dir: Path, *, name: str = "Testhang") -> AnalysedSi
         parameters={"n_releases": N_RELEASES, "chunk_size": CHUNK_SIZE, "seed": 1},
     )
     services.source_area_create(
-        site=site, name="Cliff", geom=Polygon([offset_point(*p) for p in SOURCE], srid=SRID)
+        site=site, name=source_name, geom=Polygon([offset_point(*p) for p in SOURCE], srid=SRID)
     )
+    labels = section_names or [label for label, _line, _visitors in SECTIONS]
     sections = [
         services.trail_section_create(
             site=site,
@@ -140,27 +167,30 @@ def build_analysed_site(work_dir: Path, *, name: str = "Testhang") -> AnalysedSi
             geom=LineString([offset_point(*p) for p in line], srid=SRID),
             visitors_per_day=visitors,
         )
-        for label, line, visitors in SECTIONS
+        for label, (_default, line, visitors) in zip(labels, SECTIONS, strict=True)
     ]
-    fence_name, fence_line, height, capacity = FENCE
+    default_fence_name, fence_line, height, capacity = FENCE
     services.fence_create(
         site=site,
-        name=fence_name,
+        name=fence_name or default_fence_name,
         geom=LineString([offset_point(*p) for p in fence_line], srid=SRID),
         height_m=height,
         capacity_kj=capacity,
     )
+    class_rows = classes
     classes = services.volume_classes_replace(
         site=site,
         classes=[
             {"label": label, "lower_m3": lo, "upper_m3": hi, "representative_volumes": volumes}
-            for label, lo, hi, volumes, _n, _v in CLASSES
+            for label, lo, hi, volumes, _n, _v in class_rows
         ],
     )
     services.mf_table_create(
-        site=site, frequencies={label: n for label, *_rest, n, _v in CLASSES}, activate=True
+        site=site,
+        frequencies={vc: n for vc, (*_rest, n, _v) in zip(classes, class_rows, strict=True)},
+        activate=True,
     )
-    for vc, (*_rest, v) in zip(classes, CLASSES, strict=True):
+    for vc, (*_rest, v) in zip(classes, class_rows, strict=True):
         services.vulnerability_set(volume_class=vc, value=v)
 
     analysis = services.analysis_request(site=site)
@@ -179,7 +209,7 @@ def build_analysed_site(work_dir: Path, *, name: str = "Testhang") -> AnalysedSi
         for chunk in chunks:
             for s, section in enumerate(sections):
                 counts, widths = chunk_summary(
-                    s, k, scenario.fragmentation, scenario.fences, chunk.index
+                    s, k, scenario.fragmentation, scenario.fences, chunk.index, class_rows
                 )
                 results.append(
                     models.SectionChunkResult(
@@ -199,7 +229,7 @@ def build_analysed_site(work_dir: Path, *, name: str = "Testhang") -> AnalysedSi
                         scenario=scenario,
                         chunk=chunk,
                         geom=Point(*offset_point(x, y), srid=SRID),
-                        volume_m3=CLASSES[k][3][0] * share,
+                        volume_m3=class_rows[k][3][0] * share,
                         release=chunk.release_start + d % chunk.n_releases,
                         generation=1 if scenario.fragmentation else 0,
                         status=0,
@@ -246,6 +276,7 @@ def build_analysed_site(work_dir: Path, *, name: str = "Testhang") -> AnalysedSi
                 min_value=float(array.min()),
                 max_value=float(array.max()),
             )
+        write_trajectories(scenario, k)
         models.Chunk.objects.filter(scenario=scenario).update(
             status=models.Status.DONE, finished=now
         )
@@ -257,6 +288,66 @@ def build_analysed_site(work_dir: Path, *, name: str = "Testhang") -> AnalysedSi
     )
     analysis.refresh_from_db()
     return AnalysedSite(site=site, analysis=analysis, sections=sections, scenarios=scenarios)
+
+
+def write_trajectories(scenario, klass: int) -> list[list[tuple[float, float, float]]]:
+    """Store a scenario's sample of trajectories as the pipeline does (site CRS, m): lines
+    from the source down the slope, ``TRAJECTORY_BASE + klass`` of them."""
+    import json
+
+    from risk.pipeline import trajectories_path
+
+    lines = []
+    for i in range(TRAJECTORY_BASE + klass):
+        x = 120.0 + 35.0 * i + 5.0 * klass
+        drift = 10.0 if scenario.fences else 25.0
+        vertices = [(x, 270.0), (x + drift / 2, 180.0), (x + drift, 60.0 + 10.0 * klass)]
+        lines.append([(*offset_point(px, py), 1000.0 + 0.6 * py) for px, py in vertices])
+    path = trajectories_path(scenario.pk)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    payload = {
+        "srid": SRID,
+        "lines": [
+            {"release": i, "fragment": 0, "coords": [list(v) for v in line]}
+            for i, line in enumerate(lines)
+        ],
+    }
+    path.write_text(json.dumps(payload))
+    return lines
+
+
+def spread_fragments(analysed: AnalysedSite, max_fragments: int = 46) -> None:
+    """Give every section's reach in fragmental scenarios counts for f = 1..max_fragments
+    (a big block shattering into dozens of pieces), from one chunk of 1,000 releases, and
+    keep the stored reach consistent (distribution, mean widths, chunk sums)."""
+    from risk import models, reach
+
+    rows = models.SectionReach.objects.filter(
+        scenario__analysis=analysed.analysis, scenario__fragmentation=True
+    ).select_related("scenario__volume_class")
+    for row in rows:
+        order = row.scenario.volume_class.order
+        fences = 0.5 if row.scenario.fences else 1.0
+        counts = {
+            f: max(1, round(fences * 40 * 0.9 ** (f - 1) / (1 + order)))
+            for f in range(1, max_fragments + 1)
+        }
+        counts[0] = 1000 - sum(counts.values())
+        widths = {f: c * (0.4 + 0.35 * f) for f, c in counts.items() if f}
+        widths[0] = 0.0
+        distribution, mean_width = reach.reach_distribution(counts, widths)
+        row.n_releases = 1000
+        row.distribution = {str(f): p for f, p in distribution.items()}
+        row.mean_width = {str(f): w for f, w in mean_width.items()}
+        row.reach_probability = min(1.0, reach.reach_probability(distribution))
+        row.chunk_reach = [
+            {
+                "n": 1000,
+                "counts": {str(f): c for f, c in counts.items()},
+                "width_sum": {str(f): w for f, w in widths.items()},
+            }
+        ]
+        row.save()
 
 
 @pytest.fixture
@@ -271,3 +362,8 @@ def users(django_user_model):
     engineer = django_user_model.objects.create_user("engineer", password="rock-solid-1")
     admin = django_user_model.objects.create_user("admin", password="rock-solid-2", is_staff=True)
     return {"engineer": engineer, "admin": admin}
+
+
+# The browser fixtures (Chromium, pages checked at the end of each test) live with the
+# browser helpers; importing them here makes them fixtures of every test module.
+from tests.frontend.browser import browser, new_page  # noqa: E402, F401

@@ -8,7 +8,7 @@ import re
 from pathlib import Path
 
 FRONTEND = Path(__file__).resolve().parents[2] / "frontend"
-PACKAGES = ("leaflet", "leaflet.markercluster", "chart.js")
+PACKAGES = ("leaflet", "leaflet.markercluster", "chart.js", "proj4")
 
 
 def test_packages_are_pinned_in_package_json_and_the_lock():
@@ -41,5 +41,6 @@ def test_no_page_asset_points_at_another_host():
         *(FRONTEND / "static" / "frontend").iterdir(),
     ]
     for path in files:
-        text = path.read_text()
+        # an XML namespace is a name, not a request
+        text = path.read_text().replace('"http://www.w3.org/2000/svg"', '""')
         assert not re.search(r"(?:https?:)?//[a-z0-9.-]+\.[a-z]{2,}/", text), path

@@ -2,7 +2,8 @@
 // and the map images of /maps/. Nothing is requested from any other host unless the
 // optional production tile URL (settings.ROCKRISK_TILE_URL) is configured.
 import { ApiError, getJSON, pageConfig, postJSON } from "./api.js";
-import { renderDeposits, renderSection } from "./panel.js";
+import { h, infoNode, svg } from "./dom.js";
+import { renderDeposits, renderFnCurve, renderSection } from "./panel.js";
 import {
   NO_RISK_COLOR,
   RATIO_COLORS,
@@ -36,6 +37,12 @@ const state = {
   rasterLayer: null,
   depositLayer: null,
   recolourToken: 0,
+  rasterToken: 0,
+  raster: null, // {meta, scenario, kind} of the raster on the map
+  trajectories: new Map(), // "<config>&volume_class=<id>" -> Promise of a FeatureCollection
+  trajectoriesToken: 0,
+  sectionQra: new Map(), // section id -> Promise of GET /api/sections/<id>/qra/
+  hillshadeLegend: null,
   hasFences: false,
 };
 
@@ -109,6 +116,39 @@ function describeError(error) {
   return String(error && error.message ? error.message : error);
 }
 
+// --- loading indicator: one counter of what is in flight, shown over the map ------------------
+const pending = new Map(); // label -> count
+
+/** Show "Loading <label>…" until the returned function is called (once). */
+function beginLoading(label) {
+  pending.set(label, (pending.get(label) || 0) + 1);
+  renderLoading();
+  let done = false;
+  return () => {
+    if (done) return;
+    done = true;
+    const left = (pending.get(label) || 1) - 1;
+    if (left) pending.set(label, left);
+    else pending.delete(label);
+    renderLoading();
+  };
+}
+
+/** `await tracked("sections", promise)`: the promise, with the indicator on meanwhile. */
+function tracked(label, promise) {
+  const done = beginLoading(label);
+  return Promise.resolve(promise).finally(done);
+}
+
+function renderLoading() {
+  const box = $("map-loading");
+  const labels = [...pending.keys()];
+  box.hidden = labels.length === 0;
+  box.dataset.pending = labels.join(",");
+  box.setAttribute("aria-busy", String(labels.length > 0));
+  $("map-loading-text").textContent = labels.length ? `Loading ${labels.join(", ")}…` : "";
+}
+
 // --- the map ------------------------------------------------------------------------------------
 const map = L.map("map", { zoomSnap: 0.25, keyboard: true, maxZoom: 21, minZoom: 8 });
 map.attributionControl.setPrefix("Leaflet");
@@ -117,6 +157,7 @@ for (const [name, zIndex] of [["base", 250], ["rasters", 350], ["sections", 450]
 }
 map.getPane("base").style.pointerEvents = "none";
 map.getPane("rasters").style.pointerEvents = "none";
+L.control.scale({ imperial: false, maxWidth: 160, position: "bottomleft" }).addTo(map);
 
 let hillshadeLayer = null;
 let tileLayer = null;
@@ -140,6 +181,7 @@ async function loadBase(site) {
       interactive: false,
     }).addTo(map);
     bounds = bounds || hillshade.bounds;
+    state.hillshadeLegend = hillshade.legend;
     map.attributionControl.addAttribution(
       `Hillshade of the site DEM (${formatNumber(hillshade.legend.min, 4)}–${formatNumber(hillshade.legend.max, 4)} m)`
     );
@@ -182,20 +224,25 @@ function keyboardPopup(layer, label) {
   });
 }
 
-function popupHtml(title, rows) {
-  const escape = (text) => String(text).replace(/[&<>"]/g, (c) => ({ "&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;" })[c]);
-  const body = rows.map(([k, v]) => `<tr><th scope="row">${escape(k)}</th><td>${escape(v)}</td></tr>`).join("");
-  return `<strong>${escape(title)}</strong><table class="popup-table">${body}</table>`;
-}
+/** The symbols of the vector layers: the map and the legend both draw from these. */
+const SOURCE_STYLE = { color: "#7b3f00", weight: 1.5, fillColor: "#c07a3a", fillOpacity: 0.35 };
+const FENCE_STYLES = {
+  on: { color: "#111111", weight: 4, opacity: 0.95, dashArray: null },
+  off: { color: "#555555", weight: 3, opacity: 0.6, dashArray: "6 6" },
+};
+const TRAJECTORY_STYLE = { color: "#2b5c8a", weight: 1, opacity: 0.5 };
+/** Deposits: violet, a hue that none of the risk or ratio colours uses. */
+const DEPOSIT_COLOR = "#762a83";
 
 function addSources(collection) {
   L.geoJSON(collection, {
-    style: { color: "#7b3f00", weight: 1.5, fillColor: "#c07a3a", fillOpacity: 0.35 },
+    style: SOURCE_STYLE,
     pointToLayer: (feature, latlng) =>
-      L.circleMarker(latlng, { radius: 6, color: "#7b3f00", weight: 2, fillColor: "#c07a3a", fillOpacity: 0.8 }),
+      L.circleMarker(latlng, { radius: 6, color: SOURCE_STYLE.color, weight: 2, fillColor: SOURCE_STYLE.fillColor, fillOpacity: 0.8 }),
     onEachFeature: (feature, layer) => {
       const p = feature.properties || {};
-      layer.bindPopup(popupHtml(p.name || "Source area", [["weight", formatNumber(p.weight)]]));
+      layer.bindPopup(infoNode(p.name || "Source area", [["weight", formatNumber(p.weight)]], { dataset: { sourceId: featureId(feature) } }));
+      layer.bindTooltip(() => h("span", {}, `Source area: ${p.name || ""}`), { sticky: true });
       layer.on("add", () => {
         if (!layer.getElement()) return;
         layer.getElement().setAttribute("data-source-id", featureId(feature));
@@ -206,9 +253,7 @@ function addSources(collection) {
 }
 
 function fenceStyle() {
-  return state.fences
-    ? { color: "#111111", weight: 4, opacity: 0.95, dashArray: null }
-    : { color: "#555555", weight: 3, opacity: 0.6, dashArray: "6 6" };
+  return state.fences ? FENCE_STYLES.on : FENCE_STYLES.off;
 }
 
 function addFences(collection) {
@@ -218,11 +263,16 @@ function addFences(collection) {
     onEachFeature: (feature, layer) => {
       const p = feature.properties || {};
       layer.bindPopup(
-        popupHtml(p.name || "Fence", [
-          ["capacity", `${formatNumber(p.capacity_kj)} kJ`],
-          ["height", `${formatNumber(p.height_m)} m`],
-        ])
+        infoNode(
+          p.name || "Fence",
+          [
+            ["capacity", `${formatNumber(p.capacity_kj)} kJ`],
+            ["height", `${formatNumber(p.height_m)} m`],
+          ],
+          { dataset: { fenceId: featureId(feature) } }
+        )
       );
+      layer.bindTooltip(() => h("span", {}, `Fence: ${p.name || ""}`), { sticky: true });
       layer.on("add", () => {
         const el = layer.getElement();
         if (!el) return;
@@ -259,7 +309,7 @@ function addSections(collection) {
       const name = (feature.properties && feature.properties.name) || `Section ${id}`;
       state.sectionLayers.set(id, layer);
       state.sectionNames.set(id, name);
-      layer.bindTooltip(name, { sticky: true });
+      layer.bindTooltip(sectionTooltip(id, "…"), { sticky: true });
       layer.on("click", () => selectSection(id));
       layer.on("add", () => {
         const el = layer.getElement();
@@ -280,8 +330,11 @@ function addSections(collection) {
       button.className = "section-button";
       button.dataset.sectionId = id;
       button.setAttribute("aria-pressed", "false");
-      button.innerHTML = '<span class="swatch" aria-hidden="true"></span><span class="name"></span><span class="value"></span>';
-      button.querySelector(".name").textContent = name;
+      button.append(
+        h("span", { class: "swatch", "aria-hidden": "true" }),
+        h("span", { class: "name" }, name),
+        h("span", { class: "value" })
+      );
       button.addEventListener("click", () => {
         selectSection(id);
         const bounds = layer.getBounds();
@@ -291,6 +344,11 @@ function addSections(collection) {
       list.append(item);
     },
   }).eachLayer((layer) => sectionsLayer.addLayer(layer));
+}
+
+/** A section's tooltip: its name and value, as text. */
+function sectionTooltip(id, text) {
+  return h("span", { class: "section-tooltip", dataset: { sectionId: id } }, h("span", { class: "name" }, state.sectionNames.get(id) || ""), `: ${text}`);
 }
 
 // --- colouring --------------------------------------------------------------------------------
@@ -307,7 +365,7 @@ function setSectionAppearance(id, { color, risk, ratio, text }) {
       el.dataset.config = configKey(state.fragmentation, state.fences);
       el.dataset.mode = state.mode;
     }
-    layer.setTooltipContent(`${state.sectionNames.get(id)}: ${text}`);
+    layer.setTooltipContent(sectionTooltip(id, text));
   }
   const button = document.querySelector(`#section-list button[data-section-id="${id}"]`);
   if (button) {
@@ -320,6 +378,7 @@ function setSectionAppearance(id, { color, risk, ratio, text }) {
 async function recolour() {
   const token = ++state.recolourToken;
   document.body.dataset.loading = "true";
+  const done = beginLoading("risk");
   try {
     const current = await loadQra(state.fragmentation, state.fences);
     let compared = null;
@@ -355,6 +414,7 @@ async function recolour() {
     for (const id of state.sectionLayers.keys()) setSectionAppearance(id, { color: NO_RISK_COLOR, risk: null, text: "no result" });
     showMessage(describeError(error));
   } finally {
+    done();
     if (token === state.recolourToken) document.body.dataset.loading = "false";
   }
   renderLegend();
@@ -404,16 +464,17 @@ function renderLegend() {
   notes.className = "legend-notes";
   if (state.mode === "risk") {
     for (const threshold of RISK_THRESHOLDS) {
-      const li = document.createElement("li");
-      li.innerHTML = '<span class="threshold-mark" aria-hidden="true"></span>';
-      li.append(threshold.label);
-      notes.append(li);
+      notes.append(h("li", {}, h("span", { class: "threshold-mark", "aria-hidden": "true" }), threshold.label));
     }
   }
-  const none = document.createElement("li");
-  none.innerHTML = `<span class="swatch" style="background:${NO_RISK_COLOR}" aria-hidden="true"></span>`;
-  none.append(state.mode === "risk" ? "not reached (risk 0)" : "nothing to compare (0 / 0)");
-  notes.append(none);
+  notes.append(
+    h(
+      "li",
+      {},
+      h("span", { class: "swatch", "aria-hidden": "true", style: { background: NO_RISK_COLOR } }),
+      state.mode === "risk" ? "not reached (risk 0)" : "nothing to compare (0 / 0)"
+    )
+  );
   box.append(title, bar, ticks, notes);
 }
 
@@ -439,9 +500,19 @@ function closePanel() {
   map.invalidateSize();
 }
 
+function loadSectionQra(id) {
+  if (!state.sectionQra.has(id)) {
+    const promise = getJSON(config.api.section_qra.replace("{id}", id));
+    promise.catch(() => state.sectionQra.delete(id));
+    state.sectionQra.set(id, promise);
+  }
+  return state.sectionQra.get(id);
+}
+
 async function updatePanel() {
   if (state.panel === "section" && state.selected !== null) {
     const id = state.selected;
+    const done = beginLoading("section");
     try {
       const current = await loadQra(state.fragmentation, state.fences);
       const section = sectionsById(current).get(id);
@@ -468,10 +539,22 @@ async function updatePanel() {
       openPanel("section");
       renderSection(section, { configLabel: configLabel(state.fragmentation, state.fences), compare });
       $("panel").dataset.sectionId = id;
+      // the F-N curve comes from the section's own QRA (all four configurations)
+      $("fn-summary").textContent = "Loading the F-N curve…";
+      $("fn-summary").dataset.config = "";
+      const sectionQra = await loadSectionQra(id);
+      if (state.selected !== id || state.panel !== "section") return;
+      const key = configKey(state.fragmentation, state.fences);
+      renderFnCurve(sectionQra, key);
+      $("fn-summary").dataset.config = key;
+      $("fn-summary").dataset.sectionId = id;
     } catch (error) {
       showMessage(describeError(error));
+    } finally {
+      done();
     }
   } else if (state.panel === "site") {
+    const done = beginLoading("deposit statistics");
     try {
       const deposits = await loadDeposits(state.fragmentation, state.fences);
       if (state.panel !== "site") return;
@@ -480,39 +563,57 @@ async function updatePanel() {
       renderDeposits(deposits, { configLabel: `${configLabel(state.fragmentation, state.fences)}; volume class ${classLabel}` });
     } catch (error) {
       showMessage(describeError(error));
+    } finally {
+      done();
     }
   }
 }
 
 // --- deposits -----------------------------------------------------------------------------------
+/** Cluster icons in three violet tones by the number of deposits (text as a text node). */
+function depositClusterIcon(cluster) {
+  const count = cluster.getChildCount();
+  const size = count < 10 ? "small" : count < 100 ? "medium" : "large";
+  const px = { small: 30, medium: 36, large: 44 }[size];
+  return L.divIcon({
+    html: h("span", {}, String(count)),
+    className: `marker-cluster deposit-cluster deposit-cluster-${size}`,
+    iconSize: L.point(px, px),
+  });
+}
+
 async function refreshDeposits() {
   if (state.depositLayer) {
     map.removeLayer(state.depositLayer);
     state.depositLayer = null;
   }
+  renderLayerLegend();
   if (!$("layer-deposits").checked) return;
+  const done = beginLoading("deposits");
   try {
     const collection = await loadDeposits(state.fragmentation, state.fences);
     if (!$("layer-deposits").checked) return;
     const volumes = (collection.features || []).map((f) => f.properties.volume_m3).filter((v) => v > 0);
     const lo = Math.cbrt(Math.min(...volumes));
     const hi = Math.cbrt(Math.max(...volumes));
-    const group = L.markerClusterGroup({ chunkedLoading: true, showCoverageOnHover: false, maxClusterRadius: 40 });
+    const group = L.markerClusterGroup({
+      chunkedLoading: true,
+      showCoverageOnHover: false,
+      maxClusterRadius: 40,
+      iconCreateFunction: depositClusterIcon,
+    });
     const markers = [];
     for (const feature of collection.features || []) {
       const [lon, lat] = feature.geometry.coordinates;
       const p = feature.properties || {};
       const size = Math.round(6 + (hi > lo ? ((Math.cbrt(p.volume_m3) - lo) / (hi - lo)) * 16 : 4));
-      const icon = L.divIcon({
-        className: "deposit-icon",
-        html: `<span style="width:${size}px;height:${size}px"></span>`,
-        iconSize: [size, size],
-      });
+      // the icon's box is the dot: Leaflet sizes it (CSSOM), the stylesheet colours it
+      const icon = L.divIcon({ className: "deposit-icon", html: "", iconSize: [size, size] });
       const marker = L.marker([lat, lon], { icon, keyboard: false, title: `${formatNumber(p.volume_m3)} m³` });
-      marker.bindPopup(
-        popupHtml("Deposit", [
+      marker.bindPopup(() =>
+        infoNode("Deposit", [
           ["volume", `${formatNumber(p.volume_m3)} m³`],
-          ["generation", p.generation],
+          ["generation", String(p.generation)],
           ["runout", p.runout_m === null || p.runout_m === undefined ? "–" : `${formatNumber(p.runout_m)} m`],
         ])
       );
@@ -522,6 +623,9 @@ async function refreshDeposits() {
     state.depositLayer = group.addTo(map);
   } catch (error) {
     showMessage(`Deposits: ${describeError(error)}`);
+  } finally {
+    done();
+    renderLayerLegend();
   }
 }
 
@@ -536,78 +640,105 @@ function rasterScenario() {
   );
 }
 
-function renderRasterLegend(meta) {
-  const box = $("raster-legend");
-  box.replaceChildren();
-  if (!meta) return;
-  const legend = meta.legend;
-  const title = document.createElement("p");
-  title.className = "legend-title";
-  title.textContent = `${legend.label} (${legend.unit})${legend.scale === "log" ? ", log scale" : ""}`;
-  box.append(title);
-  if (legend.min === null || legend.min === undefined) {
-    const empty = document.createElement("p");
-    empty.className = "hint";
-    empty.textContent = "No cell reached in this scenario.";
-    box.append(empty);
-    return;
-  }
-  const bar = document.createElement("div");
-  bar.className = "legend-bar";
-  bar.style.background = cssGradient(legend.colors);
-  const ends = document.createElement("div");
-  ends.className = "legend-ends";
-  const lo = document.createElement("span");
-  lo.dataset.legendMin = String(legend.min);
-  lo.textContent = `${formatNumber(legend.min)} ${legend.unit}`;
-  const hi = document.createElement("span");
-  hi.dataset.legendMax = String(legend.max);
-  hi.textContent = `${formatNumber(legend.max)} ${legend.unit}`;
-  ends.append(lo, hi);
-  box.append(bar, ends);
+function scenarioLabel(scenario) {
+  return `class ${scenario.label} m³, ${configLabel(scenario.fragmentation, scenario.fences).toLowerCase()}`;
 }
 
+function renderRasterLegend(shown, message = "") {
+  const box = $("raster-legend");
+  box.replaceChildren();
+  box.dataset.scenarioId = shown ? String(shown.scenario.id) : "";
+  box.dataset.kind = shown ? shown.kind : "";
+  if (!shown) {
+    if (message) box.append(h("p", { class: "hint" }, message));
+    return;
+  }
+  const legend = shown.meta.legend;
+  box.append(
+    h("p", { class: "legend-title" }, `${legend.label} (${legend.unit})${legend.scale === "log" ? ", log scale" : ""}`),
+    h("p", { class: "hint legend-scenario" }, scenarioLabel(shown.scenario))
+  );
+  if (legend.min === null || legend.min === undefined) {
+    box.append(h("p", { class: "hint" }, "No cell reached in this scenario."));
+    return;
+  }
+  box.append(
+    h("div", { class: "legend-bar", style: { background: cssGradient(legend.colors) } }),
+    h(
+      "div",
+      { class: "legend-ends" },
+      h("span", { dataset: { legendMin: String(legend.min) } }, `${formatNumber(legend.min)} ${legend.unit}`),
+      h("span", { dataset: { legendMax: String(legend.max) } }, `${formatNumber(legend.max)} ${legend.unit}`)
+    ),
+    h("p", { class: "hint" }, "Click the map for the value of a cell.")
+  );
+}
+
+function removeRaster() {
+  if (state.rasterLayer) map.removeLayer(state.rasterLayer);
+  state.rasterLayer = null;
+  state.raster = null;
+}
+
+/**
+ * Show the chosen raster. The image on the map and its legend change together, once the new
+ * image has loaded: until then the old one stays (no blank map, no legend of another range).
+ */
 async function refreshRaster() {
+  const token = ++state.rasterToken;
   const kind = $("raster-kind").value;
-  if (state.rasterLayer) {
-    map.removeLayer(state.rasterLayer);
-    state.rasterLayer = null;
-  }
-  if (!kind) {
-    renderRasterLegend(null);
-    return;
-  }
-  const scenario = rasterScenario();
+  const scenario = kind ? rasterScenario() : null;
   const url = scenario && scenario.rasters[kind];
-  if (!url) {
-    renderRasterLegend(null);
-    $("raster-legend").textContent = "No raster for this volume class and configuration.";
+  if (!kind || !url) {
+    removeRaster();
+    renderRasterLegend(null, kind ? "No raster for this volume class and configuration." : "");
+    renderLayerLegend();
     return;
   }
+  if (state.raster && state.raster.kind === kind && state.raster.scenario.id === scenario.id) return;
+  const done = beginLoading("raster");
   try {
     const meta = await getJSON(url);
-    if ($("raster-kind").value !== kind || rasterScenario() !== scenario) return;
-    state.rasterLayer = L.imageOverlay(meta.url, meta.bounds, {
+    if (token !== state.rasterToken) return;
+    const next = L.imageOverlay(meta.url, meta.bounds, {
       pane: "rasters",
       opacity: Number($("raster-opacity").value),
       alt: `${meta.legend.label} (${meta.legend.unit})`,
-      className: "raster-overlay",
+      className: "raster-overlay raster-loading",
       interactive: false,
-    }).addTo(map);
-    const el = state.rasterLayer.getElement();
-    if (el) {
+    });
+    await new Promise((resolve, reject) => {
+      next.once("load", resolve);
+      next.once("error", () => reject(new Error(`the image ${meta.url} did not load`)));
+      next.addTo(map);
+      const el = next.getElement();
       el.dataset.kind = kind;
       el.dataset.scenarioId = String(scenario.id);
+    });
+    if (token !== state.rasterToken) {
+      map.removeLayer(next);
+      return;
     }
-    renderRasterLegend(meta);
+    // the swap: one synchronous step, so no frame shows the new image with the old legend
+    if (state.rasterLayer) map.removeLayer(state.rasterLayer);
+    next.getElement().classList.remove("raster-loading");
+    state.rasterLayer = next;
+    state.raster = { meta, scenario, kind };
+    renderRasterLegend(state.raster);
   } catch (error) {
-    $("raster-legend").textContent = describeError(error);
+    if (token === state.rasterToken) {
+      removeRaster();
+      renderRasterLegend(null, describeError(error));
+    }
+  } finally {
+    done();
+    renderLayerLegend();
   }
 }
 
 async function loadRasterIndex() {
   try {
-    state.rasters = await getJSON(config.maps.rasters);
+    state.rasters = await tracked("raster index", getJSON(config.maps.rasters));
   } catch (error) {
     state.rasters = { kinds: {}, scenarios: [] };
   }
@@ -617,10 +748,7 @@ async function loadRasterIndex() {
   const available = new Set(state.rasters.scenarios.flatMap((s) => Object.keys(s.rasters)));
   for (const [kind, info] of Object.entries(state.rasters.kinds)) {
     if (!available.has(kind)) continue;
-    const option = document.createElement("option");
-    option.value = kind;
-    option.textContent = `${info.label} (${info.unit})`;
-    kindSelect.append(option);
+    kindSelect.append(h("option", { value: kind }, `${info.label} (${info.unit})`));
   }
   const classSelect = $("scenario-class");
   const previous = classSelect.value;
@@ -629,46 +757,245 @@ async function loadRasterIndex() {
   for (const scenario of state.rasters.scenarios) {
     if (seen.has(scenario.volume_class)) continue;
     seen.add(scenario.volume_class);
-    const option = document.createElement("option");
-    option.value = String(scenario.volume_class);
-    option.textContent = scenario.label;
-    classSelect.append(option);
+    classSelect.append(h("option", { value: String(scenario.volume_class) }, scenario.label));
   }
   if (previous && seen.has(Number(previous))) classSelect.value = previous;
   classSelect.disabled = seen.size === 0;
   $("layer-deposits").disabled = seen.size === 0;
-  if (!available.size) {
-    const option = document.createElement("option");
-    option.disabled = true;
-    option.value = "none";
-    option.textContent = "No rasters yet";
-    kindSelect.append(option);
-  }
+  if (!available.size) kindSelect.append(h("option", { disabled: true, value: "none" }, "No rasters yet"));
   kindSelect.value = available.has(previousKind) ? previousKind : "";
 }
 
-// --- trajectories (only when the API offers a sample) ------------------------------------------------
-async function loadTrajectories(site) {
+// --- value on click: the stored value of the raster shown, and the elevation ------------------------
+function formatCoordinate(value) {
+  return Number.isFinite(value) ? value.toLocaleString("en-US", { minimumFractionDigits: 1, maximumFractionDigits: 1 }).replace(/,/g, "\u2009") : "–";
+}
+
+async function showValueAt(latlng) {
+  const params = { lat: latlng.lat.toFixed(8), lon: latlng.lng.toFixed(8) };
+  const shown = state.raster;
+  const popup = L.popup({ className: "value-popup" }).setLatLng(latlng).setContent(h("p", { class: "hint" }, "Reading the rasters…")).openOn(map);
+  const done = beginLoading("cell value");
+  try {
+    const [elevation, value] = await Promise.all([
+      getJSON(config.maps.elevation, params),
+      shown && shown.scenario.values && shown.scenario.values[shown.kind]
+        ? getJSON(shown.scenario.values[shown.kind], params)
+        : Promise.resolve(null),
+    ]);
+    const rows = [
+      ["Elevation", elevation.value === null ? "outside the DEM" : `${formatNumber(elevation.value, 5)} m`, { dataset: { value: String(elevation.value ?? "") } }],
+    ];
+    const props = { class: "info cell-value", dataset: { lat: String(latlng.lat), lon: String(latlng.lng), x: String(elevation.x), y: String(elevation.y) } };
+    if (value) {
+      const text =
+        value.value === null ? "no data" : value.value === 0 ? `0 ${value.unit} (not reached)` : `${formatNumber(value.value, 4)} ${value.unit}`;
+      rows.push([value.label, text, { dataset: { kind: value.kind, value: String(value.value ?? ""), scenarioId: String(shown.scenario.id) } }]);
+      rows.push(["Scenario", scenarioLabel(shown.scenario)]);
+    } else {
+      rows.push(["Raster", "none shown (choose one under Scenario layers)"]);
+    }
+    const title = `E ${formatCoordinate(elevation.x)}, N ${formatCoordinate(elevation.y)} m`;
+    const node = infoNode(title, rows, props);
+    node.append(h("p", { class: "hint" }, `${config.crs.name} (EPSG:${config.crs.srid})`));
+    if (popup.isOpen()) popup.setContent(node);
+  } catch (error) {
+    if (popup.isOpen()) popup.setContent(h("p", { class: "hint" }, describeError(error)));
+  } finally {
+    done();
+  }
+}
+
+// --- cursor coordinates in the site CRS ----------------------------------------------------------
+function siteProjection() {
+  const crs = config.crs || {};
+  if (!crs.proj4 || typeof proj4 !== "function") return null;
+  try {
+    return proj4(crs.proj4); // from WGS84 (lon, lat) to the site CRS
+  } catch {
+    return null;
+  }
+}
+
+function addCoordinateControl() {
+  const projection = siteProjection();
+  const Control = L.Control.extend({
+    options: { position: "bottomleft" },
+    onAdd() {
+      const box = h("div", { class: "leaflet-control coords", id: "cursor-coords", "aria-live": "off" });
+      box.append(h("span", { class: "coords-value" }, "–"), h("span", { class: "coords-crs" }, projection ? `${config.crs.name} (EPSG:${config.crs.srid})` : "WGS84 (EPSG:4326)"));
+      L.DomEvent.disableClickPropagation(box);
+      return box;
+    },
+  });
+  const control = new Control().addTo(map);
+  const box = control.getContainer();
+  const value = box.querySelector(".coords-value");
+  map.on("mousemove", (event) => {
+    const { lat, lng } = event.latlng;
+    if (projection) {
+      const [x, y] = projection.forward([lng, lat]);
+      box.dataset.x = String(x);
+      box.dataset.y = String(y);
+      value.textContent = `E ${formatCoordinate(x)}  N ${formatCoordinate(y)} m`;
+    } else {
+      box.dataset.x = String(lng);
+      box.dataset.y = String(lat);
+      value.textContent = `${lat.toFixed(6)}°, ${lng.toFixed(6)}°`;
+    }
+  });
+  map.on("mouseout", () => {
+    value.textContent = "–";
+  });
+}
+
+// --- trajectories (only when the API offers a sample): one class and configuration at a time -------
+function trajectoriesDescription() {
+  const option = $("scenario-class").selectedOptions[0];
+  const label = option ? option.textContent : "";
+  return `class ${label} m³, ${configLabel(state.fragmentation, state.fences).toLowerCase()}`;
+}
+
+async function refreshTrajectories() {
+  const token = ++state.trajectoriesToken;
+  const checkbox = $("layer-trajectories");
+  const note = $("trajectories-note");
+  if (!state.trajectoriesUrl) return;
+  trajectoriesLayer.clearLayers();
+  if (!checkbox.checked) {
+    map.removeLayer(trajectoriesLayer);
+    note.hidden = true;
+    renderLayerLegend();
+    return;
+  }
+  const volumeClass = scenarioClass();
+  const key = `${configKey(state.fragmentation, state.fences)}&volume_class=${volumeClass}`;
+  if (!state.trajectories.has(key)) {
+    const params = { fragmentation: state.fragmentation ? 1 : 0, fences: state.fences ? 1 : 0 };
+    if (volumeClass) params.volume_class = volumeClass;
+    const promise = getJSON(state.trajectoriesUrl, params);
+    promise.catch(() => state.trajectories.delete(key));
+    state.trajectories.set(key, promise);
+  }
+  const description = trajectoriesDescription();
+  note.hidden = false;
+  note.textContent = `Loading: ${description}`;
+  const done = beginLoading("trajectories");
+  try {
+    const collection = await state.trajectories.get(key);
+    if (token !== state.trajectoriesToken) return;
+    const count = (collection.features || []).length;
+    // not interactive: a click through a line still reads the cell below
+    L.geoJSON(collection, { style: TRAJECTORY_STYLE, interactive: false }).eachLayer((l) => trajectoriesLayer.addLayer(l));
+    trajectoriesLayer.addTo(map);
+    note.dataset.key = key;
+    note.dataset.count = String(count);
+    note.textContent = count
+      ? `Showing ${count} trajectories: ${description}.`
+      : `No trajectories stored for ${description}.`;
+  } catch (error) {
+    if (token === state.trajectoriesToken) note.textContent = `Trajectories: ${describeError(error)}`;
+  } finally {
+    done();
+    renderLayerLegend();
+  }
+}
+
+function loadTrajectories(site) {
   const url = site && (site.trajectories_url || (site.links && site.links.trajectories));
   if (!url) return;
+  state.trajectoriesUrl = url;
   $("layer-trajectories-label").hidden = false;
-  $("layer-trajectories").addEventListener("change", async (event) => {
-    if (!event.target.checked) {
-      map.removeLayer(trajectoriesLayer);
-      return;
-    }
-    if (!trajectoriesLayer.getLayers().length) {
-      try {
-        const collection = await getJSON(url, { fragmentation: state.fragmentation ? 1 : 0, fences: state.fences ? 1 : 0 });
-        L.geoJSON(collection, { style: { color: "#2b5c8a", weight: 1, opacity: 0.5 } }).eachLayer((l) =>
-          trajectoriesLayer.addLayer(l)
-        );
-      } catch (error) {
-        showMessage(`Trajectories: ${describeError(error)}`);
-      }
-    }
-    trajectoriesLayer.addTo(map);
-  });
+  $("layer-trajectories").addEventListener("change", refreshTrajectories);
+}
+
+// --- the legend of every layer's symbols ----------------------------------------------------------
+function lineSymbol(style) {
+  return svg(
+    "svg",
+    { class: "symbol", width: 30, height: 14, viewBox: "0 0 30 14", "aria-hidden": "true" },
+    svg("line", {
+      x1: 2, y1: 7, x2: 28, y2: 7,
+      stroke: style.color,
+      "stroke-width": Math.min(style.weight, 6),
+      "stroke-opacity": style.opacity ?? 1,
+      "stroke-dasharray": style.dashArray || null,
+      "stroke-linecap": "round",
+    })
+  );
+}
+
+function areaSymbol(style) {
+  return svg(
+    "svg",
+    { class: "symbol", width: 30, height: 14, viewBox: "0 0 30 14", "aria-hidden": "true" },
+    svg("rect", { x: 2, y: 1.5, width: 26, height: 11, fill: style.fillColor, "fill-opacity": style.fillOpacity, stroke: style.color, "stroke-width": style.weight })
+  );
+}
+
+function circleSymbol(fill, radius, text) {
+  return svg(
+    "svg",
+    { class: "symbol", width: 30, height: 18, viewBox: "0 0 30 18", "aria-hidden": "true" },
+    svg("circle", { cx: 15, cy: 9, r: radius, fill, stroke: "#ffffff", "stroke-width": 1 }),
+    text ? svg("text", { x: 15, y: 12.5, "text-anchor": "middle", "font-size": 9, fill: "#ffffff" }, text) : null
+  );
+}
+
+function legendItem(layer, symbol, text, dataset = {}) {
+  return h("li", { dataset: { layer, ...dataset } }, symbol, h("span", {}, text));
+}
+
+/** One entry per layer on the map, with the symbol the map draws. */
+function renderLayerLegend() {
+  const list = $("layer-legend");
+  if (!list) return;
+  const items = [];
+  if ($("layer-sections").checked) {
+    items.push(legendItem("sections", lineSymbol({ color: NO_RISK_COLOR, weight: 6 }), "Trail section, coloured by the scale above; select one for its QRA"));
+  }
+  if ($("layer-sources").checked) {
+    items.push(legendItem("sources", areaSymbol(SOURCE_STYLE), "Source area (where blocks are released)", { fill: SOURCE_STYLE.fillColor, stroke: SOURCE_STYLE.color }));
+  }
+  if ($("layer-fences").checked && state.hasFences) {
+    items.push(
+      legendItem("fences", lineSymbol(FENCE_STYLES.on), "Fence in place (configuration with fences)", { stroke: FENCE_STYLES.on.color, active: String(state.fences) }),
+      legendItem("fences", lineSymbol(FENCE_STYLES.off), "Fence, not in place (results without fences)", { stroke: FENCE_STYLES.off.color, active: String(!state.fences) })
+    );
+  }
+  if ($("layer-deposits").checked) {
+    items.push(
+      legendItem("deposits", circleSymbol(DEPOSIT_COLOR, 5), "Deposit: a stopped block or fragment, size by volume", { fill: DEPOSIT_COLOR }),
+      legendItem("deposits", circleSymbol("#9970ab", 8, "12"), "Cluster of deposits (the number inside); zoom in to split")
+    );
+  }
+  if (state.trajectoriesUrl && $("layer-trajectories").checked) {
+    items.push(legendItem("trajectories", lineSymbol({ ...TRAJECTORY_STYLE, weight: 2, opacity: 0.8 }), `Simulated trajectory: ${trajectoriesDescription()}`, { stroke: TRAJECTORY_STYLE.color }));
+  }
+  if (state.raster) {
+    const legend = state.raster.meta.legend;
+    items.push(
+      legendItem(
+        "raster",
+        h("span", { class: "symbol symbol-ramp", "aria-hidden": "true", style: { background: cssGradient(legend.colors || ["#ffffff", "#000000"]) } }),
+        `${legend.label} (${legend.unit}): scale under "Scenario layers"`
+      )
+    );
+  }
+  if (hillshadeLayer && $("layer-hillshade").checked) {
+    const legend = state.hillshadeLegend || {};
+    items.push(
+      legendItem(
+        "hillshade",
+        h("span", { class: "symbol symbol-ramp", "aria-hidden": "true", style: { background: "linear-gradient(to right, #000000, #ffffff)" } }),
+        `Hillshade of the DEM (elevation ${formatNumber(legend.min, 4)}–${formatNumber(legend.max, 4)} m)`
+      )
+    );
+  }
+  if (tileLayer && $("layer-tiles").checked) {
+    items.push(legendItem("tiles", h("span", { class: "symbol symbol-tiles", "aria-hidden": "true" }), "Base map tiles"));
+  }
+  list.replaceChildren(...items);
 }
 
 // --- analysis progress ----------------------------------------------------------------------------------
@@ -724,9 +1051,14 @@ function pollAnalysis(id) {
       } else if (analysis.status === "done") {
         state.qra.clear();
         state.deposits.clear();
+        state.sectionQra.clear();
+        state.trajectories.clear();
+        state.raster = null;
         await loadRasterIndex();
         await recolour();
+        await refreshRaster();
         await refreshDeposits();
+        await refreshTrajectories();
       }
     } catch (error) {
       $("analysis-status").textContent = `Progress unavailable: ${describeError(error)}`;
@@ -758,7 +1090,10 @@ function toggleLayer(checkbox, layer) {
     if (checkbox.checked) target.addTo(map);
     else map.removeLayer(target);
   };
-  checkbox.addEventListener("change", apply);
+  checkbox.addEventListener("change", () => {
+    apply();
+    renderLayerLegend();
+  });
   apply();
 }
 
@@ -769,6 +1104,7 @@ function onConfigChange() {
   recolour();
   refreshRaster();
   refreshDeposits();
+  refreshTrajectories();
   if (state.panel === "site") updatePanel();
 }
 
@@ -785,14 +1121,25 @@ function bindControls() {
   toggleLayer($("layer-sources"), sourcesLayer);
   toggleLayer($("layer-fences"), fencesLayer);
   toggleLayer($("layer-hillshade"), () => hillshadeLayer);
-  $("layer-tiles").addEventListener("change", (event) => setTiles(event.target.checked));
+  $("layer-tiles").addEventListener("change", (event) => {
+    setTiles(event.target.checked);
+    renderLayerLegend();
+  });
   $("layer-deposits").addEventListener("change", refreshDeposits);
   $("raster-kind").addEventListener("change", refreshRaster);
   $("scenario-class").addEventListener("change", () => {
     refreshRaster();
     refreshDeposits();
+    refreshTrajectories();
     if (state.panel === "site") updatePanel();
   });
+  map.on("click", (event) => {
+    // a click on a feature (section, fence, source) is for that feature, not for the cell below
+    const target = event.originalEvent && event.originalEvent.target;
+    if (target instanceof Element && target.closest(".leaflet-interactive, .leaflet-marker-icon")) return;
+    showValueAt(event.latlng);
+  });
+  addCoordinateControl();
   $("raster-opacity").addEventListener("input", (event) => {
     if (state.rasterLayer) state.rasterLayer.setOpacity(Number(event.target.value));
   });
@@ -824,19 +1171,22 @@ async function main() {
   renderLegend();
   let site = null;
   try {
-    site = await getJSON(config.api.site);
+    site = await tracked("site", getJSON(config.api.site));
   } catch (error) {
     showMessage(`Could not load the site: ${describeError(error)}`);
   }
-  const [sections, fences, sources] = await Promise.all(
-    [config.api.sections, config.api.fences, config.api.sources].map((url) =>
-      getJSON(url).catch((error) => {
-        showMessage(describeError(error));
-        return { type: "FeatureCollection", features: [] };
-      })
+  const [sections, fences, sources] = await tracked(
+    "layers",
+    Promise.all(
+      [config.api.sections, config.api.fences, config.api.sources].map((url) =>
+        getJSON(url).catch((error) => {
+          showMessage(describeError(error));
+          return { type: "FeatureCollection", features: [] };
+        })
+      )
     )
   );
-  await loadBase(site);
+  await tracked("hillshade", loadBase(site));
   addSources(sources);
   addFences(fences);
   addSections(sections);
@@ -846,6 +1196,7 @@ async function main() {
   if (!hillshadeLayer && sectionsLayer.getLayers().length) fitTo(sectionsLayer.getBounds());
   await loadRasterIndex();
   loadTrajectories(site);
+  renderLayerLegend();
   const analysis = site && site.last_analysis;
   showAnalysis(analysis);
   if (site && site.stale && analysis) {

@@ -1,9 +1,9 @@
 // The side panel: a section's QRA table and charts, and the site's deposit statistics.
 // Chart.js (global `Chart`, from static/vendor/) draws the charts.
+import { ACCEPTABILITY_LINES, acceptabilityLinesPlugin, decadeRange, logAxis } from "./charts.js";
 import { formatNumber, formatRatio, formatRisk } from "./scale.js";
 
 const charts = new Map();
-const CLASS_COLORS = ["#4e79a7", "#f28e2b", "#e15759", "#76b7b2", "#59a14f", "#edc948", "#b07aa1", "#9c755f"];
 
 function drawChart(id, config) {
   if (charts.has(id)) charts.get(id).destroy();
@@ -14,8 +14,11 @@ function drawChart(id, config) {
       animation: false,
       responsive: true,
       maintainAspectRatio: false,
-      plugins: { legend: { display: (config.data.datasets || []).length > 1, labels: { boxWidth: 12 } } },
       ...config.options,
+      plugins: {
+        legend: { display: (config.data.datasets || []).length > 1, labels: { boxWidth: 12 } },
+        ...(config.options && config.options.plugins),
+      },
     },
   });
   charts.set(id, chart);
@@ -50,15 +53,108 @@ function sortedFragments(mapping, { withZero = false } = {}) {
     .sort((a, b) => a - b);
 }
 
-function logAxis(title) {
-  return { type: "logarithmic", title: { display: true, text: title } };
+/** The class the fragment charts show: kept across sections and configurations. */
+let fragmentsClass = null;
+/** The section last drawn (the class picker redraws its fragment charts). */
+let lastSection = null;
+
+function fragmentRange(classes, field) {
+  const all = classes.flatMap((c) => sortedFragments(c[field]));
+  if (!all.length) return [];
+  const hi = Math.max(...all);
+  return Array.from({ length: hi }, (_, i) => i + 1); // every f from 1: gaps show as gaps
 }
+
+/** Fill the class picker of the fragment charts; returns the chosen class entry. */
+function pickFragmentsClass(classes) {
+  const select = document.getElementById("fragments-class");
+  select.replaceChildren(
+    ...classes.map((c) => {
+      const option = document.createElement("option");
+      option.value = String(c.volume_class);
+      option.textContent = `${c.label} m³`;
+      return option;
+    })
+  );
+  const ids = classes.map((c) => String(c.volume_class));
+  if (!ids.includes(fragmentsClass)) {
+    // the class that contributes most to the section's risk
+    const top = classes.reduce((best, c) => ((c.risk || 0) > (best.risk || 0) ? c : best), classes[0]);
+    fragmentsClass = top ? String(top.volume_class) : null;
+  }
+  select.value = fragmentsClass ?? "";
+  select.disabled = classes.length < 2;
+  return classes.find((c) => String(c.volume_class) === fragmentsClass) || null;
+}
+
+function drawFragmentCharts(item) {
+  const classes = item ? [item] : [];
+  const fragments = fragmentRange(classes, "distribution");
+  const probabilities = fragments.map((f) => {
+    const p = ((item && item.distribution) || {})[f];
+    return p > 0 ? p : null;
+  });
+  const caption = document.getElementById("fragments-summary");
+  caption.textContent = item
+    ? `${item.label} m³: reach probability P(f ≥ 1) = ${formatNumber(item.reach_probability)}; ` +
+      `up to ${fragments.length} fragment${fragments.length === 1 ? "" : "s"} per event.`
+    : "";
+  drawChart("chart-fragments", {
+    type: "bar",
+    data: {
+      labels: fragments.map(String),
+      datasets: [{ label: "P(f)", data: probabilities, backgroundColor: "#4e79a7", categoryPercentage: 0.9, barPercentage: 1 }],
+    },
+    options: {
+      plugins: { legend: { display: false } },
+      scales: {
+        x: { title: { display: true, text: "fragments reaching the section, f" }, ticks: { maxRotation: 0, autoSkip: true, autoSkipPadding: 6 } },
+        y: logAxis("P(f) per event", decadeRange(probabilities)),
+      },
+    },
+  });
+
+  const widthFragments = fragmentRange(classes, "widths");
+  drawChart("chart-width", {
+    type: "line",
+    data: {
+      labels: widthFragments.map(String),
+      datasets: [
+        {
+          label: "W_f (m)",
+          data: widthFragments.map((f) => {
+            const w = ((item && item.widths) || {})[f];
+            return Number.isFinite(w) ? w : null;
+          }),
+          borderColor: "#4e79a7",
+          backgroundColor: "#4e79a7",
+          pointRadius: 2,
+          spanGaps: true,
+        },
+      ],
+    },
+    options: {
+      plugins: { legend: { display: false } },
+      scales: {
+        x: { title: { display: true, text: "fragments reaching the section, f" }, ticks: { maxRotation: 0, autoSkip: true, autoSkipPadding: 6 } },
+        y: { beginAtZero: true, title: { display: true, text: "W_f (m)" } },
+      },
+    },
+  });
+}
+
+document.getElementById("fragments-class")?.addEventListener("change", (event) => {
+  fragmentsClass = event.target.value;
+  const classes = lastSection ? lastSection.classes || [] : [];
+  drawFragmentCharts(classes.find((c) => String(c.volume_class) === fragmentsClass) || null);
+});
 
 /**
  * Fill the section panel from one section of a QRA response.
  * `compare` (optional): {label, total, ratio} of the configuration it is compared with.
  */
 export function renderSection(section, { configLabel, compare } = {}) {
+  lastSection = section;
   document.getElementById("panel-title").textContent = section.name;
   document.getElementById("panel-config").textContent = configLabel || "";
   const table = document.getElementById("qra-table");
@@ -71,7 +167,9 @@ export function renderSection(section, { configLabel, compare } = {}) {
     row.dataset.volumeClass = item.volume_class;
     const head = document.createElement("th");
     head.scope = "row";
+    head.className = "class-label";
     head.textContent = item.label;
+    head.title = `${item.label} m³`;
     row.append(head);
     numberCell(row, "annual_frequency", item.annual_frequency, formatNumber(item.annual_frequency));
     const vulnerability = scalarOrMapping(item.vulnerability, (v) => formatNumber(v));
@@ -104,58 +202,77 @@ export function renderSection(section, { configLabel, compare } = {}) {
     compareText.hidden = true;
   }
 
-  const labels = classes.map((c) => c.label);
+  const risks = classes.map((c) => (c.risk > 0 ? c.risk : null));
   drawChart("chart-risk", {
     type: "bar",
     data: {
-      labels,
-      datasets: [{ label: "Risk (/yr)", data: classes.map((c) => (c.risk > 0 ? c.risk : null)), backgroundColor: "#d73027" }],
-    },
-    options: { scales: { y: logAxis("risk (/yr)") } },
-  });
-
-  const fragments = [...new Set(classes.flatMap((c) => sortedFragments(c.distribution)))].sort((a, b) => a - b);
-  drawChart("chart-fragments", {
-    type: "bar",
-    data: {
-      labels: fragments.map(String),
-      datasets: classes.map((c, i) => ({
-        label: c.label,
-        data: fragments.map((f) => {
-          const p = (c.distribution || {})[f];
-          return p > 0 ? p : null;
-        }),
-        backgroundColor: CLASS_COLORS[i % CLASS_COLORS.length],
-      })),
+      labels: classes.map((c) => c.label),
+      datasets: [{ label: "Risk (/yr)", data: risks, backgroundColor: "#d73027" }],
     },
     options: {
+      plugins: { legend: { display: false }, acceptabilityLines: { lines: ACCEPTABILITY_LINES } },
       scales: {
-        x: { title: { display: true, text: "fragments reaching the section, f" } },
-        y: logAxis("P(f) per event"),
+        x: { title: { display: true, text: "volume class (m³)" } },
+        // the axis always spans both acceptability lines, so a bar is read against them
+        y: logAxis("risk (/yr)", decadeRange(risks, [ACCEPTABILITY_LINES[0].value * 10, ACCEPTABILITY_LINES[1].value / 10])),
       },
     },
+    plugins: [acceptabilityLinesPlugin],
   });
 
-  const widthFragments = [...new Set(classes.flatMap((c) => sortedFragments(c.widths)))].sort((a, b) => a - b);
-  drawChart("chart-width", {
-    type: "line",
-    data: {
-      labels: widthFragments.map(String),
-      datasets: classes.map((c, i) => ({
-        label: c.label,
-        data: widthFragments.map((f) => {
-          const w = (c.widths || {})[f];
-          return Number.isFinite(w) ? w : null;
-        }),
-        borderColor: CLASS_COLORS[i % CLASS_COLORS.length],
-        backgroundColor: CLASS_COLORS[i % CLASS_COLORS.length],
-        spanGaps: true,
-      })),
-    },
+  drawFragmentCharts(pickFragmentsClass(classes));
+}
+
+const FN_STYLES = {
+  "fragmentation=1&fences=0": { label: "Fragmental, without fences", color: "#d73027" },
+  "fragmentation=1&fences=1": { label: "Fragmental, with fences", color: "#f46d43" },
+  "fragmentation=0&fences=0": { label: "Unfragmented, without fences", color: "#4e79a7" },
+  "fragmentation=0&fences=1": { label: "Unfragmented, with fences", color: "#76b7b2" },
+};
+
+/**
+ * The section's F-N curves (annual frequency F of events with N or more fatalities) from
+ * GET /api/sections/<id>/qra/: the four configurations, the one on the map drawn bold.
+ */
+export function renderFnCurve(sectionQra, currentKey) {
+  const datasets = [];
+  const all = [];
+  const status = document.getElementById("fn-summary");
+  for (const entry of (sectionQra && sectionQra.configurations) || []) {
+    const key = `fragmentation=${entry.configuration.fragmentation ? 1 : 0}&fences=${entry.configuration.fences ? 1 : 0}`;
+    const style = FN_STYLES[key];
+    const points = (entry.fn_curve || [])
+      .filter((p) => p.annual_frequency > 0)
+      .map((p) => ({ x: p.fatalities, y: p.annual_frequency }));
+    all.push(...points.map((p) => p.y));
+    const current = key === currentKey;
+    datasets.push({
+      label: style.label,
+      configKey: key,
+      data: points,
+      showLine: true,
+      stepped: "before",
+      borderColor: style.color,
+      backgroundColor: style.color,
+      borderWidth: current ? 3 : 1.5,
+      borderDash: current ? [] : [5, 4],
+      pointRadius: current ? 3 : 0,
+      order: current ? 0 : 1,
+    });
+  }
+  const current = datasets.find((d) => d.configKey === currentKey);
+  status.dataset.points = String(current ? current.data.length : 0);
+  status.textContent = current && current.data.length
+    ? `${current.label}: F(N ≥ 1) = ${formatRisk(current.data[0].y)} /yr.`
+    : "No event of this configuration can cause a fatality.";
+  drawChart("chart-fn", {
+    type: "scatter",
+    data: { datasets },
     options: {
+      plugins: { legend: { display: true, position: "bottom", labels: { boxWidth: 12, font: { size: 11 } } } },
       scales: {
-        x: { title: { display: true, text: "fragments reaching the section, f" } },
-        y: { beginAtZero: true, title: { display: true, text: "W_f (m)" } },
+        x: { type: "linear", min: 1, title: { display: true, text: "fatalities N" }, ticks: { precision: 0 } },
+        y: logAxis("F: events/yr with ≥ N fatalities", decadeRange(all)),
       },
     },
   });
@@ -197,7 +314,7 @@ export function renderDeposits(collection, { configLabel } = {}) {
     data: { datasets: [{ label: "RBSD", data: points, showLine: true, pointRadius: 0, borderColor: "#4e79a7" }] },
     options: {
       scales: {
-        x: logAxis("block volume V (m³)"),
+        x: logAxis("block volume V (m³)", decadeRange(points.map((p) => p.x))),
         y: { min: 0, max: 1, title: { display: true, text: "fraction ≤ V" } },
       },
     },

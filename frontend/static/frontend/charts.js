@@ -1,0 +1,78 @@
+// Chart.js helpers of the panel: decade ticks on log axes ("1e-7", never "0.0000001"), the
+// acceptability lines of individual risk, and the axis ranges that keep those lines in view.
+// Chart.js is the global `Chart` (static/vendor/chart.js).
+import { RISK_THRESHOLDS } from "./scale.js";
+
+/** "1e-7" for a power of ten, "" for the minor ticks between decades. */
+export function decadeLabel(value) {
+  if (!(value > 0) || !Number.isFinite(value)) return "";
+  const exponent = Math.round(Math.log10(value));
+  if (Math.abs(value / 10 ** exponent - 1) > 1e-9) return "";
+  return exponent === 0 ? "1" : `1e${exponent}`;
+}
+
+/** [10^floor(log10 min), 10^ceil(log10 max)] of the positive values and of `include`. */
+export function decadeRange(values, include = []) {
+  const positive = [...values, ...include].filter((v) => Number.isFinite(v) && v > 0);
+  if (!positive.length) return { min: undefined, max: undefined };
+  const lo = Math.floor(Math.log10(Math.min(...positive)) + 1e-9);
+  const hi = Math.ceil(Math.log10(Math.max(...positive)) - 1e-9);
+  return { min: 10 ** lo, max: 10 ** Math.max(hi, lo + 1) };
+}
+
+/** A logarithmic axis with decade labels only. */
+export function logAxis(title, range = {}) {
+  return {
+    type: "logarithmic",
+    min: range.min,
+    max: range.max,
+    title: { display: true, text: title },
+    ticks: { callback: (value) => decadeLabel(Number(value)), autoSkip: false, maxRotation: 0 },
+    grid: { color: (context) => (decadeLabel(context.tick && context.tick.value) ? "rgba(0,0,0,0.12)" : "rgba(0,0,0,0.03)") },
+  };
+}
+
+/** The acceptability lines drawn on a risk axis (/yr), from scale.js's RISK_THRESHOLDS. */
+export const ACCEPTABILITY_LINES = RISK_THRESHOLDS.map((t) => ({
+  value: t.value,
+  label: t.label,
+  color: t.value >= 1e-4 ? "#a50026" : "#1a7f37",
+}));
+
+/**
+ * Chart.js plugin: dashed horizontal lines at options.lines[].value on the y axis, each with
+ * its label. What it drew is kept on `chart.$acceptabilityLines` ({value, label, y, inside}).
+ */
+export const acceptabilityLinesPlugin = {
+  id: "acceptabilityLines",
+  afterDatasetsDraw(chart, _args, options) {
+    const lines = (options && options.lines) || [];
+    const scale = chart.scales.y;
+    const area = chart.chartArea;
+    const drawn = [];
+    if (!scale || !area) return;
+    const { ctx } = chart;
+    ctx.save();
+    for (const line of lines) {
+      const y = scale.getPixelForValue(line.value);
+      const inside = Number.isFinite(y) && y >= area.top - 0.5 && y <= area.bottom + 0.5;
+      drawn.push({ value: line.value, label: line.label, y, inside });
+      if (!inside) continue;
+      ctx.strokeStyle = line.color;
+      ctx.lineWidth = 1.5;
+      ctx.setLineDash([6, 4]);
+      ctx.beginPath();
+      ctx.moveTo(area.left, y);
+      ctx.lineTo(area.right, y);
+      ctx.stroke();
+      ctx.setLineDash([]);
+      ctx.fillStyle = line.color;
+      ctx.font = "11px system-ui, sans-serif";
+      ctx.textAlign = "right";
+      ctx.textBaseline = "bottom";
+      ctx.fillText(line.label, area.right - 4, y - 2);
+    }
+    ctx.restore();
+    chart.$acceptabilityLines = drawn;
+  },
+};
