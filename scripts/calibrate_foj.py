@@ -46,8 +46,18 @@ from simulator import calibration as cal  # noqa: E402
 from simulator.scene import SCENE_DIR, scene_from_dict  # noqa: E402
 
 #: Matas et al. (2020), section 5 (the article's na1, na2 are the simulator's a1, a2).
-ARTICLE = dict(a1=0.0031, a2=0.7562, b1=-1.6125, b2=2.4875, q1=-0.5125, q2=1.0, kna=19.54,
-               knb=-1.03, et05=22.6, cone_deg=83.0)
+ARTICLE = dict(
+    a1=0.0031,
+    a2=0.7562,
+    b1=-1.6125,
+    b2=2.4875,
+    q1=-0.5125,
+    q2=1.0,
+    kna=19.54,
+    knb=-1.03,
+    et05=22.6,
+    cone_deg=83.0,
+)
 
 
 def ranges_around(values: dict, spread: float, offset_seed: int) -> dict:
@@ -74,43 +84,71 @@ def parse(argv=None):
     ap.add_argument("--repetitions", type=int, default=20, help="events per evaluation")
     ap.add_argument("--eval-seed", type=int, default=2)
     ap.add_argument("--spread", type=float, default=0.10, help="+- fraction of each value")
-    ap.add_argument("--offset-seed", type=int, default=1,
-                    help="seed of the ranges' shifts (-1: ranges centred on the article)")
+    ap.add_argument(
+        "--offset-seed",
+        type=int,
+        default=1,
+        help="seed of the ranges' shifts (-1: ranges centred on the article)",
+    )
     ap.add_argument("--coordinates", default="law", choices=["law", "simulator"])
     ap.add_argument("--n-lhs", type=int, default=64)
     ap.add_argument("--refine", default="cmaes", choices=cal.REFINE)
     ap.add_argument("--refine-batches", type=int, default=150)
     ap.add_argument("--population", type=int, default=64)
     ap.add_argument("--restarts", type=int, default=0)
-    ap.add_argument("--restart-from", default="best", choices=cal.RESTART_FROM,
-                    help="with --restarts: where a CMA-ES restart starts, the best set so far "
-                    "or the next Latin-hypercube set (another basin)")
+    ap.add_argument(
+        "--restart-from",
+        default="best",
+        choices=cal.RESTART_FROM,
+        help="with --restarts: where a CMA-ES restart starts, the best set so far "
+        "or the next Latin-hypercube set (another basin)",
+    )
     ap.add_argument("--stall-batches", type=int, default=12)
     ap.add_argument("--polish-batches", type=int, default=20)
     ap.add_argument("--combine", default="log", choices=cal.COMBINE)
-    ap.add_argument("--weight-fragments", type=float, default=0.0,
-                    help="weight of the fragment-count error in the objective (thesis "
-                    "criterion 7); the three epsilons weigh 1 (the thesis's product)")
-    ap.add_argument("--weight-cog", type=float, default=0.0,
-                    help="weight of the centre-of-gravity error (m) in the objective")
+    ap.add_argument(
+        "--weight-fragments",
+        type=float,
+        default=0.0,
+        help="weight of the fragment-count error in the objective (thesis "
+        "criterion 7); the three epsilons weigh 1 (the thesis's product)",
+    )
+    ap.add_argument(
+        "--weight-cog",
+        type=float,
+        default=0.0,
+        help="weight of the centre-of-gravity error (m) in the objective",
+    )
     ap.add_argument("--initial-step", type=float, default=0.2)
     ap.add_argument("--min-step", type=float, default=0.0005)
     ap.add_argument("--sensitivity-points", type=int, default=5)
     ap.add_argument("--sensitivity-span", type=float, default=0.2)
     ap.add_argument("--seed", type=int, default=0, help="the search's seed")
-    ap.add_argument("--celery", action="store_true",
-                    help="run through risk.calibration: one Celery task per evaluation")
+    ap.add_argument(
+        "--celery",
+        action="store_true",
+        help="run through risk.calibration: one Celery task per evaluation",
+    )
     ap.add_argument("--workers", type=int, default=2, help="with --celery: worker processes")
     ap.add_argument("--json", help="write the full report (with every evaluation) here")
     ap.add_argument("--svg", help="write the sensitivity plot here")
-    ap.add_argument("--log", help="append a progress line here every 100 evaluations (a run "
-                    "takes about 45 min on one core)")
+    ap.add_argument(
+        "--log",
+        help="append a progress line here every 100 evaluations (a run "
+        "takes about 45 min on one core)",
+    )
     return ap.parse_args(argv)
 
 
 def _in_process(args, scene, target, weights, settings, ranges, references):
-    evaluate = cal.scene_evaluator(scene, target, repetitions=args.repetitions,
-                                   seed=args.eval_seed, combine=args.combine, weights=weights)
+    evaluate = cal.scene_evaluator(
+        scene,
+        target,
+        repetitions=args.repetitions,
+        seed=args.eval_seed,
+        combine=args.combine,
+        weights=weights,
+    )
 
     best = [float("inf")]
     t0 = time.perf_counter()
@@ -123,8 +161,10 @@ def _in_process(args, scene, target, weights, settings, ranges, references):
             sys.stderr.write(f"\r{i} evaluations ({h['stage']})")
         if args.log and i % 100 == 0:
             with open(args.log, "a") as fh:
-                fh.write(f"{time.perf_counter() - t0:8.0f} s  {i:6d} evaluations  "
-                         f"{h['stage']} batch {h['batch']}  best objective {best[0]:.4f}\n")
+                fh.write(
+                    f"{time.perf_counter() - t0:8.0f} s  {i:6d} evaluations  "
+                    f"{h['stage']} batch {h['batch']}  best objective {best[0]:.4f}\n"
+                )
 
     out = cal.calibrate(evaluate, ranges, settings, progress=progress, references=references)
     if sys.stderr.isatty():
@@ -147,10 +187,28 @@ def _celery(args, target, weights, settings, ranges, references):
     search = {k: v for k, v in dataclasses.asdict(settings).items() if k != "seed"}
     search.update(weights=weights, combine=args.combine, references=references)
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    workers = [subprocess.Popen(
-        [sys.executable, "-m", "celery", "-A", "rockrisk", "worker", "--concurrency=1",
-         "-n", f"foj{i}-{os.getpid()}@%h", "--without-mingle", "--without-gossip", "-l",
-         "warning"], cwd=ROOT, env=env) for i in range(args.workers)]
+    workers = [
+        subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "celery",
+                "-A",
+                "rockrisk",
+                "worker",
+                "--concurrency=1",
+                "-n",
+                f"foj{i}-{os.getpid()}@%h",
+                "--without-mingle",
+                "--without-gossip",
+                "-l",
+                "warning",
+            ],
+            cwd=ROOT,
+            env=env,
+        )
+        for i in range(args.workers)
+    ]
     try:
         deadline = time.monotonic() + 120
         while len(app.control.ping(timeout=1.0) or []) < args.workers:
@@ -158,16 +216,23 @@ def _celery(args, target, weights, settings, ranges, references):
                 raise SystemExit("the Celery workers did not answer in 120 s")
         t0 = time.perf_counter()
         run = calibration.calibration_start(
-            name=f"Foj validation {time.strftime('%Y-%m-%d %H:%M')}", target=target.to_json(),
-            parameter_ranges=ranges, scene=foj_scene_dict(), repetitions=args.repetitions,
-            simulation_seed=args.eval_seed, search=search, seed=args.seed)
+            name=f"Foj validation {time.strftime('%Y-%m-%d %H:%M')}",
+            target=target.to_json(),
+            parameter_ranges=ranges,
+            scene=foj_scene_dict(),
+            repetitions=args.repetitions,
+            simulation_seed=args.eval_seed,
+            search=search,
+            seed=args.seed,
+        )
         while True:
             run.refresh_from_db()
             if run.status in (Status.DONE, Status.FAILED):
                 break
             if sys.stderr.isatty():
-                sys.stderr.write(f"\r{run.evaluations.filter(status=Status.DONE).count()} "
-                                 f"evaluations done")
+                sys.stderr.write(
+                    f"\r{run.evaluations.filter(status=Status.DONE).count()} evaluations done"
+                )
             time.sleep(2.0)
         wall = time.perf_counter() - t0
     finally:
@@ -179,10 +244,17 @@ def _celery(args, target, weights, settings, ranges, references):
         raise SystemExit(f"calibration run {run.pk} failed: {run.error}")
     history = calibration.run_history(run)
     best_index = cal.SearchPlan(len(ranges), settings).best(history)["index"]
-    out = dict(best_parameters=run.best_parameters, best_epsilons=run.best_epsilons,
-               best_index=best_index, n_evaluations=run.n_evaluations, wall_time_s=wall,
-               history=history, sensitivity=run.sensitivity, ranges=ranges,
-               run_id=run.pk)
+    out = dict(
+        best_parameters=run.best_parameters,
+        best_epsilons=run.best_epsilons,
+        best_index=best_index,
+        n_evaluations=run.n_evaluations,
+        wall_time_s=wall,
+        history=history,
+        sensitivity=run.sensitivity,
+        ranges=ranges,
+        run_id=run.pk,
+    )
     return out, f"{args.workers} Celery workers"
 
 
@@ -194,25 +266,40 @@ def main(argv=None) -> int:
     scene.params = params
     from simulator import simulate
 
-    res = simulate(scene.terrain, scene.releases, params, seed=args.target_seed,
-                   n_releases=args.target_events)
+    res = simulate(
+        scene.terrain, scene.releases, params, seed=args.target_seed, n_releases=args.target_events
+    )
     target = cal.target_from_deposits(res.deposits, description="Foj, article parameters")
     t_target = time.perf_counter() - t0
 
     weights = {"fragments_rel": args.weight_fragments, "cog_m": args.weight_cog}
-    article = cal.scene_evaluator(scene, target, repetitions=args.repetitions,
-                                  seed=args.eval_seed, combine=args.combine,
-                                  weights=weights)(ARTICLE)
+    article = cal.scene_evaluator(
+        scene,
+        target,
+        repetitions=args.repetitions,
+        seed=args.eval_seed,
+        combine=args.combine,
+        weights=weights,
+    )(ARTICLE)
     settings = cal.SearchSettings(
-        n_lhs=args.n_lhs, refine=args.refine, refine_batches=args.refine_batches,
-        population=args.population, restarts=args.restarts, restart_from=args.restart_from,
+        n_lhs=args.n_lhs,
+        refine=args.refine,
+        refine_batches=args.refine_batches,
+        population=args.population,
+        restarts=args.restarts,
+        restart_from=args.restart_from,
         stall_batches=args.stall_batches,
-        polish_batches=args.polish_batches, initial_step=args.initial_step,
-        min_step=args.min_step, sensitivity_points=args.sensitivity_points,
-        sensitivity_span=args.sensitivity_span, seed=args.seed)
+        polish_batches=args.polish_batches,
+        initial_step=args.initial_step,
+        min_step=args.min_step,
+        sensitivity_points=args.sensitivity_points,
+        sensitivity_span=args.sensitivity_span,
+        seed=args.seed,
+    )
     references = dict(cal.DEFAULT_REFERENCES)
-    centre = (cal.law_coordinates(ARTICLE, references) if args.coordinates == "law"
-              else dict(ARTICLE))
+    centre = (
+        cal.law_coordinates(ARTICLE, references) if args.coordinates == "law" else dict(ARTICLE)
+    )
     ranges = ranges_around(centre, args.spread, args.offset_seed)
 
     if args.celery:
@@ -230,45 +317,74 @@ def main(argv=None) -> int:
     recovered = space.coordinates_of(out["best_parameters"])
     edges = space.at_edges(out["best_parameters"])
 
-    print(f"Foj calibration: target {args.target_events} events (seed {args.target_seed}, "
-          f"{t_target:.1f} s), {target.fragments:.0f} fragments per event; each set scored on "
-          f"{args.repetitions} events of seed {args.eval_seed}")
-    shift = ("centred" if args.offset_seed < 0 else
-             f"each shifted by up to 60 % of its half-width (offset seed {args.offset_seed})")
-    print(f"ranges: +-{args.spread:.0%} around the article's values in the {args.coordinates} "
-          f"coordinates, {shift}; references {references}; search seed {args.seed}")
-    print(f"objective: {args.combine} of the 3 epsilons, {args.weight_fragments:g} x "
-          f"fragments_rel, {args.weight_cog:g} x cog_m; {settings}")
-    print(f"evaluations: {out['n_evaluations']} ({stages}); search {search_evals}, best at "
-          f"#{out['best_index']}; wall time {out['wall_time_s']:.1f} s "
-          f"({per_eval:.3f} s per evaluation, {how}); thesis grid: 2.56e10 sets")
+    print(
+        f"Foj calibration: target {args.target_events} events (seed {args.target_seed}, "
+        f"{t_target:.1f} s), {target.fragments:.0f} fragments per event; each set scored on "
+        f"{args.repetitions} events of seed {args.eval_seed}"
+    )
+    shift = (
+        "centred"
+        if args.offset_seed < 0
+        else f"each shifted by up to 60 % of its half-width (offset seed {args.offset_seed})"
+    )
+    print(
+        f"ranges: +-{args.spread:.0%} around the article's values in the {args.coordinates} "
+        f"coordinates, {shift}; references {references}; search seed {args.seed}"
+    )
+    print(
+        f"objective: {args.combine} of the 3 epsilons, {args.weight_fragments:g} x "
+        f"fragments_rel, {args.weight_cog:g} x cog_m; {settings}"
+    )
+    print(
+        f"evaluations: {out['n_evaluations']} ({stages}); search {search_evals}, best at "
+        f"#{out['best_index']}; wall time {out['wall_time_s']:.1f} s "
+        f"({per_eval:.3f} s per evaluation, {how}); thesis grid: 2.56e10 sets"
+    )
     print()
     print(f"{'coordinate':<14}{'article':>12}{'recovered':>12}{'rel. error':>12}{'range':>26}")
     for k in sorted(centre):
         lo, hi = ranges[k]
         rel = (recovered[k] - centre[k]) / abs(centre[k])
-        print(f"{k:<14}{centre[k]:>12.5g}{recovered[k]:>12.5g}{rel:>12.2%}"
-              f"{f'[{lo:.5g}, {hi:.5g}]':>26}" + (f"  at the {edges[k]} end" if k in edges
-                                                  else ""))
+        print(
+            f"{k:<14}{centre[k]:>12.5g}{recovered[k]:>12.5g}{rel:>12.2%}"
+            f"{f'[{lo:.5g}, {hi:.5g}]':>26}" + (f"  at the {edges[k]} end" if k in edges else "")
+        )
     if args.coordinates == "law":
-        print("simulator parameters: " + ", ".join(
-            f"{k} {ARTICLE[k]:.5g} -> {out['best_parameters'][k]:.5g}" for k in sorted(ARTICLE)))
+        print(
+            "simulator parameters: "
+            + ", ".join(
+                f"{k} {ARTICLE[k]:.5g} -> {out['best_parameters'][k]:.5g}" for k in sorted(ARTICLE)
+            )
+        )
     print()
     print(f"{'criterion':<20}{'article set':>14}{'recovered':>14}  no worse")
     for k in cal.CRITERIA + ("objective",):
         flag = ("yes" if no_worse[k] else "NO") if k in no_worse else ""
         print(f"{k:<20}{article[k]:>14.5g}{best[k]:>14.5g}  {flag}")
-    print(f"{'fragments/event':<20}{article['fragments']:>14.1f}{best['fragments']:>14.1f}"
-          f"  (target {target.fragments:.1f})")
+    print(
+        f"{'fragments/event':<20}{article['fragments']:>14.1f}{best['fragments']:>14.1f}"
+        f"  (target {target.fragments:.1f})"
+    )
     verdict = all(no_worse.values())
     print()
-    print("epsilons of the recovered set no worse than the article's: "
-          + ("yes" if verdict else "NO"))
+    print(
+        "epsilons of the recovered set no worse than the article's: " + ("yes" if verdict else "NO")
+    )
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump(dict(article=article, ranges=ranges, references=references,
-                           settings=vars(args), result=out, target=target.to_json(),
-                           no_worse=no_worse), fh, default=float)
+            json.dump(
+                dict(
+                    article=article,
+                    ranges=ranges,
+                    references=references,
+                    settings=vars(args),
+                    result=out,
+                    target=target.to_json(),
+                    no_worse=no_worse,
+                ),
+                fh,
+                default=float,
+            )
     if args.svg:
         Path(args.svg).write_text(cal.sensitivity_svg(out["sensitivity"]))
     return 0 if verdict else 1

@@ -42,24 +42,33 @@ def _run(args) -> int:
     if args.no_fragmentation:
         kw["fragmentation"] = False
     t0 = time.perf_counter()
-    res = sc.simulate(progress=Progress(f"simulating {sc.name}", True if args.progress else None),
-                      **kw)
+    res = sc.simulate(
+        progress=Progress(f"simulating {sc.name}", True if args.progress else None), **kw
+    )
     secs = time.perf_counter() - t0
     files = write_outputs(res, args.out, control_lines=sc.control_lines, fences=sc.fences)
     s = res.summary()
-    print(f"{sc.name}: {res.n_releases} releases, {s['fragment_count']} fragments in "
-          f"{secs:.2f} s -> {args.out} ({len(files)} outputs)")
+    print(
+        f"{sc.name}: {res.n_releases} releases, {s['fragment_count']} fragments in "
+        f"{secs:.2f} s -> {args.out} ({len(files)} outputs)"
+    )
     if "runout_m" in s:
-        print(f"runout p50 {s['runout_m']['p50']:.1f} m, max {s['runout_m']['max']:.1f} m; "
-              f"max energy {s['max_energy_kj']:.1f} kJ; status {s['status']}")
+        print(
+            f"runout p50 {s['runout_m']['p50']:.1f} m, max {s['runout_m']['max']:.1f} m; "
+            f"max energy {s['max_energy_kj']:.1f} kJ; status {s['status']}"
+        )
     return 0
 
 
 def _foj(args) -> int:
     from simulator.foj import foj_report, format_report
 
-    r = foj_report(events=args.events, seed=args.seed, break_ratio=args.threshold,
-                   progress=Progress("Foj", True if args.progress else None))
+    r = foj_report(
+        events=args.events,
+        seed=args.seed,
+        break_ratio=args.threshold,
+        progress=Progress("Foj", True if args.progress else None),
+    )
     print(format_report(r))
     if args.json:
         with open(args.json, "w") as fh:
@@ -68,8 +77,9 @@ def _foj(args) -> int:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m simulator",
-                                 description="RockRisk rockfall trajectory simulator")
+    ap = argparse.ArgumentParser(
+        prog="python -m simulator", description="RockRisk rockfall trajectory simulator"
+    )
     sub = ap.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("run", help="run a scene file and write its outputs")
     r.add_argument("scene", help="scene YAML (or the name of a shipped scene: example, foj)")

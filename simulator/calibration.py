@@ -48,12 +48,35 @@ from simulator.errors import ParameterError
 from simulator.params import Material, SimulationParams
 
 __all__ = [
-    "CHECKPOINTS", "CRITERIA", "EPSILON_CRITERIA", "COMBINE", "REFINE", "RESTART_FROM",
-    "LOG_FLOORS", "LAW_COORDINATES", "DEFAULT_REFERENCES", "Target", "ParameterSpace",
-    "SearchSettings", "SearchPlan", "Batch",
-    "epsilon", "ecdf_curve", "deposit_distributions", "mean_curve", "centre_of_gravity",
-    "split_events", "target_from_deposits", "score", "apply_parameters", "law_coordinates",
-    "scene_evaluator", "latin_hypercube", "calibrate", "sensitivity_table", "sensitivity_svg",
+    "CHECKPOINTS",
+    "CRITERIA",
+    "EPSILON_CRITERIA",
+    "COMBINE",
+    "REFINE",
+    "RESTART_FROM",
+    "LOG_FLOORS",
+    "LAW_COORDINATES",
+    "DEFAULT_REFERENCES",
+    "Target",
+    "ParameterSpace",
+    "SearchSettings",
+    "SearchPlan",
+    "Batch",
+    "epsilon",
+    "ecdf_curve",
+    "deposit_distributions",
+    "mean_curve",
+    "centre_of_gravity",
+    "split_events",
+    "target_from_deposits",
+    "score",
+    "apply_parameters",
+    "law_coordinates",
+    "scene_evaluator",
+    "latin_hypercube",
+    "calibrate",
+    "sensitivity_table",
+    "sensitivity_svg",
 ]
 
 #: Checkpoints of Eq. 4.21 (thesis: n = 1000).
@@ -63,8 +86,13 @@ EPSILON_CRITERIA = ("rbsd", "runout", "cumulative_volume")
 #: Every error of an evaluation (the three epsilons, then the deposit's centre of gravity, m,
 #: and the relative error of the number of fragments).
 CRITERIA = EPSILON_CRITERIA + ("cog_m", "fragments_rel")
-DEFAULT_WEIGHTS = {"rbsd": 1.0, "runout": 1.0, "cumulative_volume": 1.0, "cog_m": 0.0,
-                   "fragments_rel": 0.0}
+DEFAULT_WEIGHTS = {
+    "rbsd": 1.0,
+    "runout": 1.0,
+    "cumulative_volume": 1.0,
+    "cog_m": 0.0,
+    "fragments_rel": 0.0,
+}
 
 #: How :func:`score` combines the errors into the objective.
 COMBINE = ("sum", "product", "log")
@@ -73,12 +101,19 @@ REFINE = ("cmaes", "compass")
 #: Where a CMA-ES restart starts (``SearchSettings.restart_from``).
 RESTART_FROM = ("best", "lhs")
 #: Errors below these count as these in the ``"log"`` objective (epsilons; m; fraction).
-LOG_FLOORS = {"rbsd": 1e-5, "runout": 1e-5, "cumulative_volume": 1e-5, "cog_m": 0.01,
-              "fragments_rel": 0.01}
+LOG_FLOORS = {
+    "rbsd": 1e-5,
+    "runout": 1e-5,
+    "cumulative_volume": 1e-5,
+    "cog_m": 0.01,
+    "fragments_rel": 0.01,
+}
 
 _MATERIAL_FIELDS = {f.name for f in dataclasses.fields(Material)}
 _PARAM_FIELDS = {f.name for f in dataclasses.fields(SimulationParams)} - {
-    "materials", "default_material"}
+    "materials",
+    "default_material",
+}
 
 Curve = tuple  # (x: ndarray (m,), y: ndarray (m,)), x strictly increasing
 
@@ -156,8 +191,11 @@ def deposit_distributions(volume, runout) -> dict:
     runout = np.asarray(runout, dtype=np.float64)
     if np.any(volume <= 0):
         raise ParameterError("fragment volumes must be > 0 m3")
-    return {"rbsd": ecdf_curve(np.log10(volume)), "runout": ecdf_curve(runout),
-            "cumulative_volume": ecdf_curve(runout, volume)}
+    return {
+        "rbsd": ecdf_curve(np.log10(volume)),
+        "runout": ecdf_curve(runout),
+        "cumulative_volume": ecdf_curve(runout, volume),
+    }
 
 
 def mean_curve(curves: Sequence[Curve], n: int = CHECKPOINTS) -> Curve:
@@ -215,33 +253,51 @@ class Target:
     description: str = ""
 
     def to_json(self) -> dict:
-        return {"curves": {k: [np.asarray(c[0]).tolist(), np.asarray(c[1]).tolist()]
-                           for k, c in self.curves.items()},
-                "cog": [float(self.cog[0]), float(self.cog[1])],
-                "fragments": float(self.fragments), "n_events": int(self.n_events),
-                "description": self.description}
+        return {
+            "curves": {
+                k: [np.asarray(c[0]).tolist(), np.asarray(c[1]).tolist()]
+                for k, c in self.curves.items()
+            },
+            "cog": [float(self.cog[0]), float(self.cog[1])],
+            "fragments": float(self.fragments),
+            "n_events": int(self.n_events),
+            "description": self.description,
+        }
 
     @classmethod
     def from_json(cls, d: dict) -> Target:
         try:
-            curves = {k: (np.asarray(d["curves"][k][0], dtype=np.float64),
-                          np.asarray(d["curves"][k][1], dtype=np.float64))
-                      for k in EPSILON_CRITERIA}
-            return cls(curves=curves, cog=(float(d["cog"][0]), float(d["cog"][1])),
-                       fragments=float(d["fragments"]), n_events=int(d.get("n_events", 1)),
-                       description=str(d.get("description", "")))
+            curves = {
+                k: (
+                    np.asarray(d["curves"][k][0], dtype=np.float64),
+                    np.asarray(d["curves"][k][1], dtype=np.float64),
+                )
+                for k in EPSILON_CRITERIA
+            }
+            return cls(
+                curves=curves,
+                cog=(float(d["cog"][0]), float(d["cog"][1])),
+                fragments=float(d["fragments"]),
+                n_events=int(d.get("n_events", 1)),
+                description=str(d.get("description", "")),
+            )
         except (KeyError, IndexError, TypeError, ValueError) as exc:
-            raise ParameterError(f"a calibration target needs curves {EPSILON_CRITERIA}, cog "
-                                 f"and fragments: {exc!r}") from None
+            raise ParameterError(
+                f"a calibration target needs curves {EPSILON_CRITERIA}, cog and fragments: {exc!r}"
+            ) from None
 
     @classmethod
     def from_fragments(cls, x, y, volume, release_point, description="") -> Target:
         """A field deposit: fragment positions (m), volumes (m3), the release point (m)."""
         x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
         runout = np.hypot(x - release_point[0], y - release_point[1])
-        return cls(curves=deposit_distributions(volume, runout),
-                   cog=centre_of_gravity(x, y, volume), fragments=float(len(x)), n_events=1,
-                   description=description)
+        return cls(
+            curves=deposit_distributions(volume, runout),
+            cog=centre_of_gravity(x, y, volume),
+            fragments=float(len(x)),
+            n_events=1,
+            description=description,
+        )
 
 
 def _summarise(events: list[np.ndarray], n: int) -> Target:
@@ -250,9 +306,12 @@ def _summarise(events: list[np.ndarray], n: int) -> Target:
     per = [deposit_distributions(e["volume"], e["runout"]) for e in events]
     curves = {k: mean_curve([p[k] for p in per], n) for k in EPSILON_CRITERIA}
     allrows = np.concatenate(events)
-    return Target(curves=curves, cog=centre_of_gravity(allrows["x"], allrows["y"],
-                                                       allrows["volume"]),
-                  fragments=float(len(allrows)) / len(events), n_events=len(events))
+    return Target(
+        curves=curves,
+        cog=centre_of_gravity(allrows["x"], allrows["y"], allrows["volume"]),
+        fragments=float(len(allrows)) / len(events),
+        n_events=len(events),
+    )
 
 
 def target_from_deposits(deposits: np.ndarray, n: int = CHECKPOINTS, description="") -> Target:
@@ -262,8 +321,14 @@ def target_from_deposits(deposits: np.ndarray, n: int = CHECKPOINTS, description
     return t
 
 
-def score(deposits: np.ndarray, target: Target, weights: dict | None = None,
-          n: int = CHECKPOINTS, n_events: int | None = None, combine: str = "sum") -> dict:
+def score(
+    deposits: np.ndarray,
+    target: Target,
+    weights: dict | None = None,
+    n: int = CHECKPOINTS,
+    n_events: int | None = None,
+    combine: str = "sum",
+) -> dict:
     """Errors of simulated events (deposit rows, one event per release) against ``target``.
 
     Returns {rbsd, runout, cumulative_volume (the epsilons), cog_m (m), fragments_rel,
@@ -288,8 +353,9 @@ def score(deposits: np.ndarray, target: Target, weights: dict | None = None,
     elif combine == "product":
         out["objective"] = float(np.prod([w[k] * out[k] for k in CRITERIA if w[k]]))
     elif combine == "log":
-        out["objective"] = float(sum(w[k] * math.log10(out[k] + LOG_FLOORS[k])
-                                     for k in CRITERIA if w[k]))
+        out["objective"] = float(
+            sum(w[k] * math.log10(out[k] + LOG_FLOORS[k]) for k in CRITERIA if w[k])
+        )
     else:
         raise ParameterError(f"combine must be one of {COMBINE}, got {combine!r}")
     out["fragments"] = sim.fragments
@@ -305,17 +371,29 @@ def apply_parameters(params: SimulationParams, values: dict) -> SimulationParams
     top = {k: v for k, v in values.items() if k in _PARAM_FIELDS}
     unknown = set(values) - set(mat) - set(top)
     if unknown:
-        raise ParameterError(f"unknown calibration parameters {sorted(unknown)}: use Material "
-                             f"or SimulationParams field names")
+        raise ParameterError(
+            f"unknown calibration parameters {sorted(unknown)}: use Material "
+            f"or SimulationParams field names"
+        )
     return dataclasses.replace(
-        params, default_material=dataclasses.replace(params.default_material, **mat),
+        params,
+        default_material=dataclasses.replace(params.default_material, **mat),
         materials={k: dataclasses.replace(m, **mat) for k, m in params.materials.items()},
-        **top)
+        **top,
+    )
 
 
-def scene_evaluator(scene, target: Target, *, repetitions: int, seed: int,
-                    weights: dict | None = None, n: int = CHECKPOINTS,
-                    fragmentation: bool = True, combine: str = "sum") -> Callable[[dict], dict]:
+def scene_evaluator(
+    scene,
+    target: Target,
+    *,
+    repetitions: int,
+    seed: int,
+    weights: dict | None = None,
+    n: int = CHECKPOINTS,
+    fragmentation: bool = True,
+    combine: str = "sum",
+) -> Callable[[dict], dict]:
     """``evaluate(values) -> errors``: the scene run with ``values`` over ``repetitions``
     events (releases 0..repetitions-1 of ``seed``: every parameter set sees the same random
     streams) and scored against ``target``."""
@@ -323,9 +401,17 @@ def scene_evaluator(scene, target: Target, *, repetitions: int, seed: int,
 
     def evaluate(values: dict) -> dict:
         params = apply_parameters(scene.params, values)
-        res = simulate(scene.terrain, scene.releases, params, fences=scene.fences,
-                       control_lines=scene.control_lines, fragmentation=fragmentation,
-                       seed=seed, release_start=0, n_releases=repetitions)
+        res = simulate(
+            scene.terrain,
+            scene.releases,
+            params,
+            fences=scene.fences,
+            control_lines=scene.control_lines,
+            fragmentation=fragmentation,
+            seed=seed,
+            release_start=0,
+            n_releases=repetitions,
+        )
         return score(res.deposits, target, weights, n, n_events=repetitions, combine=combine)
 
     return evaluate
@@ -396,8 +482,9 @@ class ParameterSpace:
             try:
                 a, b = (float(v) for v in ranges[k])
             except (TypeError, ValueError):
-                raise ParameterError(f"range of {k} must be [low, high], got "
-                                     f"{ranges[k]!r}") from None
+                raise ParameterError(
+                    f"range of {k} must be [low, high], got {ranges[k]!r}"
+                ) from None
             if not (math.isfinite(a) and math.isfinite(b) and a < b):
                 raise ParameterError(f"range of {k} must have low < high, got [{a}, {b}]")
             lo.append(a)
@@ -407,17 +494,23 @@ class ParameterSpace:
             raise ParameterError(f"unknown calibration parameters {sorted(bad)}")
         for name, (replaces, partner) in LAW_COORDINATES.items():
             if name in self.names and (replaces in self.names or partner not in self.names):
-                raise ParameterError(f"{name} replaces {replaces} and needs {partner} among the "
-                                     f"calibrated parameters")
+                raise ParameterError(
+                    f"{name} replaces {replaces} and needs {partner} among the "
+                    f"calibrated parameters"
+                )
         unknown = set(references or {}) - set(DEFAULT_REFERENCES)
         if unknown:
-            raise ParameterError(f"unknown references {sorted(unknown)}: "
-                                 f"{sorted(DEFAULT_REFERENCES)}")
-        self.references = {**DEFAULT_REFERENCES,
-                           **{k: float(v) for k, v in (references or {}).items()}}
+            raise ParameterError(
+                f"unknown references {sorted(unknown)}: {sorted(DEFAULT_REFERENCES)}"
+            )
+        self.references = {
+            **DEFAULT_REFERENCES,
+            **{k: float(v) for k, v in (references or {}).items()},
+        }
         if not (0.0 < self.references["r_ref"] < 1.0 and self.references["ek_ref"] > 0.0):
-            raise ParameterError(f"references need 0 < r_ref < 1 and ek_ref > 0 J, got "
-                                 f"{self.references}")
+            raise ParameterError(
+                f"references need 0 < r_ref < 1 and ek_ref > 0 J, got {self.references}"
+            )
         self.low, self.high = np.array(lo), np.array(hi)
 
     @property
@@ -459,13 +552,16 @@ class ParameterSpace:
         there says the objective may go on falling outside the box: widen that range and
         search again (the searched ranges are a choice, not a property of the site)."""
         u = self.unit(values)
-        return {k: ("low" if x <= tolerance else "high")
-                for k, x in zip(self.names, u, strict=True)
-                if x <= tolerance or x >= 1.0 - tolerance}
+        return {
+            k: ("low" if x <= tolerance else "high")
+            for k, x in zip(self.names, u, strict=True)
+            if x <= tolerance or x >= 1.0 - tolerance
+        }
 
     def to_json(self) -> dict:
-        return {k: [float(a), float(b)] for k, a, b in zip(self.names, self.low, self.high,
-                                                             strict=True)}
+        return {
+            k: [float(a), float(b)] for k, a, b in zip(self.names, self.low, self.high, strict=True)
+        }
 
 
 @dataclass(frozen=True)
@@ -518,15 +614,25 @@ class SearchSettings:
         if self.refine not in REFINE:
             raise ParameterError(f"refine must be one of {REFINE}, got {self.refine!r}")
         if self.restart_from not in RESTART_FROM:
-            raise ParameterError(f"restart_from must be one of {RESTART_FROM}, got "
-                                 f"{self.restart_from!r}")
+            raise ParameterError(
+                f"restart_from must be one of {RESTART_FROM}, got {self.restart_from!r}"
+            )
         if self.population < 0 or self.population == 1:
-            raise ParameterError(f"population must be 0 (automatic) or >= 2, got "
-                                 f"{self.population}")
-        if min(self.refine_batches, self.sensitivity_points, self.polish_batches,
-               self.restarts, self.stall_batches) < 0:
-            raise ParameterError("refine_batches, polish_batches, restarts, stall_batches and "
-                                 "sensitivity_points must be >= 0")
+            raise ParameterError(f"population must be 0 (automatic) or >= 2, got {self.population}")
+        if (
+            min(
+                self.refine_batches,
+                self.sensitivity_points,
+                self.polish_batches,
+                self.restarts,
+                self.stall_batches,
+            )
+            < 0
+        ):
+            raise ParameterError(
+                "refine_batches, polish_batches, restarts, stall_batches and "
+                "sensitivity_points must be >= 0"
+            )
         if not 0 < self.min_step <= self.initial_step <= 1:
             raise ParameterError("need 0 < min_step <= initial_step <= 1 (fractions of ranges)")
         if not 0 < self.sensitivity_span <= 1:
@@ -570,7 +676,7 @@ class _CMAES:
         self.mu = self.lam // 2
         w = math.log(self.mu + 0.5) - np.log(np.arange(1, self.mu + 1))
         self.w = w / w.sum()
-        self.mueff = 1.0 / float(np.sum(self.w ** 2))
+        self.mueff = 1.0 / float(np.sum(self.w**2))
         me = self.mueff
         self.cc = (4 + me / n) / (n + 4 + 2 * me / n)
         self.cs = (me + 2) / (n + me + 5)
@@ -608,20 +714,23 @@ class _CMAES:
         yw = w @ y
         self.mean = self.mean + self.sigma * yw
         invsqrt = B @ np.diag(1.0 / D) @ B.T
-        self.ps = (1 - self.cs) * self.ps + math.sqrt(self.cs * (2 - self.cs) * self.mueff) \
-            * (invsqrt @ yw)
+        self.ps = (1 - self.cs) * self.ps + math.sqrt(self.cs * (2 - self.cs) * self.mueff) * (
+            invsqrt @ yw
+        )
         self.g += 1
-        hsig = (np.linalg.norm(self.ps) / math.sqrt(1 - (1 - self.cs) ** (2 * self.g))
-                / self.chin) < 1.4 + 2 / (n + 1)
+        hsig = (
+            np.linalg.norm(self.ps) / math.sqrt(1 - (1 - self.cs) ** (2 * self.g)) / self.chin
+        ) < 1.4 + 2 / (n + 1)
         self.pc = (1 - self.cc) * self.pc + hsig * math.sqrt(
-            self.cc * (2 - self.cc) * self.mueff) * yw
+            self.cc * (2 - self.cc) * self.mueff
+        ) * yw
         rank_mu = (y.T * w) @ y
-        self.C = ((1 - self.c1 - self.cmu) * self.C
-                  + self.c1 * (np.outer(self.pc, self.pc)
-                               + (1 - hsig) * self.cc * (2 - self.cc) * self.C)
-                  + self.cmu * rank_mu)
-        self.sigma *= math.exp((self.cs / self.damps)
-                               * (np.linalg.norm(self.ps) / self.chin - 1))
+        self.C = (
+            (1 - self.c1 - self.cmu) * self.C
+            + self.c1 * (np.outer(self.pc, self.pc) + (1 - hsig) * self.cc * (2 - self.cc) * self.C)
+            + self.cmu * rank_mu
+        )
+        self.sigma *= math.exp((self.cs / self.damps) * (np.linalg.norm(self.ps) / self.chin - 1))
         self.sigma = min(self.sigma, 1.0)
 
 
@@ -641,19 +750,26 @@ class SearchPlan:
         after the completed batches."""
         s = self.settings
         hist = sorted(history, key=lambda h: h["index"])
-        lhs = sorted((h for h in hist if h["stage"] == "lhs"),
-                     key=lambda h: (_objective(h), h["index"]))
+        lhs = sorted(
+            (h for h in hist if h["stage"] == "lhs"), key=lambda h: (_objective(h), h["index"])
+        )
         centre = lhs[0]
         starts = iter(lhs[1:])  # the starts of restarts with restart_from="lhs"
         refine = [h for h in hist if h["stage"] == "refine"]
         batches = sorted({h["batch"] for h in refine})
         members = {b: [h for h in refine if h["batch"] == b] for b in batches}
         if s.refine == "compass":
-            return self._compass_replay(centre, members, batches, s.initial_step,
-                                        s.refine_batches, base=0)
+            return self._compass_replay(
+                centre, members, batches, s.initial_step, s.refine_batches, base=0
+            )
         cma_batches = [b for b in batches if b <= s.refine_batches]
-        cma = _CMAES(self.dim, np.asarray(centre["unit"], dtype=np.float64), s.initial_step,
-                     s.population, s.seed)
+        cma = _CMAES(
+            self.dim,
+            np.asarray(centre["unit"], dtype=np.float64),
+            s.initial_step,
+            s.population,
+            s.seed,
+        )
         restarts, stalled, own = 0, 0, _objective(centre)  # own: this strategy's best
         for b in cma_batches:
             rows = members[b]
@@ -665,22 +781,29 @@ class SearchPlan:
                 own, stalled = _objective(best), 0
             else:
                 stalled += 1
-            converged = cma.spread() < s.min_step or (s.stall_batches and
-                                                      stalled >= s.stall_batches)
+            converged = cma.spread() < s.min_step or (
+                s.stall_batches and stalled >= s.stall_batches
+            )
             if converged and restarts < s.restarts:
                 # IPOP: a new strategy, twice the population, at the best set so far or at
                 # the next Latin-hypercube set
                 start = centre if s.restart_from == "best" else next(starts, centre)
                 restarts, stalled, own = restarts + 1, 0, _objective(start)
-                cma = _CMAES(self.dim, np.asarray(start["unit"], dtype=np.float64),
-                             s.initial_step, 2 * cma.lam, s.seed + 104729 * restarts)
+                cma = _CMAES(
+                    self.dim,
+                    np.asarray(start["unit"], dtype=np.float64),
+                    s.initial_step,
+                    2 * cma.lam,
+                    s.seed + 104729 * restarts,
+                )
         if len(cma_batches) < s.refine_batches and cma.spread() >= s.min_step:
             return centre, cma.ask(), len(batches)
         # the polish: compass batches numbered after the CMA-ES ones, from its best set
         polish = [b for b in batches if b > s.refine_batches]
         step = min(s.initial_step, max(s.min_step, cma.spread()))
-        return self._compass_replay(centre, members, polish, step, s.polish_batches,
-                                    base=s.refine_batches)
+        return self._compass_replay(
+            centre, members, polish, step, s.polish_batches, base=s.refine_batches
+        )
 
     def _compass_replay(self, centre, members, batches, step, limit, *, base):
         """Compass batches ``batches`` (numbered from ``base`` + 1) from ``centre``."""
@@ -738,22 +861,33 @@ def sensitivity_table(space: ParameterSpace, history, best: dict) -> dict:
     sens = [h for h in history if h["stage"] == "sensitivity"]
     out = {}
     for j, name in enumerate(space.names):
-        rows = [best] + [h for h in sens
-                         if np.all(np.delete(np.asarray(h["unit"]), j) == np.delete(c, j))
-                         and h["unit"][j] != c[j]]
+        rows = [best] + [
+            h
+            for h in sens
+            if np.all(np.delete(np.asarray(h["unit"]), j) == np.delete(c, j))
+            and h["unit"][j] != c[j]
+        ]
         rows.sort(key=lambda h: h["unit"][j])
-        entry = {"values": [space.coordinates(h["unit"])[name] for h in rows],
-                 "best": space.coordinates(c)[name]}
+        entry = {
+            "values": [space.coordinates(h["unit"])[name] for h in rows],
+            "best": space.coordinates(c)[name],
+        }
         for k in EPSILON_CRITERIA + ("objective",):
-            entry[k] = [None if (h.get("epsilons") or {}).get(k) is None
-                        else float(h["epsilons"][k]) for h in rows]
+            entry[k] = [
+                None if (h.get("epsilons") or {}).get(k) is None else float(h["epsilons"][k])
+                for h in rows
+            ]
         out[name] = entry
     return out
 
 
-def calibrate(evaluate: Callable[[dict], dict], ranges: dict, settings: SearchSettings,
-              progress: Callable[[int, dict], None] | None = None,
-              references: dict | None = None) -> dict:
+def calibrate(
+    evaluate: Callable[[dict], dict],
+    ranges: dict,
+    settings: SearchSettings,
+    progress: Callable[[int, dict], None] | None = None,
+    references: dict | None = None,
+) -> dict:
     """Run the whole search in this process.
 
     ``evaluate(values) -> errors`` (as :func:`scene_evaluator`'s; must contain
@@ -773,16 +907,29 @@ def calibrate(evaluate: Callable[[dict], dict], ranges: dict, settings: SearchSe
                 obj = errs["objective"]
             except ParameterError as exc:
                 errs, obj = {"error": str(exc)}, None
-            h = dict(index=len(history), stage=batch.stage, batch=batch.batch, unit=list(u),
-                     parameters=values, epsilons=errs, objective=obj)
+            h = dict(
+                index=len(history),
+                stage=batch.stage,
+                batch=batch.batch,
+                unit=list(u),
+                parameters=values,
+                epsilons=errs,
+                objective=obj,
+            )
             history.append(h)
             if progress is not None:
                 progress(len(history), h)
     best = plan.best(history)
-    return dict(best_parameters=space.values(best["unit"]), best_epsilons=best["epsilons"],
-                best_index=best["index"], n_evaluations=len(history),
-                wall_time_s=time.perf_counter() - t0, history=history,
-                sensitivity=sensitivity_table(space, history, best), ranges=space.to_json())
+    return dict(
+        best_parameters=space.values(best["unit"]),
+        best_epsilons=best["epsilons"],
+        best_index=best["index"],
+        n_evaluations=len(history),
+        wall_time_s=time.perf_counter() - t0,
+        history=history,
+        sensitivity=sensitivity_table(space, history, best),
+        ranges=space.to_json(),
+    )
 
 
 # --------------------------------------------------------------------------------------------
@@ -792,8 +939,9 @@ _COLOURS = {"rbsd": "#1f77b4", "runout": "#d62728", "cumulative_volume": "#2ca02
 _LABELS = {"rbsd": "RBSD", "runout": "runout", "cumulative_volume": "cum. volume"}
 
 
-def sensitivity_svg(sensitivity: dict, *, columns: int = 5, panel_w: int = 190,
-                    panel_h: int = 150) -> str:
+def sensitivity_svg(
+    sensitivity: dict, *, columns: int = 5, panel_w: int = 190, panel_h: int = 150
+) -> str:
     """Small multiples (thesis Fig. 5.15): per parameter, the three epsilons (log scale)
     against its value, the best value dashed. Returns an ``<svg>`` string."""
     names = list(sensitivity)
@@ -802,14 +950,21 @@ def sensitivity_svg(sensitivity: dict, *, columns: int = 5, panel_w: int = 190,
     rows = math.ceil(len(names) / columns)
     width, height = columns * panel_w, rows * panel_h + 24
     ml, mr, mt, mb = 38, 8, 18, 26
-    vals = [v for s in sensitivity.values() for k in EPSILON_CRITERIA for v in s[k]
-            if v is not None and v > 0]
+    vals = [
+        v
+        for s in sensitivity.values()
+        for k in EPSILON_CRITERIA
+        for v in s[k]
+        if v is not None and v > 0
+    ]
     ymin = math.floor(math.log10(min(vals))) if vals else -3
     ymax = math.ceil(math.log10(max(vals))) if vals else 0
     if ymax <= ymin:
         ymax = ymin + 1
-    out = [f'<svg xmlns="http://www.w3.org/2000/svg" width="{width}" height="{height}" '
-           f'font-family="sans-serif" font-size="10">']
+    out = [
+        f'<svg xmlns="http://www.w3.org/2000/svg" width="{width}" height="{height}" '
+        f'font-family="sans-serif" font-size="10">'
+    ]
     for i, name in enumerate(names):
         s = sensitivity[name]
         ox, oy = (i % columns) * panel_w, (i // columns) * panel_h
@@ -824,37 +979,46 @@ def sensitivity_svg(sensitivity: dict, *, columns: int = 5, panel_w: int = 190,
             return x0 + (v - lo) / (hi - lo) * (x1 - x0)
 
         def py(e, y0=y0, y1=y1):
-            le = math.log10(max(e, 10.0 ** ymin))
+            le = math.log10(max(e, 10.0**ymin))
             return y0 - (le - ymin) / (ymax - ymin) * (y0 - y1)
 
-        out.append(f'<rect x="{x0}" y="{y1}" width="{x1 - x0}" height="{y0 - y1}" '
-                   f'fill="none" stroke="#999"/>')
-        out.append(f'<text x="{(x0 + x1) / 2:.1f}" y="{oy + 12}" text-anchor="middle" '
-                   f'font-weight="bold">{html.escape(name)}</text>')
+        out.append(
+            f'<rect x="{x0}" y="{y1}" width="{x1 - x0}" height="{y0 - y1}" '
+            f'fill="none" stroke="#999"/>'
+        )
+        out.append(
+            f'<text x="{(x0 + x1) / 2:.1f}" y="{oy + 12}" text-anchor="middle" '
+            f'font-weight="bold">{html.escape(name)}</text>'
+        )
         out.append(f'<text x="{x0}" y="{y0 + 12}">{lo:.4g}</text>')
         out.append(f'<text x="{x1}" y="{y0 + 12}" text-anchor="end">{hi:.4g}</text>')
         for e in (ymin, ymax):
-            out.append(f'<text x="{x0 - 3}" y="{py(10.0 ** e) + 3:.1f}" text-anchor="end">'
-                       f'1e{e}</text>')
+            out.append(
+                f'<text x="{x0 - 3}" y="{py(10.0**e) + 3:.1f}" text-anchor="end">1e{e}</text>'
+            )
         bx = px(s["best"])
-        out.append(f'<line x1="{bx:.1f}" y1="{y0}" x2="{bx:.1f}" y2="{y1}" stroke="#555" '
-                   f'stroke-dasharray="4,3"/>')
+        out.append(
+            f'<line x1="{bx:.1f}" y1="{y0}" x2="{bx:.1f}" y2="{y1}" stroke="#555" '
+            f'stroke-dasharray="4,3"/>'
+        )
         for k in EPSILON_CRITERIA:
             pts = [(px(x), py(e)) for x, e in zip(xs, s[k], strict=True) if e is not None]
             if pts:
                 path = " ".join(f"{a:.1f},{b:.1f}" for a, b in pts)
-                out.append(f'<polyline points="{path}" fill="none" stroke="{_COLOURS[k]}" '
-                           f'stroke-width="1.5"/>')
+                out.append(
+                    f'<polyline points="{path}" fill="none" stroke="{_COLOURS[k]}" '
+                    f'stroke-width="1.5"/>'
+                )
                 for a, b in pts:
-                    out.append(f'<circle cx="{a:.1f}" cy="{b:.1f}" r="2" '
-                               f'fill="{_COLOURS[k]}"/>')
+                    out.append(f'<circle cx="{a:.1f}" cy="{b:.1f}" r="2" fill="{_COLOURS[k]}"/>')
     ly = rows * panel_h + 14
     for j, k in enumerate(EPSILON_CRITERIA):
         lx = 10 + j * 130
-        out.append(f'<line x1="{lx}" y1="{ly}" x2="{lx + 20}" y2="{ly}" '
-                   f'stroke="{_COLOURS[k]}" stroke-width="2"/>')
+        out.append(
+            f'<line x1="{lx}" y1="{ly}" x2="{lx + 20}" y2="{ly}" '
+            f'stroke="{_COLOURS[k]}" stroke-width="2"/>'
+        )
         out.append(f'<text x="{lx + 24}" y="{ly + 3}">epsilon {_LABELS[k]}</text>')
-    out.append(f'<text x="{width - 10}" y="{ly + 3}" text-anchor="end">dashed: best set'
-               f'</text>')
+    out.append(f'<text x="{width - 10}" y="{ly + 3}" text-anchor="end">dashed: best set</text>')
     out.append("</svg>")
     return "".join(out)

@@ -19,8 +19,8 @@ from simulator.terrain import Terrain
 
 __all__ = ["simulate"]
 
-_TILE = 8           # bilinear patches per side of an adaptive-step slope tile
-_CHUNK = 512        # releases per kernel call between progress callbacks (no effect on results)
+_TILE = 8  # bilinear patches per side of an adaptive-step slope tile
+_CHUNK = 512  # releases per kernel call between progress callbacks (no effect on results)
 
 
 def _lines_dict(polylines, heights=None, capacities=None) -> dict:
@@ -43,15 +43,23 @@ def _lines_dict(polylines, heights=None, capacities=None) -> dict:
     lbox = np.ascontiguousarray(lbox, dtype=np.float64)
     n = len(polylines)
     return dict(
-        nlines=n, nseg=s0[-1], seg=np.ascontiguousarray(np.vstack(seg)),
-        seg_line=np.concatenate(seg_line), seg_ch0=np.concatenate(ch0).astype(np.float64),
-        seg_len=np.concatenate(slen).astype(np.float64), seg_last=np.concatenate(last),
-        line_s0=np.asarray(s0, dtype=np.int64), lbox=lbox,
+        nlines=n,
+        nseg=s0[-1],
+        seg=np.ascontiguousarray(np.vstack(seg)),
+        seg_line=np.concatenate(seg_line),
+        seg_ch0=np.concatenate(ch0).astype(np.float64),
+        seg_len=np.concatenate(slen).astype(np.float64),
+        seg_last=np.concatenate(last),
+        line_s0=np.asarray(s0, dtype=np.int64),
+        lbox=lbox,
         box=(lbox[:, 0].min(), lbox[:, 1].min(), lbox[:, 2].max(), lbox[:, 3].max()),
-        height=np.ascontiguousarray(heights if heights is not None else np.zeros(n),
-                                    dtype=np.float64),
-        capacity=np.ascontiguousarray(capacities if capacities is not None else np.zeros(n),
-                                      dtype=np.float64))
+        height=np.ascontiguousarray(
+            heights if heights is not None else np.zeros(n), dtype=np.float64
+        ),
+        capacity=np.ascontiguousarray(
+            capacities if capacities is not None else np.zeros(n), dtype=np.float64
+        ),
+    )
 
 
 def _material_table(terrain: Terrain, params: SimulationParams):
@@ -67,10 +75,20 @@ def _material_table(terrain: Terrain, params: SimulationParams):
     return mats, np.ascontiguousarray(index)
 
 
-def simulate(terrain: Terrain, releases: Releases, params: SimulationParams | None = None, *,
-             fences=None, control_lines=None, fragmentation: bool = True, seed: int = 0,
-             release_start: int = 0, n_releases: int | None = None,
-             keep_trajectories: int = 0, progress=None) -> SimulationResult:
+def simulate(
+    terrain: Terrain,
+    releases: Releases,
+    params: SimulationParams | None = None,
+    *,
+    fences=None,
+    control_lines=None,
+    fragmentation: bool = True,
+    seed: int = 0,
+    release_start: int = 0,
+    n_releases: int | None = None,
+    keep_trajectories: int = 0,
+    progress=None,
+) -> SimulationResult:
     """Simulate releases ``[release_start, release_start + n_releases)``.
 
     Parameters
@@ -110,13 +128,19 @@ def simulate(terrain: Terrain, releases: Releases, params: SimulationParams | No
     if not isinstance(params, SimulationParams):
         raise ParameterError(f"params must be a SimulationParams, got {type(params).__name__}")
     params.validate()
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not (
-            0 <= int(seed) < 2**64):
+    if (
+        isinstance(seed, bool)
+        or not isinstance(seed, (int, np.integer))
+        or not (0 <= int(seed) < 2**64)
+    ):
         raise ParameterError(f"seed must be an integer in [0, 2**64), got {seed!r}")
     if n_releases is None:
         n_releases = len(releases.points)
-    for name, v in (("release_start", release_start), ("n_releases", n_releases),
-                    ("keep_trajectories", keep_trajectories)):
+    for name, v in (
+        ("release_start", release_start),
+        ("n_releases", n_releases),
+        ("keep_trajectories", keep_trajectories),
+    ):
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
             raise ParameterError(f"{name} must be a non-negative integer, got {v!r}")
     fences = list(fences or [])
@@ -126,33 +150,50 @@ def simulate(terrain: Terrain, releases: Releases, params: SimulationParams | No
             raise ParameterError(f"fences must be Fence objects, got {type(f).__name__}")
     for c in control_lines:
         if not isinstance(c, ControlLine):
-            raise ParameterError(f"control_lines must be ControlLine objects, got "
-                                 f"{type(c).__name__}")
+            raise ParameterError(
+                f"control_lines must be ControlLine objects, got {type(c).__name__}"
+            )
     # Source points must be on the ground.
     h = np.atleast_1d(terrain.height_at(releases.points[:, 0], releases.points[:, 1]))
     bad = np.flatnonzero(~np.isfinite(h))
     if len(bad):
         p = releases.points[bad[0]]
-        raise TerrainError(f"source point {bad[0]} at ({p[0]:.2f}, {p[1]:.2f}) m is off the "
-                           f"terrain (outside the DEM's cell-centre hull or over nodata)")
+        raise TerrainError(
+            f"source point {bad[0]} at ({p[0]:.2f}, {p[1]:.2f}) m is off the "
+            f"terrain (outside the DEM's cell-centre hull or over nodata)"
+        )
     if not all(f.enabled for f in fences):
         # keep the indices of the caller's list: disabled fences get no segments
         active = [(i, f) for i, f in enumerate(fences) if f.enabled]
     else:
         active = list(enumerate(fences))
-    fence_d = _lines_dict([f.coords for _, f in active],
-                          heights=[f.height for _, f in active],
-                          capacities=[f.capacity_kj * 1e3 for _, f in active])
+    fence_d = _lines_dict(
+        [f.coords for _, f in active],
+        heights=[f.height for _, f in active],
+        capacities=[f.capacity_kj * 1e3 for _, f in active],
+    )
     fence_ids = np.array([i for i, _ in active], dtype=np.int32)
     line_d = _lines_dict([c.coords for c in control_lines])
     mats, mat_index = _material_table(terrain, params)
     z = np.ascontiguousarray(terrain.elevation, dtype=np.float64)
     x0, y0 = terrain.origin
     eng = _trajectory.Engine(
-        z, mat_index, x0, y0, terrain.cell_size, terrain.grad_max,
-        terrain.slope_tiles(_TILE) if params.adaptive else None, _TILE, mats,
-        params.kernel_dict(fragmentation), releases.kernel_dict(), line_d, fence_d,
-        int(seed), int(release_start) + int(keep_trajectories))
+        z,
+        mat_index,
+        x0,
+        y0,
+        terrain.cell_size,
+        terrain.grad_max,
+        terrain.slope_tiles(_TILE) if params.adaptive else None,
+        _TILE,
+        mats,
+        params.kernel_dict(fragmentation),
+        releases.kernel_dict(),
+        line_d,
+        fence_d,
+        int(seed),
+        int(release_start) + int(keep_trajectories),
+    )
     done = 0
     while done < n_releases:
         k = min(_CHUNK, n_releases - done)
@@ -167,20 +208,38 @@ def simulate(terrain: Terrain, releases: Releases, params: SimulationParams | No
     if len(fence_events) and len(fence_ids):
         fence_events["fence"] = fence_ids[fence_events["fence"]]
     dc, dv = deposit_rasters(deposits, terrain.shape, terrain.origin, terrain.cell_size)
-    rasters = dict(passages=eng.passages, reach_count=eng.reach_count,
-                   max_energy=eng.max_energy, max_height=eng.max_height,
-                   deposit_count=dc, deposit_volume=dv)
+    rasters = dict(
+        passages=eng.passages,
+        reach_count=eng.reach_count,
+        max_energy=eng.max_energy,
+        max_height=eng.max_height,
+        deposit_count=dc,
+        deposit_volume=dv,
+    )
     trajectories = []
     if len(tidx):
         starts = list(tidx[:, 2]) + [len(pts)]
-        trajectories = [pts[starts[i]:starts[i + 1]].copy() for i in range(len(tidx))]
+        trajectories = [pts[starts[i] : starts[i + 1]].copy() for i in range(len(tidx))]
     stats = eng.counters()
     stats["buffer_bytes"] = eng.buffer_bytes()
     return SimulationResult(
-        deposits=deposits, crossings=crossings, fence_events=fence_events, rasters=rasters,
-        release_start=int(release_start), n_releases=int(n_releases),
-        transform=terrain.transform, crs=terrain.crs, trajectories=trajectories,
-        trajectory_ids=np.ascontiguousarray(tidx[:, :2]) if len(tidx) else
-        np.empty((0, 2), np.int64),
-        stats=stats, meta=dict(origin=terrain.origin, cell_size=terrain.cell_size,
-                               seed=int(seed), fragmentation=bool(fragmentation)))
+        deposits=deposits,
+        crossings=crossings,
+        fence_events=fence_events,
+        rasters=rasters,
+        release_start=int(release_start),
+        n_releases=int(n_releases),
+        transform=terrain.transform,
+        crs=terrain.crs,
+        trajectories=trajectories,
+        trajectory_ids=np.ascontiguousarray(tidx[:, :2])
+        if len(tidx)
+        else np.empty((0, 2), np.int64),
+        stats=stats,
+        meta=dict(
+            origin=terrain.origin,
+            cell_size=terrain.cell_size,
+            seed=int(seed),
+            fragmentation=bool(fragmentation),
+        ),
+    )

@@ -30,8 +30,9 @@ def foj_events(events=100, seed=None, break_ratio=None, scene="foj", progress=No
             kw["break_ratio"] = break_ratio
         sc.params.default_material = dataclasses.replace(sc.params.default_material, **kw)
     t0 = time.perf_counter()
-    res = sc.simulate(n_releases=events, seed=sc.run.get("seed", 0) if seed is None else seed,
-                      progress=progress)
+    res = sc.simulate(
+        n_releases=events, seed=sc.run.get("seed", 0) if seed is None else seed, progress=progress
+    )
     secs = time.perf_counter() - t0
     d = res.deposits
     rel = d["release"] - res.release_start
@@ -41,8 +42,14 @@ def foj_events(events=100, seed=None, break_ratio=None, scene="foj", progress=No
     np.fmax.at(largest, rel, d["volume"])
     np.fmax.at(runout, rel, d["runout"])
     median_runout = np.array([np.median(d["runout"][rel == k]) for k in range(events)])
-    return (dict(fragments=count, largest_m3=largest, max_runout_m=runout,
-                 median_runout_m=median_runout), res, secs, sc)
+    return (
+        dict(
+            fragments=count, largest_m3=largest, max_runout_m=runout, median_runout_m=median_runout
+        ),
+        res,
+        secs,
+        sc,
+    )
 
 
 def foj_report(events=100, seed=None, break_ratio=None, scene="foj", progress=None) -> dict:
@@ -50,16 +57,28 @@ def foj_report(events=100, seed=None, break_ratio=None, scene="foj", progress=No
     per, res, secs, sc = foj_events(events, seed, break_ratio, scene, progress)
     rows = {}
     for k, v in per.items():
-        rows[k] = dict(median=float(np.median(v)), min=float(np.min(v)), max=float(np.max(v)),
-                       mean=float(np.mean(v)))
+        rows[k] = dict(
+            median=float(np.median(v)),
+            min=float(np.min(v)),
+            max=float(np.max(v)),
+            mean=float(np.mean(v)),
+        )
     ok = {k: EXPECTED[k][0] <= rows[k]["median"] <= EXPECTED[k][1] for k in EXPECTED}
-    return dict(events=events, seconds=secs, break_ratio=sc.params.default_material.break_ratio
-                if break_ratio is None else break_ratio,
-                min_fragment_volume=sc.params.min_fragment_volume, ours=rows, in_range=ok,
-                field=FIELD, rockgis_article=ROCKGIS_ARTICLE, rockgis_rebuilt=ROCKGIS_REBUILT,
-                expected=EXPECTED, kernel=res.stats,
-                generations_max=int(res.deposits["generation"].max()),
-                status=res.summary()["status"])
+    return dict(
+        events=events,
+        seconds=secs,
+        break_ratio=sc.params.default_material.break_ratio if break_ratio is None else break_ratio,
+        min_fragment_volume=sc.params.min_fragment_volume,
+        ours=rows,
+        in_range=ok,
+        field=FIELD,
+        rockgis_article=ROCKGIS_ARTICLE,
+        rockgis_rebuilt=ROCKGIS_REBUILT,
+        expected=EXPECTED,
+        kernel=res.stats,
+        generations_max=int(res.deposits["generation"].max()),
+        status=res.summary()["status"],
+    )
 
 
 def format_report(r: dict) -> str:

@@ -19,9 +19,19 @@ def write_geotiff(path, array, transform, crs, nodata=None) -> None:
 
     a = np.asarray(array)
     dtype = "int64" if np.issubdtype(a.dtype, np.integer) else "float64"
-    with rasterio.open(path, "w", driver="GTiff", width=a.shape[1], height=a.shape[0], count=1,
-                       dtype=dtype, crs=crs, transform=transform, nodata=nodata,
-                       compress="deflate") as dst:
+    with rasterio.open(
+        path,
+        "w",
+        driver="GTiff",
+        width=a.shape[1],
+        height=a.shape[0],
+        count=1,
+        dtype=dtype,
+        crs=crs,
+        transform=transform,
+        nodata=nodata,
+        compress="deflate",
+    ) as dst:
         dst.write(a.astype(dtype), 1)
 
 
@@ -48,17 +58,23 @@ def write_table(stem: Path, arr, crs=None, line_names=None) -> None:
         for props in _rows(arr):
             if has_status:
                 props["status_name"] = STATUS_NAMES.get(props["status"], "?")
-            feats.append({"type": "Feature",
-                          "geometry": {"type": "Point", "coordinates": [props["x"], props["y"]]},
-                          "properties": props})
+            feats.append(
+                {
+                    "type": "Feature",
+                    "geometry": {"type": "Point", "coordinates": [props["x"], props["y"]]},
+                    "properties": props,
+                }
+            )
         _geojson(stem.with_suffix(".geojson"), feats, crs)
 
 
 def _geojson(path, feats, crs):
     fc = {"type": "FeatureCollection", "features": feats}
     if crs is not None and crs.to_epsg():
-        fc["crs"] = {"type": "name",
-                     "properties": {"name": f"urn:ogc:def:crs:EPSG::{crs.to_epsg()}"}}
+        fc["crs"] = {
+            "type": "name",
+            "properties": {"name": f"urn:ogc:def:crs:EPSG::{crs.to_epsg()}"},
+        }
     with open(path, "w") as fh:
         json.dump(fc, fh)
 
@@ -91,18 +107,27 @@ def write_outputs(result: SimulationResult, out_dir, control_lines=(), fences=()
         names = [getattr(cl, "name", None) for cl in control_lines]
         for props, (x, y) in zip(_rows(cro), xy.tolist(), strict=True):
             props["line_name"] = names[props["line"]]
-            feats.append({"type": "Feature", "geometry": {"type": "Point", "coordinates": [x, y]},
-                          "properties": props})
+            feats.append(
+                {
+                    "type": "Feature",
+                    "geometry": {"type": "Point", "coordinates": [x, y]},
+                    "properties": props,
+                }
+            )
         _geojson(out / "crossings.geojson", feats, result.crs)
     else:
         _geojson(out / "crossings.geojson", [], result.crs)
     files["crossings"] = out / "crossings.geojson"
     write_table(out / "fence_events", result.fence_events, result.crs)
     if result.trajectories:
-        feats = [{"type": "Feature",
-                  "geometry": {"type": "LineString", "coordinates": t.tolist()},
-                  "properties": {"release": int(i[0]), "fragment": int(i[1])}}
-                 for t, i in zip(result.trajectories, result.trajectory_ids, strict=True)]
+        feats = [
+            {
+                "type": "Feature",
+                "geometry": {"type": "LineString", "coordinates": t.tolist()},
+                "properties": {"release": int(i[0]), "fragment": int(i[1])},
+            }
+            for t, i in zip(result.trajectories, result.trajectory_ids, strict=True)
+        ]
         _geojson(out / "trajectories.geojson", feats, result.crs)
         files["trajectories"] = out / "trajectories.geojson"
     with open(out / "summary.json", "w") as fh:

@@ -21,8 +21,9 @@ def _num(name, value, lo=None, hi=None, lo_open=False, hi_open=False, unit=""):
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ParameterError(f"{name} must be a number{unit and ' (' + unit + ')'}, "
-                             f"got {value!r}") from None
+        raise ParameterError(
+            f"{name} must be a number{unit and ' (' + unit + ')'}, got {value!r}"
+        ) from None
     if not math.isfinite(v):
         raise ParameterError(f"{name} must be finite, got {value!r}")
     u = f" {unit}" if unit else ""
@@ -122,13 +123,12 @@ class Material:
             _num(f"Material.{k}", getattr(self, k))
         _num("Material.break_ratio", self.break_ratio, 0.0, 1.0, hi_open=True)
         _num("Material.cone_deg", self.cone_deg, 0.0, 180.0, lo_open=True, unit="deg")
-        _num("Material.cone_limit_deg", self.cone_limit_deg, 0.0, 90.0, hi_open=True,
-             unit="deg")
+        _num("Material.cone_limit_deg", self.cone_limit_deg, 0.0, 90.0, hi_open=True, unit="deg")
         _num("Material.energy_loss", self.energy_loss, 0.0, 1.0, hi_open=True)
         _num("Material.spin_factor", self.spin_factor, 0.0, 1.0)
         if self.scale_exponent is not None:
             _num("Material.scale_exponent", self.scale_exponent, 0.0, 10.0)
-        _num("Material.rolling_friction", self.rolling_friction, 0.0, 2.0)   # tan(phi_r)
+        _num("Material.rolling_friction", self.rolling_friction, 0.0, 2.0)  # tan(phi_r)
         _num("Material.rolling_hop", self.rolling_hop, 0.0, 100.0, unit="m")
         _num("Material.rolling_roughness", self.rolling_roughness, 0.0, 10.0, unit="m")
 
@@ -216,14 +216,21 @@ class SimulationParams:
                 raise ParameterError(f"materials[{k}] must be a Material, got {type(m).__name__}")
 
     def kernel_dict(self, fragmentation: bool) -> dict:
-        return dict(dt=float(self.dt), gravity=float(self.gravity),
-                    stop_speed=float(self.stop_speed),
-                    contact_tolerance=float(self.contact_tolerance),
-                    min_fragment_volume=float(self.min_fragment_volume),
-                    density=float(self.density), max_time=float(self.max_time),
-                    max_step=float(self.max_step), settle_height=float(self.settle_height),
-                    max_impacts=int(self.max_impacts), settle_hops=int(self.settle_hops),
-                    adaptive=int(bool(self.adaptive)), fragmentation=int(bool(fragmentation)))
+        return dict(
+            dt=float(self.dt),
+            gravity=float(self.gravity),
+            stop_speed=float(self.stop_speed),
+            contact_tolerance=float(self.contact_tolerance),
+            min_fragment_volume=float(self.min_fragment_volume),
+            density=float(self.density),
+            max_time=float(self.max_time),
+            max_step=float(self.max_step),
+            settle_height=float(self.settle_height),
+            max_impacts=int(self.max_impacts),
+            settle_hops=int(self.settle_hops),
+            adaptive=int(bool(self.adaptive)),
+            fragmentation=int(bool(fragmentation)),
+        )
 
 
 def _vec3(name, v, unit):
@@ -257,22 +264,33 @@ class Releases:
     All perturbations come from release k's own stream, keyed by (seed, k).
     """
 
-    def __init__(self, points, volumes=(1.0,), height=1.0, velocity=(0.0, 0.0, 0.0),
-                 spin=(0.0, 0.0, 0.0), jitter=0.5, speed_jitter=0.2, spin_jitter=0.2):
+    def __init__(
+        self,
+        points,
+        volumes=(1.0,),
+        height=1.0,
+        velocity=(0.0, 0.0, 0.0),
+        spin=(0.0, 0.0, 0.0),
+        jitter=0.5,
+        speed_jitter=0.2,
+        spin_jitter=0.2,
+    ):
         pts = np.asarray(points, dtype=np.float64)
         if pts.ndim == 1 and pts.shape == (2,):
             pts = pts[None, :]
         if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) == 0:
-            raise ParameterError(f"points must be an (n, 2) array of x, y in m, got shape "
-                                 f"{pts.shape}")
+            raise ParameterError(
+                f"points must be an (n, 2) array of x, y in m, got shape {pts.shape}"
+            )
         if not np.all(np.isfinite(pts)):
             raise ParameterError("points must be finite (m)")
         vols = np.atleast_1d(np.asarray(volumes, dtype=np.float64))
         if vols.ndim != 1 or len(vols) == 0:
             raise ParameterError("volumes must be a non-empty list of m3")
         if not np.all(np.isfinite(vols)) or np.any(vols <= 0):
-            raise ParameterError(f"every block volume must be positive and finite (m3), got "
-                                 f"{vols.tolist()}")
+            raise ParameterError(
+                f"every block volume must be positive and finite (m3), got {vols.tolist()}"
+            )
         self.points = np.ascontiguousarray(pts)
         self.volumes = np.ascontiguousarray(vols)
         self.height = _num("height", height, 0.0, unit="m")
@@ -298,7 +316,7 @@ class Releases:
             raise ParameterError("polygon must be a (k >= 3, 2) array of vertices in m")
         if n_points < 1:
             raise ParameterError("n_points must be >= 1")
-        rng = np.random.default_rng(seed)      # input preparation only, not the inner loop
+        rng = np.random.default_rng(seed)  # input preparation only, not the inner loop
         lo, hi = poly.min(axis=0), poly.max(axis=0)
         out = []
         tries = 0
@@ -312,13 +330,22 @@ class Releases:
         return cls(pts, **kwargs)
 
     def kernel_dict(self) -> dict:
-        return dict(points=self.points, volumes=self.volumes, height=self.height,
-                    velocity=self.velocity, spin=self.spin, jitter=self.jitter,
-                    speed_jitter=self.speed_jitter, spin_jitter=self.spin_jitter)
+        return dict(
+            points=self.points,
+            volumes=self.volumes,
+            height=self.height,
+            velocity=self.velocity,
+            spin=self.spin,
+            jitter=self.jitter,
+            speed_jitter=self.speed_jitter,
+            spin_jitter=self.spin_jitter,
+        )
 
     def __repr__(self):
-        return (f"Releases({len(self.points)} points, volumes={self.volumes.tolist()}, "
-                f"height={self.height} m)")
+        return (
+            f"Releases({len(self.points)} points, volumes={self.volumes.tolist()}, "
+            f"height={self.height} m)"
+        )
 
 
 def _inside(p, poly):
@@ -338,8 +365,9 @@ def _inside(p, poly):
 def _polyline(name, coords):
     c = np.asarray(coords, dtype=np.float64)
     if c.ndim != 2 or c.shape[1] != 2 or len(c) < 2:
-        raise ParameterError(f"{name} coords must be an (n >= 2, 2) array of x, y in m, "
-                             f"got shape {c.shape}")
+        raise ParameterError(
+            f"{name} coords must be an (n >= 2, 2) array of x, y in m, got shape {c.shape}"
+        )
     if not np.all(np.isfinite(c)):
         raise ParameterError(f"{name} coords must be finite (m)")
     if np.any(np.all(np.diff(c, axis=0) == 0, axis=1)):
@@ -363,8 +391,10 @@ class Fence:
         self.name = name
 
     def __repr__(self):
-        return (f"Fence({len(self.coords)} vertices, height={self.height} m, "
-                f"capacity={self.capacity_kj} kJ{'' if self.enabled else ', disabled'})")
+        return (
+            f"Fence({len(self.coords)} vertices, height={self.height} m, "
+            f"capacity={self.capacity_kj} kJ{'' if self.enabled else ', disabled'})"
+        )
 
 
 class ControlLine:

@@ -7,28 +7,78 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["SimulationResult", "merge_results", "DEPOSIT_DTYPE", "CROSSING_DTYPE",
-           "FENCE_EVENT_DTYPE", "STATUS_STOPPED", "STATUS_FENCE", "STATUS_EXITED",
-           "STATUS_LIMIT", "STATUS_NAMES"]
+__all__ = [
+    "SimulationResult",
+    "merge_results",
+    "DEPOSIT_DTYPE",
+    "CROSSING_DTYPE",
+    "FENCE_EVENT_DTYPE",
+    "STATUS_STOPPED",
+    "STATUS_FENCE",
+    "STATUS_EXITED",
+    "STATUS_LIMIT",
+    "STATUS_NAMES",
+]
 
 STATUS_STOPPED = 0
 STATUS_FENCE = 1
 STATUS_EXITED = 2
 STATUS_LIMIT = 3
-STATUS_NAMES = {STATUS_STOPPED: "stopped", STATUS_FENCE: "stopped_by_fence",
-                STATUS_EXITED: "exited", STATUS_LIMIT: "limit"}
+STATUS_NAMES = {
+    STATUS_STOPPED: "stopped",
+    STATUS_FENCE: "stopped_by_fence",
+    STATUS_EXITED: "exited",
+    STATUS_LIMIT: "limit",
+}
 
-DEPOSIT_DTYPE = np.dtype([("x", "f8"), ("y", "f8"), ("z", "f8"), ("volume", "f8"),
-                          ("release", "i8"), ("fragment", "i4"), ("parent", "i4"),
-                          ("generation", "i2"), ("status", "i1"), ("runout", "f8")])
-CROSSING_DTYPE = np.dtype([("line", "i4"), ("release", "i8"), ("fragment", "i4"),
-                           ("volume", "f8"), ("radius", "f8"), ("energy", "f8"),
-                           ("height", "f8"), ("vx", "f8"), ("vy", "f8"), ("vz", "f8"),
-                           ("chainage", "f8"), ("time", "f8")])
-FENCE_EVENT_DTYPE = np.dtype([("fence", "i4"), ("release", "i8"), ("fragment", "i4"),
-                              ("energy", "f8"), ("outcome", "i1"), ("height", "f8")])
-RASTER_NAMES = ("passages", "reach_count", "max_energy", "max_height", "deposit_count",
-                "deposit_volume")
+DEPOSIT_DTYPE = np.dtype(
+    [
+        ("x", "f8"),
+        ("y", "f8"),
+        ("z", "f8"),
+        ("volume", "f8"),
+        ("release", "i8"),
+        ("fragment", "i4"),
+        ("parent", "i4"),
+        ("generation", "i2"),
+        ("status", "i1"),
+        ("runout", "f8"),
+    ]
+)
+CROSSING_DTYPE = np.dtype(
+    [
+        ("line", "i4"),
+        ("release", "i8"),
+        ("fragment", "i4"),
+        ("volume", "f8"),
+        ("radius", "f8"),
+        ("energy", "f8"),
+        ("height", "f8"),
+        ("vx", "f8"),
+        ("vy", "f8"),
+        ("vz", "f8"),
+        ("chainage", "f8"),
+        ("time", "f8"),
+    ]
+)
+FENCE_EVENT_DTYPE = np.dtype(
+    [
+        ("fence", "i4"),
+        ("release", "i8"),
+        ("fragment", "i4"),
+        ("energy", "f8"),
+        ("outcome", "i1"),
+        ("height", "f8"),
+    ]
+)
+RASTER_NAMES = (
+    "passages",
+    "reach_count",
+    "max_energy",
+    "max_height",
+    "deposit_count",
+    "deposit_volume",
+)
 
 
 def _cast(raw, dtype):
@@ -107,53 +157,79 @@ class SimulationResult:
         n = len(d)
         vols = d["volume"]
         status = {name: int(np.sum(d["status"] == code)) for code, name in STATUS_NAMES.items()}
-        out = dict(release_start=int(self.release_start), n_releases=int(self.n_releases),
-                   fragment_count=int(n),
-                   fragments_per_release=(n / self.n_releases) if self.n_releases else 0.0,
-                   status=status, total_volume_m3=float(vols.sum()) if n else 0.0)
+        out = dict(
+            release_start=int(self.release_start),
+            n_releases=int(self.n_releases),
+            fragment_count=int(n),
+            fragments_per_release=(n / self.n_releases) if self.n_releases else 0.0,
+            status=status,
+            total_volume_m3=float(vols.sum()) if n else 0.0,
+        )
         if n:
             out["largest_fragment_m3"] = float(vols.max())
-            edges = np.logspace(np.floor(np.log10(vols.min())), np.ceil(np.log10(vols.max())),
-                                num=int(np.ceil(np.log10(vols.max())) -
-                                        np.floor(np.log10(vols.min()))) * 2 + 1)
+            edges = np.logspace(
+                np.floor(np.log10(vols.min())),
+                np.ceil(np.log10(vols.max())),
+                num=int(np.ceil(np.log10(vols.max())) - np.floor(np.log10(vols.min()))) * 2 + 1,
+            )
             if len(edges) < 2:
                 edges = np.array([vols.min(), vols.max() * (1 + 1e-12)])
             counts, _ = np.histogram(vols, bins=edges)
             srt = np.sort(vols)[::-1]
-            out["rbsd"] = dict(bin_edges_m3=edges.tolist(), counts=counts.tolist(),
-                               exceedance_volume_m3=srt[:: max(1, n // 50)].tolist())
+            out["rbsd"] = dict(
+                bin_edges_m3=edges.tolist(),
+                counts=counts.tolist(),
+                exceedance_volume_m3=srt[:: max(1, n // 50)].tolist(),
+            )
             ro = d["runout"]
-            out["runout_m"] = {k: float(np.percentile(ro, p)) for k, p in
-                               (("min", 0), ("p10", 10), ("p50", 50), ("p90", 90),
-                                ("p95", 95), ("p99", 99), ("max", 100))}
+            out["runout_m"] = {
+                k: float(np.percentile(ro, p))
+                for k, p in (
+                    ("min", 0),
+                    ("p10", 10),
+                    ("p50", 50),
+                    ("p90", 90),
+                    ("p95", 95),
+                    ("p99", 99),
+                    ("max", 100),
+                )
+            }
             w = vols / vols.sum()
-            out["deposit_centre_of_gravity"] = dict(x=float(np.sum(w * d["x"])),
-                                                    y=float(np.sum(w * d["y"])),
-                                                    z=float(np.sum(w * d["z"])))
+            out["deposit_centre_of_gravity"] = dict(
+                x=float(np.sum(w * d["x"])),
+                y=float(np.sum(w * d["y"])),
+                z=float(np.sum(w * d["z"])),
+            )
             out["generations_max"] = int(d["generation"].max())
         if len(self.crossings):
             c = self.crossings
             lines = {}
             for li in np.unique(c["line"]):
                 s = c[c["line"] == li]
-                lines[int(li)] = dict(crossings=int(len(s)),
-                                      releases=int(len(np.unique(s["release"]))),
-                                      max_energy_kj=float(s["energy"].max() / 1e3),
-                                      max_height_m=float(s["height"].max()))
+                lines[int(li)] = dict(
+                    crossings=int(len(s)),
+                    releases=int(len(np.unique(s["release"]))),
+                    max_energy_kj=float(s["energy"].max() / 1e3),
+                    max_height_m=float(s["height"].max()),
+                )
             out["control_lines"] = lines
         if len(self.fence_events):
             f = self.fence_events
-            out["fences"] = {int(fi): {k: int(np.sum((f["fence"] == fi) & (f["outcome"] == o)))
-                                       for o, k in ((0, "stopped"), (1, "broken"),
-                                                    (2, "overflown"))}
-                             for fi in np.unique(f["fence"])}
+            out["fences"] = {
+                int(fi): {
+                    k: int(np.sum((f["fence"] == fi) & (f["outcome"] == o)))
+                    for o, k in ((0, "stopped"), (1, "broken"), (2, "overflown"))
+                }
+                for fi in np.unique(f["fence"])
+            }
         rp = self.reach_probability()
         out["reached_cells"] = int(np.count_nonzero(self.rasters["reach_count"]))
         out["max_reach_probability"] = float(rp.max()) if rp.size else 0.0
         out["max_energy_kj"] = float(self.rasters["max_energy"].max() / 1e3)
         if self.stats:
-            out["kernel"] = {k: (float(v) if isinstance(v, float) else int(v))
-                             for k, v in self.stats.items()}
+            out["kernel"] = {
+                k: (float(v) if isinstance(v, float) else int(v)) for k, v in self.stats.items()
+            }
         return out
 
     # ---- persistence --------------------------------------------------------------------
@@ -162,14 +238,25 @@ class SimulationResult:
         extra = {}
         for i, t in enumerate(self.trajectories):
             extra[f"trajectory_{i}"] = t
-        meta = dict(release_start=int(self.release_start), n_releases=int(self.n_releases),
-                    transform=list(self.transform)[:6] if self.transform is not None else None,
-                    crs=self.crs.to_wkt() if self.crs is not None else None,
-                    n_trajectories=len(self.trajectories), stats=self.stats, meta=self.meta)
-        np.savez_compressed(path, deposits=self.deposits, crossings=self.crossings,
-                            fence_events=self.fence_events, trajectory_ids=self.trajectory_ids,
-                            meta=np.array(json.dumps(meta, default=float)),
-                            **{f"raster_{k}": v for k, v in self.rasters.items()}, **extra)
+        meta = dict(
+            release_start=int(self.release_start),
+            n_releases=int(self.n_releases),
+            transform=list(self.transform)[:6] if self.transform is not None else None,
+            crs=self.crs.to_wkt() if self.crs is not None else None,
+            n_trajectories=len(self.trajectories),
+            stats=self.stats,
+            meta=self.meta,
+        )
+        np.savez_compressed(
+            path,
+            deposits=self.deposits,
+            crossings=self.crossings,
+            fence_events=self.fence_events,
+            trajectory_ids=self.trajectory_ids,
+            meta=np.array(json.dumps(meta, default=float)),
+            **{f"raster_{k}": v for k, v in self.rasters.items()},
+            **extra,
+        )
 
     @classmethod
     def load_npz(cls, path) -> SimulationResult:
@@ -179,20 +266,29 @@ class SimulationResult:
 
         with np.load(path, allow_pickle=False) as z:
             meta = json.loads(str(z["meta"]))
-            rasters = {k[len("raster_"):]: z[k] for k in z.files if k.startswith("raster_")}
+            rasters = {k[len("raster_") :]: z[k] for k in z.files if k.startswith("raster_")}
             trajs = [z[f"trajectory_{i}"] for i in range(meta["n_trajectories"])]
-            return cls(deposits=z["deposits"], crossings=z["crossings"],
-                       fence_events=z["fence_events"], rasters=rasters,
-                       release_start=meta["release_start"], n_releases=meta["n_releases"],
-                       transform=Affine(*meta["transform"]) if meta["transform"] else None,
-                       crs=CRS.from_wkt(meta["crs"]) if meta["crs"] else None,
-                       trajectories=trajs, trajectory_ids=z["trajectory_ids"],
-                       stats=meta["stats"], meta=meta["meta"])
+            return cls(
+                deposits=z["deposits"],
+                crossings=z["crossings"],
+                fence_events=z["fence_events"],
+                rasters=rasters,
+                release_start=meta["release_start"],
+                n_releases=meta["n_releases"],
+                transform=Affine(*meta["transform"]) if meta["transform"] else None,
+                crs=CRS.from_wkt(meta["crs"]) if meta["crs"] else None,
+                trajectories=trajs,
+                trajectory_ids=z["trajectory_ids"],
+                stats=meta["stats"],
+                meta=meta["meta"],
+            )
 
     def __repr__(self):
-        return (f"SimulationResult(releases [{self.release_start}, "
-                f"{self.release_start + self.n_releases}), {len(self.deposits)} fragments, "
-                f"{len(self.crossings)} crossings, {len(self.fence_events)} fence events)")
+        return (
+            f"SimulationResult(releases [{self.release_start}, "
+            f"{self.release_start + self.n_releases}), {len(self.deposits)} fragments, "
+            f"{len(self.crossings)} crossings, {len(self.fence_events)} fence events)"
+        )
 
 
 def merge_results(results) -> SimulationResult:
@@ -211,15 +307,15 @@ def merge_results(results) -> SimulationResult:
         if b.release_start != a.release_start + a.n_releases:
             raise ValueError(
                 f"release ranges are not adjacent: [{a.release_start}, "
-                f"{a.release_start + a.n_releases}) then [{b.release_start}, ...)")
+                f"{a.release_start + a.n_releases}) then [{b.release_start}, ...)"
+            )
         if b.rasters["passages"].shape != shape:
             raise ValueError("results are on different grids")
     first = results[0]
     dep = np.concatenate([r.deposits for r in results])
     rasters = {
         "passages": np.sum([r.rasters["passages"] for r in results], axis=0, dtype=np.int64),
-        "reach_count": np.sum([r.rasters["reach_count"] for r in results], axis=0,
-                              dtype=np.int64),
+        "reach_count": np.sum([r.rasters["reach_count"] for r in results], axis=0, dtype=np.int64),
         "max_energy": np.maximum.reduce([r.rasters["max_energy"] for r in results]),
         "max_height": np.maximum.reduce([r.rasters["max_height"] for r in results]),
     }
@@ -227,11 +323,11 @@ def merge_results(results) -> SimulationResult:
     cs = first.meta.get("cell_size")
     if origin is not None and cs is not None:
         rasters["deposit_count"], rasters["deposit_volume"] = deposit_rasters(
-            dep, shape, origin, cs)
+            dep, shape, origin, cs
+        )
     else:
         rasters["deposit_count"] = np.sum([r.rasters["deposit_count"] for r in results], axis=0)
-        rasters["deposit_volume"] = np.sum([r.rasters["deposit_volume"] for r in results],
-                                           axis=0)
+        rasters["deposit_volume"] = np.sum([r.rasters["deposit_volume"] for r in results], axis=0)
     stats = {}
     for r in results:
         for k, v in r.stats.items():
@@ -239,8 +335,16 @@ def merge_results(results) -> SimulationResult:
     trajs = [t for r in results for t in r.trajectories]
     tids = np.concatenate([r.trajectory_ids for r in results]).astype(np.int64).reshape(-1, 2)
     return SimulationResult(
-        deposits=dep, crossings=np.concatenate([r.crossings for r in results]),
-        fence_events=np.concatenate([r.fence_events for r in results]), rasters=rasters,
-        release_start=first.release_start, n_releases=sum(r.n_releases for r in results),
-        transform=first.transform, crs=first.crs, trajectories=trajs, trajectory_ids=tids,
-        stats=stats, meta=dict(first.meta))
+        deposits=dep,
+        crossings=np.concatenate([r.crossings for r in results]),
+        fence_events=np.concatenate([r.fence_events for r in results]),
+        rasters=rasters,
+        release_start=first.release_start,
+        n_releases=sum(r.n_releases for r in results),
+        transform=first.transform,
+        crs=first.crs,
+        trajectories=trajs,
+        trajectory_ids=tids,
+        stats=stats,
+        meta=dict(first.meta),
+    )

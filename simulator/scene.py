@@ -49,8 +49,9 @@ __all__ = ["Scene", "load_scene", "profile_terrain"]
 SCENE_DIR = Path(__file__).parent / "scenes"
 
 
-def profile_terrain(segments, *, cell_size=1.0, width=100.0, origin=None, crs="EPSG:2056",
-                    top=None) -> Terrain:
+def profile_terrain(
+    segments, *, cell_size=1.0, width=100.0, origin=None, crs="EPSG:2056", top=None
+) -> Terrain:
     """A 2.5-D profile terrain: piecewise planar slopes falling towards +x, uniform in y.
 
     Parameters
@@ -90,8 +91,9 @@ def profile_terrain(segments, *, cell_size=1.0, width=100.0, origin=None, crs="E
     xc = (np.arange(nx) + 0.5) * cell_size
     row = np.interp(xc, xs, zs)
     x0, y0 = (0.0, ny * cell_size) if origin is None else (float(origin[0]), float(origin[1]))
-    return Terrain.from_array(np.tile(row, (ny, 1)), origin_x=x0, origin_y=y0,
-                              cell_size=cell_size, crs=crs)
+    return Terrain.from_array(
+        np.tile(row, (ny, 1)), origin_x=x0, origin_y=y0, cell_size=cell_size, crs=crs
+    )
 
 
 def _material(d) -> Material:
@@ -122,12 +124,23 @@ class Scene:
         """Run the scene (``run`` settings, overridden by keyword arguments)."""
         from simulator.core import simulate
 
-        kw = dict(fragmentation=True, seed=0, release_start=0,
-                  n_releases=len(self.releases.points), keep_trajectories=0)
+        kw = dict(
+            fragmentation=True,
+            seed=0,
+            release_start=0,
+            n_releases=len(self.releases.points),
+            keep_trajectories=0,
+        )
         kw.update({k: v for k, v in self.run.items() if k in kw})
         kw.update(overrides)
-        return simulate(self.terrain, self.releases, self.params, fences=self.fences,
-                        control_lines=self.control_lines, **kw)
+        return simulate(
+            self.terrain,
+            self.releases,
+            self.params,
+            fences=self.fences,
+            control_lines=self.control_lines,
+            **kw,
+        )
 
 
 def scene_from_dict(d: dict, base: Path | None = None) -> Scene:
@@ -149,8 +162,9 @@ def scene_from_dict(d: dict, base: Path | None = None) -> Scene:
         s = dict(tr["synthetic"])
         kind = s.pop("kind", "profile")
         if kind == "plane":
-            s["segments"] = [{"length": s.pop("length", 100.0),
-                              "slope_deg": s.pop("slope_deg", 30.0)}]
+            s["segments"] = [
+                {"length": s.pop("length", 100.0), "slope_deg": s.pop("slope_deg", 30.0)}
+            ]
         elif kind != "profile":
             raise ParameterError(f"unknown synthetic terrain kind {kind!r} (plane, profile)")
         terrain = profile_terrain(**s)
@@ -159,8 +173,9 @@ def scene_from_dict(d: dict, base: Path | None = None) -> Scene:
     r = dict(d.get("releases") or {})
     if "area" in r:
         area = r.pop("area")
-        releases = Releases.from_area(area["polygon"], int(area["n_points"]),
-                                      seed=int(area.get("seed", 0)), **r)
+        releases = Releases.from_area(
+            area["polygon"], int(area["n_points"]), seed=int(area.get("seed", 0)), **r
+        )
     else:
         if "points" not in r:
             raise ParameterError("releases need points (or an area)")
@@ -174,9 +189,16 @@ def scene_from_dict(d: dict, base: Path | None = None) -> Scene:
         raise ParameterError(f"unknown simulation parameter: {exc}") from None
     fences = [Fence(**f) for f in (d.get("fences") or [])]
     lines = [ControlLine(**c) for c in (d.get("control_lines") or [])]
-    return Scene(name=str(d.get("name", "scene")), terrain=terrain, releases=releases,
-                 params=params, fences=fences, control_lines=lines, run=dict(d.get("run") or {}),
-                 source=d)
+    return Scene(
+        name=str(d.get("name", "scene")),
+        terrain=terrain,
+        releases=releases,
+        params=params,
+        fences=fences,
+        control_lines=lines,
+        run=dict(d.get("run") or {}),
+        source=d,
+    )
 
 
 def load_scene(path) -> Scene:

@@ -53,9 +53,7 @@ def _check_transform(transform: Affine) -> float:
             f"(got a={transform.a}, e={transform.e})"
         )
     if abs(transform.a + transform.e) > 1e-9 * transform.a:
-        raise TerrainError(
-            f"the DEM's cells are not square ({transform.a} m x {-transform.e} m)"
-        )
+        raise TerrainError(f"the DEM's cells are not square ({transform.a} m x {-transform.e} m)")
     return float(transform.a)
 
 
@@ -87,7 +85,8 @@ class Terrain:
         self.crs = _check_crs(crs)
         if not isinstance(transform, Affine):
             raise TerrainError(
-                f"transform must be an affine.Affine, got {type(transform).__name__}")
+                f"transform must be an affine.Affine, got {type(transform).__name__}"
+            )
         self.cell_size = _check_transform(transform)
         self.transform = transform
         z = np.array(elevation, dtype=np.float64, copy=True)
@@ -126,8 +125,17 @@ class Terrain:
 
     # ---- constructors -------------------------------------------------------------------
     @classmethod
-    def from_array(cls, elevation, *, origin_x: float, origin_y: float, cell_size: float = 1.0,
-                   crs="EPSG:2056", nodata=None, landcover=None) -> Terrain:
+    def from_array(
+        cls,
+        elevation,
+        *,
+        origin_x: float,
+        origin_y: float,
+        cell_size: float = 1.0,
+        crs="EPSG:2056",
+        nodata=None,
+        landcover=None,
+    ) -> Terrain:
         """A terrain from an array.
 
         Parameters
@@ -145,8 +153,9 @@ class Terrain:
             raise TerrainError(f"cell_size must be a positive number of metres, got {cell_size}")
         if not (np.isfinite(origin_x) and np.isfinite(origin_y)):
             raise TerrainError("origin_x and origin_y must be finite (m)")
-        transform = Affine(float(cell_size), 0.0, float(origin_x), 0.0, -float(cell_size),
-                           float(origin_y))
+        transform = Affine(
+            float(cell_size), 0.0, float(origin_x), 0.0, -float(cell_size), float(origin_y)
+        )
         return cls(elevation, transform, crs, nodata=nodata, landcover=landcover)
 
     @classmethod
@@ -200,9 +209,9 @@ class Terrain:
         the ground along any horizontal path; the kernel's adaptive steps rely on it."""
         if self._grad_max is None:
             z = self.elevation
-            dx = np.abs(np.diff(z, axis=1)) / self.cell_size       # (ny, nx-1)
-            dy = np.abs(np.diff(z, axis=0)) / self.cell_size       # (ny-1, nx)
-            gx = np.fmax(dx[:-1, :], dx[1:, :])                     # per patch
+            dx = np.abs(np.diff(z, axis=1)) / self.cell_size  # (ny, nx-1)
+            dy = np.abs(np.diff(z, axis=0)) / self.cell_size  # (ny-1, nx)
+            gx = np.fmax(dx[:-1, :], dx[1:, :])  # per patch
             gy = np.fmax(dy[:, :-1], dy[:, 1:])
             g = np.sqrt(gx * gx + gy * gy)
             self._grad_max = float(np.nanmax(g)) if np.isfinite(g).any() else 0.0
@@ -222,10 +231,10 @@ class Terrain:
             return self._tiles
         z = self.elevation
         inv = 1.0 / self.cell_size
-        b = z[:-1, 1:] - z[:-1, :-1]          # z01 - z00
-        bd = z[1:, 1:] - z[1:, :-1]           # z11 - z10
-        c = z[1:, :-1] - z[:-1, :-1]          # z10 - z00
-        cd = z[1:, 1:] - z[:-1, 1:]           # z11 - z01
+        b = z[:-1, 1:] - z[:-1, :-1]  # z01 - z00
+        bd = z[1:, 1:] - z[1:, :-1]  # z11 - z10
+        c = z[1:, :-1] - z[:-1, :-1]  # z10 - z00
+        cd = z[1:, 1:] - z[:-1, 1:]  # z11 - z01
         with np.errstate(invalid="ignore"):
             gx_lo, gx_hi = np.fmin(b, bd) * inv, np.fmax(b, bd) * inv
             gy_lo, gy_hi = -np.fmax(c, cd) * inv, -np.fmin(c, cd) * inv
@@ -242,12 +251,22 @@ class Terrain:
             r = np.where(np.isnan(r), 0.0, r)
             # dilate over the 3 x 3 neighbourhood
             q = np.pad(r, 1, mode="edge")
-            stack = [q[1 + di:1 + di + nty, 1 + dj:1 + dj + ntx]
-                     for di in (-1, 0, 1) for dj in (-1, 0, 1)]
+            stack = [
+                q[1 + di : 1 + di + nty, 1 + dj : 1 + dj + ntx]
+                for di in (-1, 0, 1)
+                for dj in (-1, 0, 1)
+            ]
             return fn(np.stack(stack), axis=0)
 
-        out = np.stack([reduce(gx_lo, np.nanmin, 0), reduce(gx_hi, np.nanmax, 0),
-                        reduce(gy_lo, np.nanmin, 0), reduce(gy_hi, np.nanmax, 0)], axis=-1)
+        out = np.stack(
+            [
+                reduce(gx_lo, np.nanmin, 0),
+                reduce(gx_hi, np.nanmax, 0),
+                reduce(gy_lo, np.nanmin, 0),
+                reduce(gy_hi, np.nanmax, 0),
+            ],
+            axis=-1,
+        )
         self._tiles = np.ascontiguousarray(out, dtype=np.float64)
         self._tiles_key = key
         return self._tiles
@@ -289,5 +308,7 @@ class Terrain:
 
     def __repr__(self) -> str:
         ny, nx = self.shape
-        return (f"Terrain({ny}x{nx} cells of {self.cell_size:g} m, {self.crs.to_string()}, "
-                f"bounds={tuple(round(b, 3) for b in self.bounds)})")
+        return (
+            f"Terrain({ny}x{nx} cells of {self.cell_size:g} m, {self.crs.to_string()}, "
+            f"bounds={tuple(round(b, 3) for b in self.bounds)})"
+        )

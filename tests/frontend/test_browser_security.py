@@ -388,6 +388,7 @@ def test_a_tile_server_is_allowed_in_img_src_only_when_configured(
     page.route(f"{tile_origin}/tiles/**", serve_tile)
     log_in(page, live_server, "engineer", f"/sites/{analysed.site.pk}/")
     page.wait_for_selector("img.leaflet-tile-loaded")
+    page.wait_for_selector("body[data-ready=true]")
     assert page.locator("#layer-legend li[data-layer=tiles]").count() == 1
     assert log.csp_violations() == []
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import time
+from pathlib import Path
 
 import pytest
 from django.test import Client
@@ -215,3 +216,116 @@ def test_unknown_raster_kind_or_scenario_is_404(engineer_client, analysed):
 def test_map_images_refuse_post(engineer_client, analysed):
     response = engineer_client.post(f"/maps/sites/{analysed.site.pk}/hillshade.json")
     assert response.status_code == 405
+
+
+# --- value on click ------------------------------------------------------------------------------
+def wgs84(x: float, y: float) -> tuple[float, float]:
+    from rasterio.warp import transform as transform_points
+
+    lons, lats = transform_points(f"EPSG:{SRID}", "EPSG:4326", [x], [y])
+    return lats[0], lons[0]
+
+
+def test_raster_value_is_the_stored_cell(engineer_client, analysed, django_assert_max_num_queries):
+    import rasterio
+
+    from risk.models import ScenarioRaster
+    from tests.frontend.conftest import X0, Y_TOP
+
+    raster = ScenarioRaster.objects.filter(
+        scenario__analysis=analysed.analysis, kind="max_energy_kj"
+    ).first()
+    index = engineer_client.get(f"/maps/sites/{analysed.site.pk}/rasters.json").json()
+    scenario = next(s for s in index["scenarios"] if s["id"] == raster.scenario_id)
+    url = scenario["values"]["max_energy_kj"]
+    assert url == f"/maps/scenarios/{raster.scenario_id}/max_energy_kj/value.json"
+    x, y = X0 + 201.0, Y_TOP - 99.0  # the middle of cell (row 49, col 100)
+    lat, lon = wgs84(x, y)
+    with django_assert_max_num_queries(4):  # session, user, raster with its site
+        body = engineer_client.get(url, {"lat": lat, "lon": lon}).json()
+    with rasterio.open(raster.file.path) as dataset:
+        expected = float(dataset.read(1)[49, 100])
+    assert (body["row"], body["col"], body["inside"]) == (49, 100, True)
+    assert body["value"] == pytest.approx(expected, rel=1e-6) and expected > 0
+    assert (body["unit"], body["kind"], body["srid"]) == ("kJ", "max_energy_kj", SRID)
+    assert body["x"] == pytest.approx(x, abs=0.01) and body["y"] == pytest.approx(y, abs=0.01)
+
+
+def test_elevation_outside_the_dem_is_null(engineer_client, analysed):
+    from tests.frontend.conftest import X0, Y_TOP
+
+    url = f"/maps/sites/{analysed.site.pk}/elevation.json"
+    lat, lon = wgs84(X0 + 11.0, Y_TOP - 11.0)
+    inside = engineer_client.get(url, {"lat": lat, "lon": lon}).json()
+    assert inside["unit"] == "m" and inside["inside"] and 1000 < inside["value"] < 1400
+    lat, lon = wgs84(X0 - 50.0, Y_TOP + 50.0)
+    outside = engineer_client.get(url, {"lat": lat, "lon": lon}).json()
+    assert outside["inside"] is False and outside["value"] is None
+
+
+def test_elevation_at_nodata_is_null(engineer_client, analysed):
+    import numpy as np
+
+    from tests.frontend.conftest import X0, Y_TOP, dem_array, write_geotiff
+
+    dem = dem_array()
+    dem[0, 0] = -9999.0
+    write_geotiff(Path(analysed.site.dem.path), dem)
+    lat, lon = wgs84(X0 + 1.0, Y_TOP - 1.0)
+    body = engineer_client.get(
+        f"/maps/sites/{analysed.site.pk}/elevation.json", {"lat": lat, "lon": lon}
+    ).json()
+    assert body["inside"] is True and body["value"] is None
+    assert np.isfinite(dem[0, 1])
+
+
+@pytest.mark.parametrize(
+    ("params", "message"),
+    [
+        ({"lat": "47.1"}, "lon must be a number"),
+        ({"lat": "north", "lon": "7.4"}, "lat must be a number"),
+        ({"lat": "91", "lon": "7.4"}, "lat must lie in [-90, 90]"),
+        ({"lat": "nan", "lon": "7.4"}, "lat must lie in"),
+    ],
+)
+def test_value_endpoints_refuse_bad_points(engineer_client, analysed, params, message):
+    scenario = analysed.scenarios[0]
+    for url in (
+        f"/maps/scenarios/{scenario.pk}/passages/value.json",
+        f"/maps/sites/{analysed.site.pk}/elevation.json",
+    ):
+        response = engineer_client.get(url, params)
+        assert response.status_code == 400
+        assert message in response.json()["detail"]
+
+
+def test_value_endpoints_need_a_login_a_known_kind_and_get(client, engineer_client, analysed):
+    scenario = analysed.scenarios[0]
+    point = {"lat": "47.0", "lon": "7.4"}
+    url = f"/maps/scenarios/{scenario.pk}/passages/value.json"
+    assert client.get(url, point)["Location"].startswith("/accounts/login/")
+    elevation = f"/maps/sites/{analysed.site.pk}/elevation.json"
+    assert client.get(elevation, point)["Location"].startswith("/accounts/login/")
+    bad_kind = f"/maps/scenarios/{scenario.pk}/nonsense/value.json"
+    assert engineer_client.get(bad_kind, point).status_code == 404
+    assert (
+        engineer_client.get("/maps/scenarios/999999/passages/value.json", point).status_code == 404
+    )
+    assert engineer_client.post(url, point).status_code == 405
+
+
+def test_map_page_config_has_the_site_crs_for_the_coordinates(engineer_client, analysed):
+    config = page_config(engineer_client.get(f"/sites/{analysed.site.pk}/"))
+    crs = config["crs"]
+    assert crs["srid"] == SRID and crs["name"] == "CH1903+ / LV95" and crs["units"] == "metre"
+    assert crs["proj4"].startswith("+proj=somerc") and "+x_0=2600000" in crs["proj4"]
+    assert config["maps"]["elevation"] == f"/maps/sites/{analysed.site.pk}/elevation.json"
+    assert config["api"]["section_qra"] == "/api/sections/{id}/qra/"
+
+
+def test_site_crs_without_a_proj4_form_is_empty(db):
+    from frontend.views import site_crs
+
+    assert site_crs(2056)["proj4"].startswith("+proj=somerc")
+    unknown = site_crs(999999)
+    assert unknown == {"srid": 999999, "name": "EPSG:999999", "proj4": "", "units": ""}

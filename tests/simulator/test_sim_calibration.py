@@ -176,12 +176,21 @@ def test_restarts_from_the_latin_hypercube_start_at_its_next_best_sets():
     """restart_from="lhs": restart r starts at the (r+1)-th best Latin-hypercube set, twice the
     population, with the initial step; the best set of all strategies is the result."""
     ranges = {"et05": [10.0, 40.0], "a2": [0.5, 1.0]}
-    settings = cal.SearchSettings(n_lhs=6, refine_batches=20, population=4, restarts=2,
-                                  stall_batches=2, restart_from="lhs", sensitivity_points=0,
-                                  seed=1)
+    settings = cal.SearchSettings(
+        n_lhs=6,
+        refine_batches=20,
+        population=4,
+        restarts=2,
+        stall_batches=2,
+        restart_from="lhs",
+        sensitivity_points=0,
+        seed=1,
+    )
     out = cal.calibrate(_quadratic, ranges, settings)
-    lhs = sorted((h for h in out["history"] if h["stage"] == "lhs"),
-                 key=lambda h: (h["objective"], h["index"]))
+    lhs = sorted(
+        (h for h in out["history"] if h["stage"] == "lhs"),
+        key=lambda h: (h["objective"], h["index"]),
+    )
     refine = [h for h in out["history"] if h["stage"] == "refine"]
     sizes = {}
     for h in refine:
@@ -190,14 +199,18 @@ def test_restarts_from_the_latin_hypercube_start_at_its_next_best_sets():
     firsts = [b for i, b in enumerate(order) if i and len(sizes[b]) > len(sizes[order[i - 1]])]
     assert [len(sizes[b]) for b in firsts] == [8, 16]
     for restart, (b, start) in enumerate(zip(firsts, lhs[1:3], strict=True), start=1):
-        strategy = cal._CMAES(2, np.asarray(start["unit"]), settings.initial_step,
-                              4 * 2**restart, settings.seed + 104729 * restart)
+        strategy = cal._CMAES(
+            2,
+            np.asarray(start["unit"]),
+            settings.initial_step,
+            4 * 2**restart,
+            settings.seed + 104729 * restart,
+        )
         assert [list(p) for p in strategy.ask()] == [h["unit"] for h in sizes[b]]
     best = min(out["history"], key=lambda h: (h["objective"], h["index"]))
     assert out["best_index"] == best["index"] and out["best_epsilons"]["objective"] <= 1e-4
     # the default restarts at the best set: another plan from the same Latin hypercube
-    at_best = cal.calibrate(_quadratic, ranges, dataclasses.replace(settings,
-                                                                     restart_from="best"))
+    at_best = cal.calibrate(_quadratic, ranges, dataclasses.replace(settings, restart_from="best"))
     assert [h["unit"] for h in at_best["history"][:6]] == [h["unit"] for h in out["history"][:6]]
     assert [h["unit"] for h in at_best["history"]] != [h["unit"] for h in out["history"]]
     with pytest.raises(ParameterError, match="restart_from"):

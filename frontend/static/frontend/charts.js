@@ -66,10 +66,14 @@ export const acceptabilityLinesPlugin = {
       ctx.lineTo(area.right, y);
       ctx.stroke();
       ctx.setLineDash([]);
-      ctx.fillStyle = line.color;
+      // the label on a white band, so a bar behind it does not hide it
       ctx.font = "11px system-ui, sans-serif";
       ctx.textAlign = "right";
       ctx.textBaseline = "bottom";
+      const width = ctx.measureText(line.label).width;
+      ctx.fillStyle = "rgba(255, 255, 255, 0.85)";
+      ctx.fillRect(area.right - 6 - width, y - 14, width + 4, 12);
+      ctx.fillStyle = line.color;
       ctx.fillText(line.label, area.right - 4, y - 2);
     }
     ctx.restore();

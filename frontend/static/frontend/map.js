@@ -231,8 +231,8 @@ const FENCE_STYLES = {
   off: { color: "#555555", weight: 3, opacity: 0.6, dashArray: "6 6" },
 };
 const TRAJECTORY_STYLE = { color: "#2b5c8a", weight: 1, opacity: 0.5 };
-/** Deposits: violet, a hue that none of the risk or ratio colours uses. */
-const DEPOSIT_COLOR = "#762a83";
+/** Deposits: purple, a hue that none of the risk colours uses (app.css has the same). */
+const DEPOSIT_COLOR = "#6a51a3";
 
 function addSources(collection) {
   L.geoJSON(collection, {
@@ -774,7 +774,7 @@ function formatCoordinate(value) {
 async function showValueAt(latlng) {
   const params = { lat: latlng.lat.toFixed(8), lon: latlng.lng.toFixed(8) };
   const shown = state.raster;
-  const popup = L.popup({ className: "value-popup" }).setLatLng(latlng).setContent(h("p", { class: "hint" }, "Reading the rasters…")).openOn(map);
+  const popup = L.popup({ className: "value-popup", maxWidth: 360, minWidth: 220 }).setLatLng(latlng).setContent(h("p", { class: "hint" }, "Reading the rasters…")).openOn(map);
   const done = beginLoading("cell value");
   try {
     const [elevation, value] = await Promise.all([
@@ -966,7 +966,7 @@ function renderLayerLegend() {
   if ($("layer-deposits").checked) {
     items.push(
       legendItem("deposits", circleSymbol(DEPOSIT_COLOR, 5), "Deposit: a stopped block or fragment, size by volume", { fill: DEPOSIT_COLOR }),
-      legendItem("deposits", circleSymbol("#9970ab", 8, "12"), "Cluster of deposits (the number inside); zoom in to split")
+      legendItem("deposits", circleSymbol("#9e9ac8", 8, "12"), "Cluster of deposits (the number inside); zoom in to split")
     );
   }
   if (state.trajectoriesUrl && $("layer-trajectories").checked) {

@@ -223,6 +223,10 @@ export function renderSection(section, { configLabel, compare } = {}) {
   drawFragmentCharts(pickFragmentsClass(classes));
 }
 
+/** F-N points below this annual frequency (/yr) are not drawn: far below any criterion, they
+ * would only stretch the axis over dozens of decades. */
+export const FN_FLOOR = 1e-10;
+
 const FN_STYLES = {
   "fragmentation=1&fences=0": { label: "Fragmental, without fences", color: "#d73027" },
   "fragmentation=1&fences=1": { label: "Fragmental, with fences", color: "#f46d43" },
@@ -242,7 +246,7 @@ export function renderFnCurve(sectionQra, currentKey) {
     const key = `fragmentation=${entry.configuration.fragmentation ? 1 : 0}&fences=${entry.configuration.fences ? 1 : 0}`;
     const style = FN_STYLES[key];
     const points = (entry.fn_curve || [])
-      .filter((p) => p.annual_frequency > 0)
+      .filter((p) => p.annual_frequency >= FN_FLOOR)
       .map((p) => ({ x: p.fatalities, y: p.annual_frequency }));
     all.push(...points.map((p) => p.y));
     const current = key === currentKey;
@@ -263,7 +267,7 @@ export function renderFnCurve(sectionQra, currentKey) {
   const current = datasets.find((d) => d.configKey === currentKey);
   status.dataset.points = String(current ? current.data.length : 0);
   status.textContent = current && current.data.length
-    ? `${current.label}: F(N ≥ 1) = ${formatRisk(current.data[0].y)} /yr.`
+    ? `${current.label}: F(N ≥ 1) = ${formatRisk(current.data[0].y)} /yr (frequencies below ${formatRisk(FN_FLOOR, 0)} /yr not drawn).`
     : "No event of this configuration can cause a fatality.";
   drawChart("chart-fn", {
     type: "scatter",
@@ -272,7 +276,7 @@ export function renderFnCurve(sectionQra, currentKey) {
       plugins: { legend: { display: true, position: "bottom", labels: { boxWidth: 12, font: { size: 11 } } } },
       scales: {
         x: { type: "linear", min: 1, title: { display: true, text: "fatalities N" }, ticks: { precision: 0 } },
-        y: logAxis("F: events/yr with ≥ N fatalities", decadeRange(all)),
+        y: logAxis("F(≥ N) (/yr)", decadeRange(all)),
       },
     },
   });
