@@ -155,6 +155,12 @@ def test_fragment_chart_shows_one_class_at_a_time_with_readable_labels(
         expected = [item["distribution"].get(label) for label in state["labels"]]
         assert state["data"] == pytest.approx(expected, rel=1e-12)
         assert state["barWidth"] >= 4, "bars too thin to read"
+        heights = page.evaluate(
+            """() => Chart.getChart(document.getElementById("chart-fragments"))
+                .getDatasetMeta(0).data.map((bar) => bar.height)"""
+        )
+        drawn = [h for h, p in zip(heights, state["data"], strict=True) if p]
+        assert min(drawn) >= 1, "a probability drawn as a bar of no height"
         boxes = label_boxes(page, "chart-fragments", "x")
         assert len(boxes) >= 5
         assert all(box["rotation"] == 0 for box in boxes)
@@ -167,6 +173,7 @@ def test_fragment_chart_shows_one_class_at_a_time_with_readable_labels(
         )
         assert width_chart == 1
     assert item["label"] in page.locator("#fragments-summary").text_content()
+    page.locator("#chart-width").scroll_into_view_if_needed()
     screenshot(page, "panel-fragments")
 
 

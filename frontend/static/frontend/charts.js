@@ -3,6 +3,11 @@
 // Chart.js is the global `Chart` (static/vendor/chart.js).
 import { RISK_THRESHOLDS } from "./scale.js";
 
+/** 10^exponent, exactly as the literal 1e<exponent> (Math.pow(10, -4) is 9.999...e-5). */
+function decade(exponent) {
+  return Number(`1e${exponent}`);
+}
+
 /** "1e-7" for a power of ten, "" for the minor ticks between decades. */
 export function decadeLabel(value) {
   if (!(value > 0) || !Number.isFinite(value)) return "";
@@ -11,13 +16,17 @@ export function decadeLabel(value) {
   return exponent === 0 ? "1" : `1e${exponent}`;
 }
 
-/** [10^floor(log10 min), 10^ceil(log10 max)] of the positive values and of `include`. */
+/**
+ * Decade bounds of a log axis over the positive values and `include`: the max rounded up to a
+ * decade, the min down to the decade strictly below it (a bar of exactly 1e-3 on an axis that
+ * starts at 1e-3 would have no height).
+ */
 export function decadeRange(values, include = []) {
   const positive = [...values, ...include].filter((v) => Number.isFinite(v) && v > 0);
   if (!positive.length) return { min: undefined, max: undefined };
-  const lo = Math.floor(Math.log10(Math.min(...positive)) + 1e-9);
+  const lo = Math.ceil(Math.log10(Math.min(...positive)) - 1e-9) - 1;
   const hi = Math.ceil(Math.log10(Math.max(...positive)) - 1e-9);
-  return { min: 10 ** lo, max: 10 ** Math.max(hi, lo + 1) };
+  return { min: decade(lo), max: decade(Math.max(hi, lo + 1)) };
 }
 
 /** A logarithmic axis with decade labels only. */

@@ -966,7 +966,7 @@ function renderLayerLegend() {
   if ($("layer-deposits").checked) {
     items.push(
       legendItem("deposits", circleSymbol(DEPOSIT_COLOR, 5), "Deposit: a stopped block or fragment, size by volume", { fill: DEPOSIT_COLOR }),
-      legendItem("deposits", circleSymbol("#9e9ac8", 8, "12"), "Cluster of deposits (the number inside); zoom in to split")
+      legendItem("deposits", circleSymbol("#807dba", 8, "12"), "Cluster of deposits (the number inside); zoom in to split")
     );
   }
   if (state.trajectoriesUrl && $("layer-trajectories").checked) {
