@@ -303,7 +303,7 @@ def calibration_apply(*, run: CalibrationRun, site: Site | None = None) -> Site:
     """Copy the run's best set into ``site``'s parameters (default: the run's site) in one
     step: Material fields into ``default_material`` and every land-cover material,
     SimulationParams scalars at the top level. The site becomes stale."""
-    from simulator.calibration import _MATERIAL_FIELDS
+    from simulator.calibration import MATERIAL_FIELDS
 
     from . import services
 
@@ -313,8 +313,8 @@ def calibration_apply(*, run: CalibrationRun, site: Site | None = None) -> Site:
     if run.status != Status.DONE or not run.best_parameters:
         raise ValidationError(f"Calibration {run.name!r} has no result to apply ({run.status}).")
     parameters = copy.deepcopy(site.parameters or {})
-    material = {k: v for k, v in run.best_parameters.items() if k in _MATERIAL_FIELDS}
-    top = {k: v for k, v in run.best_parameters.items() if k not in _MATERIAL_FIELDS}
+    material = {k: v for k, v in run.best_parameters.items() if k in MATERIAL_FIELDS}
+    top = {k: v for k, v in run.best_parameters.items() if k not in MATERIAL_FIELDS}
     parameters["default_material"] = {**(parameters.get("default_material") or {}), **material}
     if parameters.get("materials"):
         parameters["materials"] = {

@@ -36,7 +36,6 @@ material) or by scalar :class:`simulator.SimulationParams` fields (``stop_speed`
 from __future__ import annotations
 
 import dataclasses
-import html
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -44,13 +43,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from simulator import plots
 from simulator.errors import ParameterError
 from simulator.params import Material, SimulationParams
 
 __all__ = [
     "CHECKPOINTS", "CRITERIA", "EPSILON_CRITERIA", "COMBINE", "REFINE", "RESTART_FROM",
-    "LOG_FLOORS", "LAW_COORDINATES", "DEFAULT_REFERENCES", "Target", "ParameterSpace",
-    "SearchSettings", "SearchPlan", "Batch",
+    "LOG_FLOORS", "LAW_COORDINATES", "DEFAULT_REFERENCES", "MATERIAL_FIELDS", "Target",
+    "ParameterSpace", "SearchSettings", "SearchPlan", "Batch",
     "epsilon", "ecdf_curve", "deposit_distributions", "mean_curve", "centre_of_gravity",
     "split_events", "target_from_deposits", "score", "apply_parameters", "law_coordinates",
     "scene_evaluator", "latin_hypercube", "calibrate", "sensitivity_table", "sensitivity_svg",
@@ -76,7 +76,9 @@ RESTART_FROM = ("best", "lhs")
 LOG_FLOORS = {"rbsd": 1e-5, "runout": 1e-5, "cumulative_volume": 1e-5, "cog_m": 0.01,
               "fragments_rel": 0.01}
 
-_MATERIAL_FIELDS = {f.name for f in dataclasses.fields(Material)}
+#: Names of the Material fields: a searched parameter of one of these names applies to the
+#: default material and to every land-cover material.
+MATERIAL_FIELDS = frozenset(f.name for f in dataclasses.fields(Material))
 _PARAM_FIELDS = {f.name for f in dataclasses.fields(SimulationParams)} - {
     "materials", "default_material"}
 
@@ -301,7 +303,7 @@ def score(deposits: np.ndarray, target: Target, weights: dict | None = None,
 # --------------------------------------------------------------------------------------------
 def apply_parameters(params: SimulationParams, values: dict) -> SimulationParams:
     """A copy of ``params`` with ``values`` set (Material fields on every material)."""
-    mat = {k: float(v) for k, v in values.items() if k in _MATERIAL_FIELDS}
+    mat = {k: float(v) for k, v in values.items() if k in MATERIAL_FIELDS}
     top = {k: v for k, v in values.items() if k in _PARAM_FIELDS}
     unknown = set(values) - set(mat) - set(top)
     if unknown:
@@ -403,7 +405,7 @@ class ParameterSpace:
                 raise ParameterError(f"range of {k} must have low < high, got [{a}, {b}]")
             lo.append(a)
             hi.append(b)
-        bad = set(self.names) - _MATERIAL_FIELDS - _PARAM_FIELDS - set(LAW_COORDINATES)
+        bad = set(self.names) - MATERIAL_FIELDS - _PARAM_FIELDS - set(LAW_COORDINATES)
         if bad:
             raise ParameterError(f"unknown calibration parameters {sorted(bad)}")
         for name, (replaces, partner) in LAW_COORDINATES.items():
@@ -787,7 +789,7 @@ def calibrate(evaluate: Callable[[dict], dict], ranges: dict, settings: SearchSe
 
 
 # --------------------------------------------------------------------------------------------
-# The sensitivity plot (inline SVG, no plotting library)
+# The sensitivity plot (inline SVG, simulator.plots)
 # --------------------------------------------------------------------------------------------
 _COLOURS = {"rbsd": "#1f77b4", "runout": "#d62728", "cumulative_volume": "#2ca02c"}
 _LABELS = {"rbsd": "RBSD", "runout": "runout", "cumulative_volume": "cum. volume"}
@@ -795,67 +797,36 @@ _LABELS = {"rbsd": "RBSD", "runout": "runout", "cumulative_volume": "cum. volume
 
 def sensitivity_svg(sensitivity: dict, *, columns: int = 5, panel_w: int = 190,
                     panel_h: int = 150) -> str:
-    """Small multiples (thesis Fig. 5.15): per parameter, the three epsilons (log scale)
-    against its value, the best value dashed. Returns an ``<svg>`` string."""
+    """Small multiples (thesis Fig. 5.15): per parameter, the three epsilons (log scale, one
+    range for all panels) against its value, the best value dashed. Returns an ``<svg>``
+    string; the line of criterion ``k`` of parameter ``name`` is the group
+    ``epsilon-<k>-<name>``, the best value's marker ``best-<name>``. Sizes in px."""
     names = list(sensitivity)
     if not names:
-        return '<svg xmlns="http://www.w3.org/2000/svg" width="10" height="10"></svg>'
-    rows = math.ceil(len(names) / columns)
-    width, height = columns * panel_w, rows * panel_h + 24
-    ml, mr, mt, mb = 38, 8, 18, 26
+        return plots.figure_svg([])
     vals = [v for s in sensitivity.values() for k in EPSILON_CRITERIA for v in s[k]
             if v is not None and v > 0]
     ymin = math.floor(math.log10(min(vals))) if vals else -3
     ymax = math.ceil(math.log10(max(vals))) if vals else 0
     if ymax <= ymin:
         ymax = ymin + 1
-    out = [f'<svg xmlns="http://www.w3.org/2000/svg" width="{width}" height="{height}" '
-           f'font-family="sans-serif" font-size="10">']
-    for i, name in enumerate(names):
+    floor = 10.0 ** ymin  # an epsilon of 0 is drawn on the axis
+    panels = []
+    for name in names:
         s = sensitivity[name]
-        ox, oy = (i % columns) * panel_w, (i // columns) * panel_h
-        x0, x1 = ox + ml, ox + panel_w - mr
-        y0, y1 = oy + panel_h - mb, oy + mt
-        xs = s["values"]
-        lo, hi = min(xs + [s["best"]]), max(xs + [s["best"]])
-        if hi <= lo:
-            hi = lo + 1.0
-
-        def px(v, lo=lo, hi=hi, x0=x0, x1=x1):
-            return x0 + (v - lo) / (hi - lo) * (x1 - x0)
-
-        def py(e, y0=y0, y1=y1):
-            le = math.log10(max(e, 10.0 ** ymin))
-            return y0 - (le - ymin) / (ymax - ymin) * (y0 - y1)
-
-        out.append(f'<rect x="{x0}" y="{y1}" width="{x1 - x0}" height="{y0 - y1}" '
-                   f'fill="none" stroke="#999"/>')
-        out.append(f'<text x="{(x0 + x1) / 2:.1f}" y="{oy + 12}" text-anchor="middle" '
-                   f'font-weight="bold">{html.escape(name)}</text>')
-        out.append(f'<text x="{x0}" y="{y0 + 12}">{lo:.4g}</text>')
-        out.append(f'<text x="{x1}" y="{y0 + 12}" text-anchor="end">{hi:.4g}</text>')
-        for e in (ymin, ymax):
-            out.append(f'<text x="{x0 - 3}" y="{py(10.0 ** e) + 3:.1f}" text-anchor="end">'
-                       f'1e{e}</text>')
-        bx = px(s["best"])
-        out.append(f'<line x1="{bx:.1f}" y1="{y0}" x2="{bx:.1f}" y2="{y1}" stroke="#555" '
-                   f'stroke-dasharray="4,3"/>')
+        series = []
         for k in EPSILON_CRITERIA:
-            pts = [(px(x), py(e)) for x, e in zip(xs, s[k], strict=True) if e is not None]
+            pts = [(x, max(e, floor)) for x, e in zip(s["values"], s[k], strict=True)
+                   if e is not None]
             if pts:
-                path = " ".join(f"{a:.1f},{b:.1f}" for a, b in pts)
-                out.append(f'<polyline points="{path}" fill="none" stroke="{_COLOURS[k]}" '
-                           f'stroke-width="1.5"/>')
-                for a, b in pts:
-                    out.append(f'<circle cx="{a:.1f}" cy="{b:.1f}" r="2" '
-                               f'fill="{_COLOURS[k]}"/>')
-    ly = rows * panel_h + 14
-    for j, k in enumerate(EPSILON_CRITERIA):
-        lx = 10 + j * 130
-        out.append(f'<line x1="{lx}" y1="{ly}" x2="{lx + 20}" y2="{ly}" '
-                   f'stroke="{_COLOURS[k]}" stroke-width="2"/>')
-        out.append(f'<text x="{lx + 24}" y="{ly + 3}">epsilon {_LABELS[k]}</text>')
-    out.append(f'<text x="{width - 10}" y="{ly + 3}" text-anchor="end">dashed: best set'
-               f'</text>')
-    out.append("</svg>")
-    return "".join(out)
+                series.append(plots.Series([x for x, _ in pts], [e for _, e in pts],
+                                           gid=f"epsilon-{k}-{name}", color=_COLOURS[k],
+                                           marker="o", marker_size=3.0))
+        panels.append(plots.Panel(series, title=name, log_y=True,
+                                  y_limits=(10.0 ** ymin, 10.0 ** ymax),
+                                  vlines=[(s["best"], f"best-{name}")]))
+    legend = [(_COLOURS[k], f"epsilon {_LABELS[k]}", "-") for k in EPSILON_CRITERIA]
+    legend.append(("#555555", "best set", "--"))
+    return plots.figure_svg(panels, columns=columns, panel_size=(panel_w / 100, panel_h / 100),
+                            legend=legend,
+                            description="Sensitivity of the epsilons to each parameter")

@@ -13,12 +13,17 @@ from simulator.result import STATUS_NAMES, SimulationResult
 __all__ = ["write_outputs", "write_geotiff", "write_table"]
 
 
-def write_geotiff(path, array, transform, crs, nodata=None) -> None:
-    """One-band GeoTIFF (deflate) on the DEM's grid."""
+def write_geotiff(path, array, transform, crs, nodata=None, dtype=None) -> None:
+    """One-band GeoTIFF (deflate) on the DEM's grid.
+
+    ``dtype``: of the band (e.g. ``"float32"``); default int64 for an integer array, else
+    float64.
+    """
     import rasterio
 
     a = np.asarray(array)
-    dtype = "int64" if np.issubdtype(a.dtype, np.integer) else "float64"
+    if dtype is None:
+        dtype = "int64" if np.issubdtype(a.dtype, np.integer) else "float64"
     with rasterio.open(
         path,
         "w",

@@ -14,10 +14,12 @@ from risk.models import CalibrationEvaluation, CalibrationRun, Status
 from simulator import calibration as cal
 from simulator import simulate
 from simulator.scene import scene_from_dict
+from tests import svgs
 from tests.simulator.sim_scenes import RAMP_SCENE
 
 SCENE = RAMP_SCENE
 RANGES = {"a2": [0.6, 0.9], "et05": [10.0, 40.0]}
+EPSILONS = ("rbsd", "runout", "cumulative_volume")
 SEARCH = {"n_lhs": 6, "refine_batches": 1, "population": 4, "sensitivity_points": 2}
 
 
@@ -88,7 +90,12 @@ def test_a_calibration_runs_on_workers_deterministically_and_applies_to_the_site
     assert first.best_parameters == search.parameters
 
     page = admin_client.get(f"/admin/risk/calibrationrun/{first.pk}/change/").content.decode()
-    assert "<svg" in page and "polyline" in page and "et05" in page
+    plot = svgs.figure(page)
+    assert "et05" in svgs.texts(plot) and svgs.groups(plot, "best-")
+    for name, row in first.sensitivity.items():  # every value of every parameter is plotted
+        for k in EPSILONS:
+            drawn = sum(e is not None for e in row[k])
+            assert svgs.points(plot, f"epsilon-{k}-{name}") == drawn > 0
 
     before = dict(site.parameters)
     response = admin_client.post(
@@ -157,7 +164,11 @@ def test_law_coordinates_are_searched_and_simulator_parameters_applied(site, adm
     assert site.parameters["default_material"]["b2"] == run.best_parameters["b2"]
     page = admin_client.get(f"/admin/risk/calibrationrun/{run.pk}/change/").content.decode()
     assert "<td>b_ref</td>" in page and "<td>b2</td>" in page and "derived" in page
-    assert page.count("<polyline") == 6  # sensitivity of b_ref and b1, three epsilons each
+    plot = svgs.figure(page)  # sensitivity of b_ref and b1, three epsilons each
+    assert sorted(svgs.groups(plot, "epsilon-")) == sorted(
+        f"epsilon-{k}-{name}" for k in EPSILONS for name in ("b_ref", "b1")
+    )
+    assert {"b_ref", "b1"} <= set(svgs.texts(plot))
     # a best set at the top of b_ref's range is flagged (the search may be boxed in)
     b1 = run.best_parameters["b1"]
     run.best_parameters = {"b1": b1, "b2": 1.9 - 0.4 * b1}

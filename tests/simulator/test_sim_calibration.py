@@ -3,6 +3,7 @@ Latin hypercube, the plan's determinism, and the search recovering known paramet
 
 import dataclasses
 import math
+import xml.etree.ElementTree as ET
 
 import numpy as np
 import pytest
@@ -144,7 +145,12 @@ def test_plan_is_deterministic_whatever_the_order_evaluations_complete_in():
     assert set(sens) == {"a2", "et05"} and len(sens["a2"]["values"]) == 4  # 3 + the best
     assert sens["a2"]["best"] == a["best_parameters"]["a2"]
     svg = cal.sensitivity_svg(sens)
-    assert svg.startswith("<svg") and svg.count("<polyline") == 6 and "stroke-dasharray" in svg
+    assert svg.startswith("<svg") and svg.count('id="epsilon-') == 6 and "stroke-dasharray" in svg
+    figure = ET.fromstring(svg)  # valid SVG: the lines, their points, the parameter names
+    ns = "{http://www.w3.org/2000/svg}"
+    line = figure.find(f".//{ns}g[@id='epsilon-rbsd-a2']")
+    assert len(line.findall(f".//{ns}use")) == len(sens["a2"]["values"])
+    assert {"a2", "et05"} <= {"".join(t.itertext()) for t in figure.iter(f"{ns}text")}
 
 
 def test_restarts_start_a_larger_strategy_at_the_best_set_and_keep_the_budget():
