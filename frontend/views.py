@@ -61,7 +61,7 @@ def site_map(request, site_id: int):
         },
         "crs": site_crs(site.srid),
     }
-    tile_url = getattr(settings, "ROCKRISK_TILE_URL", "")
+    tile_url = settings.ROCKRISK_TILE_URL
     if tile_url:  # only then: the page makes no request to another host by default
         config["tile_url"] = tile_url
     return render(request, "frontend/site_map.html", {"site": site, "page_config": config})

@@ -108,7 +108,7 @@ class GeometryTextAdmin(admin.ModelAdmin):
 def _save_upload(upload, field: str) -> Path:
     """Write an uploaded raster to a server-side temporary file (checked there, then copied
     into storage by the service). Refuses files above ROCKRISK_MAX_RASTER_BYTES unread."""
-    limit = int(getattr(settings, "ROCKRISK_MAX_RASTER_BYTES", rasters.DEFAULT_MAX_BYTES))
+    limit = settings.ROCKRISK_MAX_RASTER_BYTES
     if upload.size > limit:
         raise ValidationError(
             {field: f"{field}: the file is {upload.size} bytes, above the limit of {limit} bytes."}
@@ -624,9 +624,7 @@ class InventoryUploadForm(forms.Form):
 
     def clean_file(self):
         upload = self.cleaned_data["file"]
-        limit = int(
-            getattr(settings, "ROCKRISK_MAX_INVENTORY_BYTES", inventory_services.DEFAULT_MAX_BYTES)
-        )
+        limit = settings.ROCKRISK_MAX_INVENTORY_BYTES
         if upload.size > limit:
             raise ValidationError(
                 f"The file is {upload.size} bytes, above the limit of {limit} bytes."

@@ -43,7 +43,6 @@ from django.db import transaction
 from . import services, validators
 from .models import Fence, Site, SourceArea, TrailSection
 
-DEFAULT_MAX_VECTOR_BYTES = 64 * 1024 * 1024
 SUFFIXES = {".geojson", ".json", ".gpkg", ".shp"}
 
 
@@ -119,7 +118,7 @@ def _open(path: Path, layer: str | int | None):
             f"{path.name}: unsupported file type {path.suffix!r}; use GeoJSON (.geojson), "
             f"GeoPackage (.gpkg) or Shapefile (.shp)."
         )
-    limit = int(getattr(settings, "ROCKRISK_MAX_VECTOR_BYTES", DEFAULT_MAX_VECTOR_BYTES))
+    limit = settings.ROCKRISK_MAX_VECTOR_BYTES
     size = path.stat().st_size
     if size > limit:
         raise ValidationError(

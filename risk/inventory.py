@@ -73,7 +73,6 @@ from .models_inventory import MEASURED
 
 KINDS = ("events", "fragments", "fences")
 SUFFIXES = {".csv", ".geojson", ".json", ".gpkg"}
-DEFAULT_MAX_BYTES = 32 * 1024 * 1024
 #: Volume units accepted in a ``volume_unit`` column, and their factor to m3.
 VOLUME_UNITS = {"m3": 1.0, "m^3": 1.0, "m³": 1.0, "dm3": 1e-3, "l": 1e-3, "cm3": 1e-6}
 #: Earliest plausible observation date (sanity check of the periods).
@@ -328,7 +327,7 @@ def _open(path: Path, epsg: int | None, layer) -> tuple[list[str], list[_RawRow]
             f"unsupported file type {suffix!r}; use CSV (.csv), GeoJSON (.geojson) or "
             f"GeoPackage (.gpkg)"
         )
-    limit = int(getattr(settings, "ROCKRISK_MAX_INVENTORY_BYTES", DEFAULT_MAX_BYTES))
+    limit = settings.ROCKRISK_MAX_INVENTORY_BYTES
     if path.stat().st_size > limit:
         raise ValidationError(
             f"{path.stat().st_size} bytes, above the limit of {limit} bytes "

@@ -16,8 +16,6 @@ from django.conf import settings
 from django.contrib.gis.geos import Polygon
 from django.core.exceptions import ValidationError
 
-DEFAULT_MAX_BYTES = 512 * 1024 * 1024
-DEFAULT_MAX_PIXELS = 50_000_000
 #: Relative tolerance for "square pixels" and "same grid".
 GRID_TOLERANCE = 1e-6
 _METRE_NAMES = {"metre", "meter", "metres", "meters", "m"}
@@ -55,8 +53,8 @@ class LandcoverMetadata:
 
 def _limits() -> tuple[int, int]:
     return (
-        int(getattr(settings, "ROCKRISK_MAX_RASTER_BYTES", DEFAULT_MAX_BYTES)),
-        int(getattr(settings, "ROCKRISK_MAX_RASTER_PIXELS", DEFAULT_MAX_PIXELS)),
+        settings.ROCKRISK_MAX_RASTER_BYTES,
+        settings.ROCKRISK_MAX_RASTER_PIXELS,
     )
 
 

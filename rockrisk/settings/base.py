@@ -3,7 +3,11 @@
 Variables (all optional here; production requires SECRET_KEY and ALLOWED_HOSTS):
 ``DATABASE_URL``, ``CELERY_BROKER_URL`` (or ``REDIS_URL``), ``CELERY_RESULT_BACKEND``,
 ``SECRET_KEY``, ``DEBUG``, ``ALLOWED_HOSTS``, ``MEDIA_ROOT``, ``STATIC_ROOT``,
-``ROCKRISK_TILE_URL`` (an optional base-map tile URL; off by default).
+``ROCKRISK_TILE_URL`` (an optional base-map tile URL; off by default), the file limits
+``ROCKRISK_MAX_RASTER_BYTES``, ``ROCKRISK_MAX_RASTER_PIXELS``, ``ROCKRISK_MAX_VECTOR_BYTES``,
+``ROCKRISK_MAX_INVENTORY_BYTES``, ``ROCKRISK_UPLOAD_RETENTION_S`` and
+``ROCKRISK_RERUN_INTERVAL_S``. The code reads every setting as ``settings.X``: each is declared
+here (or in the environment's module), none has a default elsewhere.
 """
 
 from pathlib import Path
@@ -105,11 +109,16 @@ STORAGES = {
     "default": {"BACKEND": "django.core.files.storage.FileSystemStorage"},
     "staticfiles": {"BACKEND": "whitenoise.storage.CompressedStaticFilesStorage"},
 }
-# Django's upload settings do not cap a file's size; the raster and vector importers check
-# these explicitly.
+# Django's upload settings do not cap a file's size; the checks of the files read from the
+# server (risk.core.files) use these explicitly.
+#: DEM and land-cover GeoTIFFs (bytes; the admin refuses a larger upload unread).
 ROCKRISK_MAX_RASTER_BYTES = env_int("ROCKRISK_MAX_RASTER_BYTES", 512 * 1024 * 1024)
+#: Pixels (width x height) of a DEM or land cover.
 ROCKRISK_MAX_RASTER_PIXELS = env_int("ROCKRISK_MAX_RASTER_PIXELS", 50_000_000)
+#: Vector files of sections, fences and sources (GeoJSON, GeoPackage, Shapefile; bytes).
 ROCKRISK_MAX_VECTOR_BYTES = env_int("ROCKRISK_MAX_VECTOR_BYTES", 64 * 1024 * 1024)
+#: Inventory uploads (CSV, GeoJSON, GeoPackage; bytes).
+ROCKRISK_MAX_INVENTORY_BYTES = env_int("ROCKRISK_MAX_INVENTORY_BYTES", 32 * 1024 * 1024)
 #: Inventory files uploaded for a preview and never accepted are removed after this (s).
 ROCKRISK_UPLOAD_RETENTION_S = env_int("ROCKRISK_UPLOAD_RETENTION_S", 24 * 3600)
 DATA_UPLOAD_MAX_MEMORY_SIZE = 10 * 1024 * 1024
