@@ -526,7 +526,7 @@ def _render_or_404(path: Path, name: str, render):
 def _hillshade(request, site_id: int):
     from django.shortcuts import get_object_or_404
 
-    from risk.models import Site
+    from risk.sites.models import Site
 
     site = get_object_or_404(Site, pk=site_id)
     return _render_or_404(_source_path(site.dem), "hillshade", render_hillshade)
@@ -536,7 +536,7 @@ def _scenario_raster(request, scenario_id: int, kind: str):
     from django.http import Http404
     from django.shortcuts import get_object_or_404
 
-    from risk.models import ScenarioRaster
+    from risk.analyses.models import ScenarioRaster
 
     if kind not in RASTER_STYLES:
         raise Http404(f"Unknown raster kind {kind!r}.")
@@ -623,7 +623,7 @@ def raster_value_json(request, scenario_id: int, kind: str):
     from django.http import Http404
     from django.shortcuts import get_object_or_404
 
-    from risk.models import ScenarioRaster
+    from risk.analyses.models import ScenarioRaster
 
     if kind not in RASTER_STYLES:
         raise Http404(f"Unknown raster kind {kind!r}.")
@@ -647,7 +647,7 @@ def elevation_json(request, site_id: int):
     """``GET /maps/sites/<id>/elevation.json?lat=&lon=``: the DEM's elevation (m) at a point."""
     from django.shortcuts import get_object_or_404
 
-    from risk.models import Site
+    from risk.sites.models import Site
 
     site = get_object_or_404(Site, pk=site_id)
     return _value_response(
@@ -675,8 +675,8 @@ def site_rasters_json(request, site_id: int):
     from django.shortcuts import get_object_or_404
     from django.urls import reverse
 
-    from risk import selectors
-    from risk.models import Site
+    from risk.analyses import selectors
+    from risk.sites.models import Site
 
     site = get_object_or_404(Site, pk=site_id)
     # The same analysis as the QRA's: the latest finished one.

@@ -6,7 +6,7 @@ from django.shortcuts import get_object_or_404, render
 from django.urls import reverse
 from django.views.decorators.http import require_safe
 
-from risk.models import Site
+from risk.sites.models import Site
 
 
 def site_crs(srid: int) -> dict:

@@ -1,38 +1,37 @@
-"""Celery tasks of the risk app: they take ids and call the pipeline's services.
+"""Celery tasks of the risk app: thin, they take ids and call one service each.
 
 Delivery is at least once (acks late, re-queued when a worker dies); every task is idempotent.
+The services send these by name (``risk.core.queue``) and never import this module.
 """
 
 from celery import shared_task
 
-from . import pipeline, reruns
+from risk.calibration import services as calibration
+from risk.core import queue
+from risk.pipeline import chunks, reruns
 
 
-@shared_task(name="risk.run_chunk", acks_late=True, reject_on_worker_lost=True)
+@shared_task(name=queue.RUN_CHUNK, acks_late=True, reject_on_worker_lost=True)
 def run_chunk(chunk_id: int) -> str:
     """Simulate one chunk of releases of a scenario and store its result once."""
-    return pipeline.chunk_run(chunk_id=chunk_id)
+    return chunks.chunk_run(chunk_id=chunk_id)
 
 
-@shared_task(name="risk.rerun_stale_sites", acks_late=True, reject_on_worker_lost=True)
+@shared_task(name=queue.RERUN_STALE_SITES, acks_late=True, reject_on_worker_lost=True)
 def rerun_stale_sites() -> dict:
     """Periodic (celery beat, ``CELERY_BEAT_SCHEDULE``): re-run the stale sites, only the
     scenarios whose inputs changed. Idempotent: each site is re-checked under a row lock."""
     return reruns.stale_sites_rerun()
 
 
-@shared_task(name="risk.calibration_evaluate", acks_late=True, reject_on_worker_lost=True)
+@shared_task(name=queue.CALIBRATION_EVALUATE, acks_late=True, reject_on_worker_lost=True)
 def calibration_evaluate(evaluation_id: int) -> str:
     """Score one parameter set of a calibration run, store it once, and, when its batch is
-    complete, plan and send the next batch (``risk.calibration``)."""
-    from . import calibration
-
+    complete, plan and send the next batch (``risk.calibration.services``)."""
     return calibration.evaluation_run(evaluation_id=evaluation_id)
 
 
-@shared_task(name="risk.calibration_advance", acks_late=True, reject_on_worker_lost=True)
+@shared_task(name=queue.CALIBRATION_ADVANCE, acks_late=True, reject_on_worker_lost=True)
 def calibration_advance(run_id: int) -> int:
     """Resume a calibration run: re-send its pending evaluations or plan the next batch."""
-    from . import calibration
-
     return calibration.calibration_enqueue(run_id=run_id)

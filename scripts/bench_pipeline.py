@@ -26,8 +26,11 @@ django.setup()
 from django.core.management import call_command  # noqa: E402
 from django.test import Client  # noqa: E402
 
-from risk import pipeline, services  # noqa: E402
-from risk.models import Analysis, Site, Status  # noqa: E402
+from risk.analyses import services as analysis_services  # noqa: E402
+from risk.analyses.models import Analysis  # noqa: E402
+from risk.core.status import Status  # noqa: E402
+from risk.sites import services as site_services  # noqa: E402
+from risk.sites.models import Site  # noqa: E402
 from rockrisk.celery import app  # noqa: E402
 
 
@@ -71,9 +74,9 @@ def stop_workers(procs) -> None:
 
 
 def analyse(site: Site) -> tuple[float, Analysis]:
-    analysis = services.analysis_request(site=site)
+    analysis = analysis_services.analysis_request(site=site)
     started = time.perf_counter()
-    pipeline.analysis_enqueue(analysis.id)
+    analysis_services.analysis_enqueue(analysis.id)
     while True:
         analysis.refresh_from_db()
         if analysis.status in (Status.DONE, Status.FAILED):
@@ -117,7 +120,7 @@ def bench_qra_endpoint(n_sections: int = 100, repeats: int = 30) -> dict:
     step = (xmax - xmin - 20) / (n_sections - existing)
     for k in range(n_sections - existing):
         x0 = xmin + 10 + k * step
-        services.trail_section_create(
+        site_services.trail_section_create(
             site=site,
             name=f"Bench {k:03d}",
             visitors_per_day=500.0,

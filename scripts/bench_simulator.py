@@ -8,7 +8,7 @@ Scenes
      releases, every fragment flown (tracking "full": a kernel speed benchmark)
   c  the Foj quarry scene (simulator/scenes/foj.yaml), 21 blocks per event
   d  (only with ROCKRISK_REAL_DEM=/path/avaGar_5m.tif) releases on the real DEM's cliffs
-  e  (on request: --scenes e) the synthetic demo site (risk.demo_terrain, 2 m cells), 2 m3
+  e  (on request: --scenes e) the synthetic demo site (risk.sites.demo_terrain, 2 m cells), 2 m3
      blocks from the three cliff sources, rolling friction mu_r 0.45 (rolling_hop 1 m),
      fragmentation off
 
@@ -85,7 +85,7 @@ def scene_d():
 def scene_e():
     import numpy as np
 
-    from risk.demo_terrain import demo_dem, demo_sources
+    from risk.sites.demo_terrain import demo_dem, demo_sources
     from simulator import Material, Releases, SimulationParams, Terrain
 
     dem = demo_dem(cell_size=2.0)

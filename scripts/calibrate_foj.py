@@ -127,7 +127,7 @@ def parse(argv=None):
     ap.add_argument(
         "--celery",
         action="store_true",
-        help="run through risk.calibration: one Celery task per evaluation",
+        help="run through risk.calibration.services: one Celery task per evaluation",
     )
     ap.add_argument("--workers", type=int, default=2, help="with --celery: worker processes")
     ap.add_argument("--json", help="write the full report (with every evaluation) here")
@@ -180,8 +180,8 @@ def _celery(args, target, weights, settings, ranges, references):
     import django
 
     django.setup()
-    from risk import calibration
-    from risk.models import Status
+    from risk.calibration import services as calibration
+    from risk.core.status import Status
     from rockrisk.celery import app
 
     search = {k: v for k, v in dataclasses.asdict(settings).items() if k != "seed"}

@@ -1,5 +1,5 @@
 """Serializers: thin; GeoJSON in EPSG:4326 on the way out, any SRID on the way in; writes go
-through ``risk.services``."""
+through the services (``risk.sites.services``)."""
 
 from __future__ import annotations
 
@@ -10,8 +10,10 @@ from rest_framework import serializers
 from rest_framework_gis.fields import GeometryField
 from rest_framework_gis.serializers import GeoFeatureModelSerializer
 
-from risk import selectors, services
-from risk.models import Analysis, Deposit, Fence, Scenario, Site, SourceArea, TrailSection
+from risk.analyses import selectors as analysis_selectors
+from risk.analyses.models import Analysis, Deposit, Scenario
+from risk.sites import services as site_services
+from risk.sites.models import Fence, Site, SourceArea, TrailSection
 
 WGS84 = 4326
 
@@ -55,7 +57,7 @@ class ProgressField(serializers.Field):
         super().__init__(**kwargs)
 
     def to_representation(self, value):
-        return selectors.progress_of(value)
+        return analysis_selectors.progress_of(value)
 
 
 class AnalysisSerializer(serializers.ModelSerializer):
@@ -154,7 +156,7 @@ class _FeatureSerializer(GeoFeatureModelSerializer):
     def update(self, instance, validated_data):
         validated_data.pop("site", None)
         try:
-            return services.site_feature_update(instance=instance, **validated_data)
+            return site_services.site_feature_update(instance=instance, **validated_data)
         except DjangoValidationError as exc:
             raise django_errors(exc) from exc
 
@@ -162,7 +164,7 @@ class _FeatureSerializer(GeoFeatureModelSerializer):
 class TrailSectionSerializer(_FeatureSerializer):
     geom = WGS84GeometryField()
     length_m = serializers.SerializerMethodField(help_text="Length in the site CRS (m).")
-    create_service = staticmethod(services.trail_section_create)
+    create_service = staticmethod(site_services.trail_section_create)
 
     class Meta:
         model = TrailSection
@@ -186,7 +188,7 @@ class TrailSectionSerializer(_FeatureSerializer):
 class FenceSerializer(_FeatureSerializer):
     geom = WGS84GeometryField()
     length_m = serializers.SerializerMethodField(help_text="Length in the site CRS (m).")
-    create_service = staticmethod(services.fence_create)
+    create_service = staticmethod(site_services.fence_create)
 
     class Meta:
         model = Fence
@@ -202,7 +204,7 @@ class FenceSerializer(_FeatureSerializer):
 class SourceAreaSerializer(_FeatureSerializer):
     geom = WGS84GeometryField()
     area_m2 = serializers.SerializerMethodField(help_text="Area in the site CRS (m2).")
-    create_service = staticmethod(services.source_area_create)
+    create_service = staticmethod(site_services.source_area_create)
 
     class Meta:
         model = SourceArea

@@ -12,10 +12,13 @@ from rest_framework.decorators import action
 from rest_framework.exceptions import ValidationError
 from rest_framework.response import Response
 
-from risk import selectors, services
-from risk.models import Fence, Scenario, Site, SourceArea, TrailSection
-
-from . import serializers
+from risk.analyses import selectors as analysis_selectors
+from risk.analyses import services as analysis_services
+from risk.analyses.models import Scenario
+from risk.api import serializers
+from risk.qra import selectors as qra_selectors
+from risk.sites import services as site_services
+from risk.sites.models import Fence, Site, SourceArea, TrailSection
 
 _TRUE = {"1", "true", "yes", "on"}
 _FALSE = {"0", "false", "no", "off"}
@@ -73,10 +76,10 @@ class SiteViewSet(viewsets.ReadOnlyModelViewSet):
         return serializers.SiteSerializer
 
     def list(self, request, *args, **kwargs):
-        return Response(self.get_serializer(selectors.site_list(), many=True).data)
+        return Response(self.get_serializer(analysis_selectors.site_list(), many=True).data)
 
     def retrieve(self, request, *args, **kwargs):
-        site = selectors.site_detail(site=self.get_object())
+        site = analysis_selectors.site_detail(site=self.get_object())
         return Response(self.get_serializer(site).data)
 
     @extend_schema(
@@ -116,7 +119,9 @@ class SiteViewSet(viewsets.ReadOnlyModelViewSet):
     @action(detail=True)
     def analyses(self, request, pk=None):
         site = self.get_object()
-        queryset = selectors.analyses_with_progress(site.analyses.order_by("-created", "-id"))
+        queryset = analysis_selectors.analyses_with_progress(
+            site.analyses.order_by("-created", "-id")
+        )
         return Response(serializers.AnalysisSerializer(queryset, many=True).data)
 
     @extend_schema(
@@ -129,7 +134,7 @@ class SiteViewSet(viewsets.ReadOnlyModelViewSet):
         site = self.get_object()
         analysis_id = integer(request, "analysis")
         analysis = get_object_or_404(site.analyses, pk=analysis_id) if analysis_id else None
-        queryset = selectors.scenarios_of(site=site, analysis=analysis)
+        queryset = analysis_selectors.scenarios_of(site=site, analysis=analysis)
         return Response(serializers.ScenarioSerializer(queryset, many=True).data)
 
     @extend_schema(
@@ -141,7 +146,7 @@ class SiteViewSet(viewsets.ReadOnlyModelViewSet):
     def analyse(self, request, pk=None):
         site = self.get_object()
         try:
-            analysis = services.analysis_start(site=site, user=request.user)
+            analysis = analysis_services.analysis_start(site=site, user=request.user)
         except DjangoValidationError as exc:
             raise serializers.django_errors(exc) from exc
         scenarios = analysis.scenarios.count()
@@ -163,7 +168,7 @@ class SiteViewSet(viewsets.ReadOnlyModelViewSet):
     def qra(self, request, pk=None):
         site = self.get_object()
         return Response(
-            selectors.site_qra(
+            qra_selectors.site_qra(
                 site=site,
                 fragmentation=flag(request, "fragmentation", True),
                 fences=flag(request, "fences", False),
@@ -179,7 +184,9 @@ class SiteViewSet(viewsets.ReadOnlyModelViewSet):
     def fence_reduction(self, request, pk=None):
         site = self.get_object()
         return Response(
-            selectors.fence_reduction(site=site, fragmentation=flag(request, "fragmentation", True))
+            qra_selectors.fence_reduction(
+                site=site, fragmentation=flag(request, "fragmentation", True)
+            )
         )
 
     @extend_schema(
@@ -191,7 +198,7 @@ class SiteViewSet(viewsets.ReadOnlyModelViewSet):
     def trajectories(self, request, pk=None):
         site = self.get_object()
         return Response(
-            selectors.trajectories_feature_collection(
+            analysis_selectors.trajectories_feature_collection(
                 site=site,
                 fragmentation=flag(request, "fragmentation", True),
                 fences=flag(request, "fences", False),
@@ -208,7 +215,7 @@ class SiteViewSet(viewsets.ReadOnlyModelViewSet):
     def deposits(self, request, pk=None):
         site = self.get_object()
         return Response(
-            selectors.deposits_feature_collection(
+            analysis_selectors.deposits_feature_collection(
                 site=site,
                 fragmentation=flag(request, "fragmentation", True),
                 fences=flag(request, "fences", False),
@@ -231,7 +238,7 @@ class _SiteFeatureViewSet(viewsets.ModelViewSet):
         return queryset
 
     def perform_destroy(self, instance):
-        services.site_feature_delete(instance=instance)
+        site_services.site_feature_delete(instance=instance)
 
 
 SITE_FILTER = extend_schema_view(
@@ -252,7 +259,7 @@ class TrailSectionViewSet(_SiteFeatureViewSet):
     @action(detail=True)
     def qra(self, request, pk=None):
         section = get_object_or_404(TrailSection.objects.select_related("site"), pk=pk)
-        return Response(selectors.section_qra(section=section))
+        return Response(qra_selectors.section_qra(section=section))
 
     @extend_schema(
         summary="The section's stored risk over time (before / after each re-run), each with "
@@ -269,7 +276,7 @@ class TrailSectionViewSet(_SiteFeatureViewSet):
             {
                 "section_id": section.pk,
                 "unit": "annual probability of loss of life (1/yr)",
-                "history": selectors.section_risk_history(
+                "history": qra_selectors.section_risk_history(
                     section=section, fragmentation=fragmentation, fences=fences
                 ),
             }
@@ -294,7 +301,7 @@ class AnalysisViewSet(viewsets.ReadOnlyModelViewSet):
     serializer_class = serializers.AnalysisSerializer
 
     def get_queryset(self):
-        return selectors.analyses_with_progress().order_by("-created", "-id")
+        return analysis_selectors.analyses_with_progress().order_by("-created", "-id")
 
 
 @extend_schema_view(list=extend_schema(parameters=[OpenApiParameter("analysis", OpenApiTypes.INT)]))

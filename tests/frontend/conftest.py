@@ -2,12 +2,12 @@
 
 The site's inputs (DEM, source, sections, fence, volume classes, magnitude-frequency table,
 vulnerability) and the analysis with its scenario matrix and chunks are created by
-``risk.services``; the results of the chunks are then written as the pipeline writes them
-(``SectionChunkResult`` per chunk and section, aggregated into ``SectionReach`` with
-``risk.reach``; deposits; scenario rasters as GeoTIFFs), with counts chosen so that the fences
-lower the risk of two sections and fragmentation raises it. No simulation runs: these tests are
-about what the page shows for stored results; the QRA numbers come from the real selectors
-through the real API.
+``risk.sites.services`` and ``risk.analyses.services``; the results of the chunks are then
+written as the pipeline writes them (``SectionChunkResult`` per chunk and section, aggregated
+into ``SectionReach`` with ``risk.analyses.reach``; deposits; scenario rasters as GeoTIFFs),
+with counts chosen so that the fences lower the risk of two sections and fragmentation raises
+it. No simulation runs: these tests are about what the page shows for stored results; the QRA
+numbers come from the real selectors through the real API.
 """
 
 from __future__ import annotations
@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from risk.core.status import Status
 
 # The synthetic site: 200 x 150 cells of 2 m in EPSG:2056 (Swiss LV95), a slope falling south
 # with a gully, x 2 600 000..2 600 400 m, y 1 200 000..1 200 300 m.
@@ -147,7 +149,10 @@ def build_analysed_site(
     from django.contrib.gis.geos import LineString, Point, Polygon
     from django.utils import timezone
 
-    from risk import models, reach, services
+    from risk import models
+    from risk.analyses import reach
+    from risk.analyses import services as analysis_services
+    from risk.sites import services
 
     dem_path = write_geotiff(work_dir / "input" / "dem.tif", dem_array())
     site = services.site_create(
@@ -193,9 +198,9 @@ def build_analysed_site(
     for vc, (*_rest, v) in zip(classes, class_rows, strict=True):
         services.vulnerability_set(volume_class=vc, value=v)
 
-    analysis = services.analysis_request(site=site)
+    analysis = analysis_services.analysis_request(site=site)
     now = timezone.now()
-    models.Analysis.objects.filter(pk=analysis.pk).update(status=models.Status.RUNNING, started=now)
+    models.Analysis.objects.filter(pk=analysis.pk).update(status=Status.RUNNING, started=now)
     rng = np.random.default_rng(7)
     scenarios = list(
         models.Scenario.objects.filter(analysis=analysis).select_related("volume_class")
@@ -278,13 +283,13 @@ def build_analysed_site(
             )
         write_trajectories(scenario, k)
         models.Chunk.objects.filter(scenario=scenario).update(
-            status=models.Status.DONE, finished=now
+            status=Status.DONE, finished=now
         )
         models.Scenario.objects.filter(pk=scenario.pk).update(
-            status=models.Status.DONE, chunks_done=len(chunks), started=now, finished=now
+            status=Status.DONE, chunks_done=len(chunks), started=now, finished=now
         )
     models.Analysis.objects.filter(pk=analysis.pk).update(
-        status=models.Status.DONE, finished=timezone.now()
+        status=Status.DONE, finished=timezone.now()
     )
     analysis.refresh_from_db()
     return AnalysedSite(site=site, analysis=analysis, sections=sections, scenarios=scenarios)
@@ -295,7 +300,7 @@ def write_trajectories(scenario, klass: int) -> list[list[tuple[float, float, fl
     from the source down the slope, ``TRAJECTORY_BASE + klass`` of them."""
     import json
 
-    from risk.pipeline import trajectories_path
+    from risk.analyses.storage import trajectories_path
 
     lines = []
     for i in range(TRAJECTORY_BASE + klass):
@@ -320,7 +325,8 @@ def spread_fragments(analysed: AnalysedSite, max_fragments: int = 46) -> None:
     """Give every section's reach in fragmental scenarios counts for f = 1..max_fragments
     (a big block shattering into dozens of pieces), from one chunk of 1,000 releases, and
     keep the stored reach consistent (distribution, mean widths, chunk sums)."""
-    from risk import models, reach
+    from risk import models
+    from risk.analyses import reach
 
     rows = models.SectionReach.objects.filter(
         scenario__analysis=analysed.analysis, scenario__fragmentation=True

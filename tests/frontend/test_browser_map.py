@@ -266,6 +266,7 @@ def test_admin_starts_an_analysis_and_sees_its_progress(
     test moves the progress itself. Progress comes from polling the API. The state waited for
     is the stable one (running: handed to the workers), not a transient one a poll can overwrite."""
     from risk import models
+    from risk.core.status import Status
 
     page, log = new_page()
     open_map(page, live_server, analysed.site, username="admin")
@@ -280,7 +281,7 @@ def test_admin_starts_an_analysis_and_sees_its_progress(
     assert sorted(broker_queue.args("risk.run_chunk")) == [c.pk for c in chunks]
     # half the chunks done: the poll shows it
     models.Chunk.objects.filter(pk__in=[c.pk for c in chunks[: len(chunks) // 2]]).update(
-        status=models.Status.DONE
+        status=Status.DONE
     )
     page.wait_for_function("() => document.getElementById('analysis-progress').value === 50")
     assert any(url.endswith(f"/api/analyses/{analysis.pk}/") for url in log.requests)

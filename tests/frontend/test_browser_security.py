@@ -232,7 +232,7 @@ def test_admin_pages_of_the_risk_app_work_under_the_csp(new_page, live_server, a
     """The inventory upload form, its preview (a template with an inline <style>: the one
     exception of the policy, for styles under /admin/ only), the fit's page with its SVG plot,
     and the admin's own scripts (the action bar, the date widgets)."""
-    from risk import inventory as inventories
+    from risk.inventory import accepting as inventories
     from risk.models import Inventory, MagnitudeFrequencyFit
 
     site = analysed.site

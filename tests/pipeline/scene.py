@@ -56,7 +56,7 @@ def write_dem(path: Path) -> Path:
 
 
 def build_site(tmp_dir: Path, name: str = "Pipeline plane"):
-    from risk import services
+    from risk.sites import services
 
     dem = write_dem(tmp_dir / "plane.tif")
     site = services.site_create(name=name, dem_path=dem, parameters=PARAMETERS, is_synthetic=True)

@@ -10,8 +10,16 @@ import time
 import numpy as np
 import pytest
 
-from risk import pipeline, services
-from risk.models import Chunk, Deposit, Scenario, SectionChunkResult, SectionReach, Status
+from risk.analyses import inputs, selectors
+from risk.analyses import services as analysis_services
+from risk.core.status import Status
+from risk.models import (
+    Chunk,
+    Deposit,
+    Scenario,
+    SectionChunkResult,
+    SectionReach,
+)
 from tests.pipeline.scene import build_site
 
 pytestmark = [pytest.mark.celery_worker, pytest.mark.django_db(transaction=True)]
@@ -58,13 +66,13 @@ def snapshot(analysis) -> dict:
 
 
 def run_analysis(site, n_workers_started: list | None = None):
-    analysis = services.analysis_request(site=site)
-    pipeline.analysis_enqueue(analysis.id)
+    analysis = analysis_services.analysis_request(site=site)
+    analysis_services.analysis_enqueue(analysis.id)
     return analysis
 
 
 def test_small_site_end_to_end_matches_the_simulator_run_directly(start_worker, media, tmp_path):
-    from risk import reach
+    from risk.analyses import reach
     from simulator import simulate
 
     site = build_site(tmp_path)
@@ -74,11 +82,11 @@ def test_small_site_end_to_end_matches_the_simulator_run_directly(start_worker, 
     scenarios = Scenario.objects.filter(analysis=analysis)
     assert scenarios.count() == 2 * 2 * 2
     assert all(s.chunks_done == s.chunks_total == 6 for s in scenarios)
-    assert pipeline.analysis_progress(analysis)["fraction"] == 1.0
+    assert selectors.analysis_progress(analysis)["fraction"] == 1.0
 
     # one scenario recomputed here, in this process, in one call: same P_f(X/D) and W_f
     scenario = scenarios.get(volume_class__order=1, fragmentation=True, fences=False)
-    terrain, releases, params, fences, lines, sections = pipeline.scenario_inputs(scenario)
+    terrain, releases, params, fences, lines, sections = inputs.scenario_inputs(scenario)
     direct = simulate(
         terrain,
         releases,
@@ -120,7 +128,7 @@ def test_a_chunk_delivered_twice_counts_once(start_worker, media, tmp_path):
     from risk.tasks import run_chunk
 
     site = build_site(tmp_path)
-    analysis = services.analysis_request(site=site)
+    analysis = analysis_services.analysis_request(site=site)
     chunk = Chunk.objects.filter(scenario__analysis=analysis).order_by("id").first()
     start_worker(concurrency=2)
     first, second = run_chunk.delay(chunk.id), run_chunk.delay(chunk.id)

@@ -8,8 +8,18 @@ from __future__ import annotations
 
 import pytest
 
-from risk import selectors, services
-from risk.models import Analysis, Chunk, Deposit, RiskSnapshot, Scenario, Site, Status
+from risk.analyses import selectors as analysis_selectors
+from risk.core.status import Status
+from risk.models import (
+    Analysis,
+    Chunk,
+    Deposit,
+    RiskSnapshot,
+    Scenario,
+    Site,
+)
+from risk.qra import selectors
+from risk.sites import services
 from risk.tasks import rerun_stale_sites
 from tests.pipeline.scene import build_site
 from tests.pipeline.test_pipeline import run_analysis, snapshot, wait_done
@@ -61,7 +71,7 @@ def test_a_stale_site_is_rerun_by_the_periodic_task_simulating_only_what_changed
             assert scenario.reused_from.analysis_id == first.pk
             assert all(c.attempts == 0 and not c.worker for c in chunks)
     assert (
-        selectors.analyses_with_progress(Analysis.objects.filter(pk=second.pk)).get().chunks_done
+        analysis_selectors.analyses_with_progress(Analysis.objects.filter(pk=second.pk)).get().chunks_done
         == 48
     )
 

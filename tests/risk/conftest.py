@@ -53,7 +53,7 @@ def admin_client(admin_user):
 
 @pytest.fixture
 def site_with_classes(site):
-    from risk import services
+    from risk.sites import services
 
     services.volume_classes_replace(
         site=site,

@@ -16,6 +16,7 @@ from django.contrib.gis.geos import LineString, Point, Polygon
 from factory.django import DjangoModelFactory
 
 from risk import models
+from risk.core.status import Status
 
 X0, Y0 = 2_600_000.0, 1_200_100.0  # top-left corner (m, EPSG:2056)
 CELL = 2.0  # m
@@ -248,7 +249,7 @@ def done_analysis(site, sections, reach=THESIS_REACH, n_chunks: int = 4, per_chu
     from django.utils import timezone
 
     analysis = models.Analysis.objects.create(
-        site=site, status=models.Status.DONE, finished=timezone.now()
+        site=site, status=Status.DONE, finished=timezone.now()
     )
     classes = list(site.volume_classes.order_by("order"))
     for (fragmentation, fences), rows in reach.items():
@@ -262,7 +263,7 @@ def done_analysis(site, sections, reach=THESIS_REACH, n_chunks: int = 4, per_chu
                 n_releases=n_chunks * per_chunk,
                 seed=1,
                 chunk_size=per_chunk,
-                status=models.Status.DONE,
+                status=Status.DONE,
                 chunks_total=n_chunks,
                 chunks_done=n_chunks,
             )
@@ -300,7 +301,7 @@ def done_analysis(site, sections, reach=THESIS_REACH, n_chunks: int = 4, per_chu
 def thesis_site(site, n_sections: int = 1):
     """``site`` with the thesis' classes, N_i (active table) and V, and ``n_sections``
     sections of f_p = 1400 persons/day."""
-    from risk import services
+    from risk.sites import services
 
     services.volume_classes_replace(
         site=site,

@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 from django.core.files.uploadedfile import SimpleUploadedFile
 
-from risk import services
+from risk.analyses import services as analysis_services
 from risk.models import (
     Fence,
     MagnitudeFrequencyTable,
@@ -256,7 +256,7 @@ def test_analyse_site_action_requests_and_enqueues(
 
 def test_analyses_are_read_only_with_progress(admin_client, site_with_classes):
     f.SourceAreaFactory(site=site_with_classes)
-    analysis = services.analysis_request(site=site_with_classes)
+    analysis = analysis_services.analysis_request(site=site_with_classes)
     listing = admin_client.get("/admin/risk/analysis/").content.decode()
     assert "<progress" in listing and "0 / 72 chunks" in listing
     page = admin_client.get(f"/admin/risk/analysis/{analysis.pk}/change/")

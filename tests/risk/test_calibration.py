@@ -9,8 +9,9 @@ import time
 import pytest
 from django.core.exceptions import ValidationError
 
-from risk import calibration
-from risk.models import CalibrationEvaluation, CalibrationRun, Status
+from risk.calibration import services as calibration
+from risk.core.status import Status
+from risk.models import CalibrationEvaluation, CalibrationRun
 from simulator import calibration as cal
 from simulator import simulate
 from simulator.scene import scene_from_dict

@@ -7,7 +7,7 @@ import itertools
 import numpy as np
 import pytest
 
-from risk.demo_terrain import (
+from risk.sites.demo_terrain import (
     DEMO_CRS,
     demo_dem,
     demo_extent,

@@ -12,8 +12,8 @@ from pathlib import Path
 import pytest
 from django.core.exceptions import ValidationError
 
-from risk import importers
 from risk.models import Fence, SourceArea, TrailSection
+from risk.sites import importers
 from tests.risk import factories as f
 
 pytestmark = pytest.mark.django_db

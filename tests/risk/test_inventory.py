@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import datetime as dt
 import json
-import re
 import subprocess
 from pathlib import Path
 
@@ -15,8 +14,8 @@ import pytest
 from django.core.exceptions import ValidationError
 from django.core.files.uploadedfile import SimpleUploadedFile
 
-from risk import inventory as inv
-from risk import mf_fit
+from risk.inventory import accepting, fitting, mf_fit
+from risk.inventory.preview import inventory_preview
 from risk.models import (
     DepositFragment,
     FenceInterception,
@@ -26,6 +25,7 @@ from risk.models import (
     MagnitudeFrequencyTable,
     Site,
 )
+from tests import svgs
 from tests.risk import factories as f
 
 pytestmark = pytest.mark.django_db
@@ -50,7 +50,7 @@ def write_csv(path: Path, header: str, *lines: str) -> Path:
 
 @pytest.fixture
 def inventory(site):
-    return inv.inventory_create(
+    return accepting.inventory_create(
         site=site,
         name="Cliff record",
         observation_start=dt.date(2000, 1, 1),
@@ -59,12 +59,12 @@ def inventory(site):
 
 
 def preview_events(site, inventory, path, **kwargs):
-    return inv.inventory_preview(site=site, inventory=inventory, path=path, kind="events", **kwargs)
+    return inventory_preview(site=site, inventory=inventory, path=path, kind="events", **kwargs)
 
 
 def assert_nothing_written(inventory, preview):
     with pytest.raises(ValidationError):
-        inv.inventory_accept(preview=preview)
+        accepting.inventory_accept(preview=preview)
     assert not InventoryEvent.objects.exists() and not DepositFragment.objects.exists()
     inventory.refresh_from_db()
     assert not inventory.accepted
@@ -94,7 +94,7 @@ def test_csv_events_preview_writes_nothing_and_accept_stores_them_and_marks_the_
     site.refresh_from_db()
     assert site.stale is False
 
-    saved = inv.inventory_accept(preview=preview)
+    saved = accepting.inventory_accept(preview=preview)
     assert len(saved) == 2
     event = InventoryEvent.objects.get(label="2017")
     assert event.volume_m3 == 1.5 and event.ibsd == [0.5, 1.0]
@@ -114,7 +114,7 @@ def test_missing_and_unknown_columns_are_named_and_block_every_row(site, invento
     assert "unknown columns ['size_m3', 'when']" in text
     assert preview.valid_rows == []
     with pytest.raises(ValidationError, match="missing required columns"):
-        inv.inventory_accept(preview=preview, accept_valid_rows=True)
+        accepting.inventory_accept(preview=preview, accept_valid_rows=True)
     assert not InventoryEvent.objects.exists()
 
 
@@ -194,9 +194,9 @@ def test_accept_valid_rows_stores_only_the_valid_rows(site, inventory, tmp_path)
     assert [r.valid for r in preview.rows] == [True, False, False, True, False]
     assert "label: 'a' is already used by row 1" in preview.rows[4].errors
     with pytest.raises(ValidationError, match="3 rows have errors; nothing was stored"):
-        inv.inventory_accept(preview=preview)
+        accepting.inventory_accept(preview=preview)
     assert not InventoryEvent.objects.exists()
-    saved = inv.inventory_accept(preview=preview, accept_valid_rows=True)
+    saved = accepting.inventory_accept(preview=preview, accept_valid_rows=True)
     assert sorted(e.label for e in saved) == ["a", "d"]
     assert InventoryEvent.objects.count() == 2
 
@@ -269,7 +269,7 @@ def test_geopackage_events_parse_and_a_layer_without_crs_is_rejected(site, inven
     preview = preview_events(site, inventory, gpkg)
     assert not preview.has_errors, preview.errors
     assert preview.rows[0].values["date_start"] == dt.date(2015, 7, 1)
-    inv.inventory_accept(preview=preview)
+    accepting.inventory_accept(preview=preview)
     assert InventoryEvent.objects.get().source_point.srid == 2056
 
     # a GeoPackage layer without CRS (points from a CSV's x/y, no -a_srs)
@@ -338,9 +338,9 @@ def test_fragments_from_polygons_in_a_geopackage_use_the_area_volume_law(
         srid=2056,
     )
     gpkg = ogr2ogr(source, tmp_path / "frags.gpkg")
-    preview = inv.inventory_preview(site=site, inventory=inventory, path=gpkg, kind="fragments")
+    preview = inventory_preview(site=site, inventory=inventory, path=gpkg, kind="fragments")
     assert not preview.has_errors, preview.errors
-    inv.inventory_accept(preview=preview)
+    accepting.inventory_accept(preview=preview)
     by_law = DepositFragment.objects.get(measured_area_m2__isnull=False)
     assert by_law.measured_area_m2 == pytest.approx(4.0)
     assert by_law.volume_m3 == pytest.approx(0.453 * 4.0**1.494)
@@ -360,7 +360,7 @@ def test_fragment_csv_with_areas_a_stated_law_and_a_chosen_event(site, inventory
         f"{px},{py},2056,-1",
         f"{px},{py},,1",
     )
-    preview = inv.inventory_preview(
+    preview = inventory_preview(
         site=site,
         inventory=inventory,
         path=path,
@@ -372,17 +372,17 @@ def test_fragment_csv_with_areas_a_stated_law_and_a_chosen_event(site, inventory
     assert preview.rows[0].values["volume_law"] == "V = 0.5 * A^1.5"
     assert preview.rows[1].errors == ["area_m2: the area must be > 0 m2, got -1"]
     assert preview.rows[2].errors[0].startswith("crs: no CRS")
-    inv.inventory_accept(preview=preview, accept_valid_rows=True)
+    accepting.inventory_accept(preview=preview, accept_valid_rows=True)
     assert DepositFragment.objects.count() == 1
 
 
 def test_fragments_need_an_event(site, inventory, event, tmp_path):
     px, py = xy(40, 40)
     path = write_csv(tmp_path / "frags.csv", "x,y,crs,volume_m3", f"{px},{py},2056,1")
-    preview = inv.inventory_preview(site=site, inventory=inventory, path=path, kind="fragments")
+    preview = inventory_preview(site=site, inventory=inventory, path=path, kind="fragments")
     assert "missing required columns: event" in preview.file_errors[0]
     path = write_csv(tmp_path / "f2.csv", "event,x,y,crs,volume_m3", f"1999,{px},{py},2056,1")
-    preview = inv.inventory_preview(site=site, inventory=inventory, path=path, kind="fragments")
+    preview = inventory_preview(site=site, inventory=inventory, path=path, kind="fragments")
     assert preview.rows[0].errors == ["event: the inventory has no event '1999'"]
 
 
@@ -394,7 +394,7 @@ def test_fragments_need_an_event(site, inventory, event, tmp_path):
 def test_fence_counts(site_with_classes, tmp_path):
     site = site_with_classes
     fence = f.FenceFactory(site=site, name="F1")
-    inventory = inv.inventory_create(
+    inventory = accepting.inventory_create(
         site=site,
         name="fences",
         observation_start=dt.date(2002, 1, 1),
@@ -410,13 +410,13 @@ def test_fence_counts(site_with_classes, tmp_path):
         f"F1,2002-01-01,{FUTURE},3,,,",
         "F1,2002-01-01,2011-12-31,3,<=0.05,0.1,0.2",
     )
-    preview = inv.inventory_preview(site=site, inventory=inventory, path=path, kind="fences")
+    preview = inventory_preview(site=site, inventory=inventory, path=path, kind="fences")
     assert [r.valid for r in preview.rows] == [True, True, False, False, False, False]
     assert preview.rows[2].errors == [f"fence: site {site.name!r} has no fence 'F9'"]
     assert preview.rows[3].errors == ["blocks: the count must be an integer >= 0, got -3"]
     assert "is in the future" in preview.rows[4].errors[0]
     assert "not both" in preview.rows[5].errors[0]
-    inv.inventory_accept(preview=preview, accept_valid_rows=True)
+    accepting.inventory_accept(preview=preview, accept_valid_rows=True)
     counts = FenceInterception.objects.filter(fence=fence).order_by("blocks")
     assert [c.blocks for c in counts] == [9, 120]
     assert counts[1].volume_range() == (0.0, 0.05)
@@ -429,7 +429,7 @@ def test_fence_counts(site_with_classes, tmp_path):
 
 
 def _synthetic_inventory(site, b=0.7, v_min=0.05, n=400, seed=3) -> Inventory:
-    inventory = inv.inventory_create(
+    inventory = accepting.inventory_create(
         site=site,
         name="synthetic",
         observation_start=dt.date(2000, 1, 1),
@@ -457,7 +457,7 @@ def test_fit_recovers_the_exponent_and_nothing_changes_until_accepted(site_with_
     old = f.MagnitudeFrequencyTableFactory(site=site, version=1, is_active=True)
     Site.objects.filter(pk=site.pk).update(stale=False)
     inventory = _synthetic_inventory(site)
-    fit = inv.mf_fit_create(site=site, inventories=[inventory], v_min=0.05)
+    fit = fitting.mf_fit_create(site=site, inventories=[inventory], v_min=0.05)
     assert abs(fit.b - 0.7) < 3 * fit.b_standard_error
     assert fit.n_events == 400 and fit.observation_years == pytest.approx(20.0, abs=0.01)
     assert fit.a == pytest.approx(400 / fit.observation_years * 0.05**fit.b, rel=1e-6)
@@ -472,7 +472,7 @@ def test_fit_recovers_the_exponent_and_nothing_changes_until_accepted(site_with_
     site.refresh_from_db()
     assert not site.stale
 
-    table = inv.mf_fit_accept(fit=fit)
+    table = fitting.mf_fit_accept(fit=fit)
     assert table.version == 2 and table.is_active
     assert MagnitudeFrequencyTable.objects.get(site=site, is_active=True) == table
     rows = {r.volume_class.label: r.annual_frequency for r in table.rows.all()}
@@ -481,7 +481,7 @@ def test_fit_recovers_the_exponent_and_nothing_changes_until_accepted(site_with_
     site.refresh_from_db()
     assert fit.accepted_table == table and site.stale
     with pytest.raises(ValidationError, match="already accepted"):
-        inv.mf_fit_accept(fit=fit)
+        fitting.mf_fit_accept(fit=fit)
 
 
 def test_fit_counts_fence_blocks_with_volumes_over_their_own_period(site_with_classes):
@@ -503,18 +503,18 @@ def test_fit_counts_fence_blocks_with_volumes_over_their_own_period(site_with_cl
         observation_end=dt.date(2019, 12, 31),
         blocks=99,
     )
-    sample = inv.fit_sample([inventory])
+    sample = fitting.fit_sample([inventory])
     assert len(sample) == 80
     fence_events = [(v, y) for v, y in sample if v == pytest.approx(0.5**0.5 * 0.05**0.5)]
     assert len(fence_events) == 30 and fence_events[0][1] == pytest.approx(10.0, abs=0.01)
-    fit = inv.mf_fit_create(site=site, inventories=[inventory], v_min=0.05)
+    fit = fitting.mf_fit_create(site=site, inventories=[inventory], v_min=0.05)
     assert fit.n_events_total == 80
 
 
 def test_fit_refuses_unaccepted_inventories_and_changed_classes(site_with_classes, inventory):
     with pytest.raises(ValidationError, match="has not been accepted"):
-        inv.mf_fit_create(site=site_with_classes, inventories=[inventory])
-    fit = inv.mf_fit_create(
+        fitting.mf_fit_create(site=site_with_classes, inventories=[inventory])
+    fit = fitting.mf_fit_create(
         site=site_with_classes, inventories=[_synthetic_inventory(site_with_classes)], v_min=0.05
     )
     vc = site_with_classes.volume_classes.get(label=">500")
@@ -522,7 +522,7 @@ def test_fit_refuses_unaccepted_inventories_and_changed_classes(site_with_classe
     vc.save()
     site_with_classes.volume_classes.filter(label="50-500").update(upper_m3=400.0)
     with pytest.raises(ValidationError, match="volume classes changed"):
-        inv.mf_fit_accept(fit=fit)
+        fitting.mf_fit_accept(fit=fit)
 
 
 # --------------------------------------------------------------------------------------------
@@ -561,10 +561,10 @@ def test_previews_nobody_accepted_are_swept_on_the_next_upload(admin_client, inv
     import os
     import time
 
-    from risk.admin import _upload_folder
+    from risk.admin.inventory import upload_folder
 
     settings.ROCKRISK_UPLOAD_RETENTION_S = 3600
-    folder = _upload_folder()
+    folder = upload_folder()
     fresh = folder / ("1" * 32 + "-fresh.csv")
     old = folder / ("0" * 32 + "-old.csv")
     for path in (old, fresh):
@@ -598,10 +598,12 @@ def test_admin_fit_page_plots_beside_the_active_table_and_accepts(admin_client, 
     fit = MagnitudeFrequencyFit.objects.get()
     assert response["Location"].endswith(f"/admin/risk/magnitudefrequencyfit/{fit.pk}/change/")
     page = admin_client.get(response["Location"]).content.decode()
-    assert "<svg" in page and 'class="law"' in page and 'class="event"' in page
+    plot = svgs.figure(page)
+    assert svgs.group(plot, "law") is not None and svgs.group(plot, "law-extrapolated") is not None
     assert "active table v1" in page and "Accept as new version" in page
     assert "cdn" not in page.lower()
-    assert len(re.findall(r'<circle class="event"', page)) == 60
+    assert svgs.points(plot, "events") == 60  # every event of the inventory is plotted
+    assert "volume V (m3)" in svgs.texts(plot) and "events: empirical N(>=V)" in svgs.texts(plot)
     response = admin_client.post(f"/admin/risk/magnitudefrequencyfit/{fit.pk}/accept/")
     assert response.status_code == 302
     fit.refresh_from_db()
@@ -612,7 +614,7 @@ def test_admin_fit_page_plots_beside_the_active_table_and_accepts(admin_client, 
 
 def test_admin_accept_action_on_the_fit_list(admin_client, site_with_classes):
     inventory = _synthetic_inventory(site_with_classes, n=40)
-    fit = inv.mf_fit_create(site=site_with_classes, inventories=[inventory])
+    fit = fitting.mf_fit_create(site=site_with_classes, inventories=[inventory])
     response = admin_client.post(
         "/admin/risk/magnitudefrequencyfit/",
         {"action": "accept_as_new_version", "_selected_action": [fit.pk]},

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from risk import mf_fit
+from risk.inventory import mf_fit
 
 #: Thesis table 5.1, events/yr per class (m3).
 TABLE_5_1 = [
@@ -145,3 +145,20 @@ def test_area_volume_law_and_representative_volumes():
 def test_bad_samples_raise(volumes, years, message):
     with pytest.raises(mf_fit.FitError, match=message):
         mf_fit.fit_power_law(volumes, years, v_min=1.0)
+
+
+def test_the_exceedance_plot_draws_the_events_the_law_and_the_table_steps():
+    from tests import svgs
+
+    volumes, frequencies = mf_fit.empirical_exceedance([0.2, 0.5, 1.0, 3.0, 8.0], 10.0)
+    table = [(0.0, 0.5, 0.3), (0.5, 5.0, 0.05), (5.0, None, 0.01)]
+    svg = mf_fit.exceedance_svg(points=(volumes, frequencies), law=(0.2, 0.8, 0.5), table=table)
+    plot = svgs.figure(svg)
+    assert svgs.points(plot, "events") == 5
+    steps = svgs.group(plot, "table").find(f".//{svgs.SVG}path").get("d")
+    assert steps.count("L") == 5  # 0.05..0.5, down, 0.5..5, down, 5..50: one path, 6 vertices
+    assert svgs.group(plot, "law") is not None and svgs.group(plot, "law-extrapolated") is not None
+    texts = svgs.texts(plot)
+    assert "fit N(>V) = 0.2 V^-0.800 (V >= 0.5 m3)" in texts
+    assert "active table, cumulative over classes" in texts and "volume V (m3)" in texts
+    assert plot.get("aria-label") == "Cumulative annual frequency N(>V) against V"

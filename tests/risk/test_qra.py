@@ -1,4 +1,5 @@
-"""risk.qra: the QRA arithmetic, checked against thesis tables 5.3 and 5.4 and by hand."""
+"""risk.qra (exposure, engine, uncertainty, fences): the QRA arithmetic, checked against
+thesis tables 5.3 and 5.4 and by hand."""
 
 from __future__ import annotations
 
@@ -10,20 +11,18 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from risk.qra import (
+from risk.qra.engine import (
     ClassInput,
-    ExposedSection,
     SectionRisk,
-    bootstrap_ci,
     class_risk,
     class_risk_from_exposures,
     expected_fatalities,
-    exposure,
-    fence_reduction,
     fn_curve,
-    persons_in_strip,
     section_risk,
 )
+from risk.qra.exposure import ExposedSection, exposure, persons_in_strip
+from risk.qra.fences import fence_reduction
+from risk.qra.uncertainty import bootstrap_ci
 
 
 def two_significant(x: float) -> float:
@@ -492,7 +491,7 @@ def test_bootstrap_edge_cases():
 
 def test_weighted_mean_of_chunk_risks_is_the_pooled_risk_below_the_cap():
     """Why the bootstrap may average chunk risks: the risk is linear in counts and width sums."""
-    from risk.reach import combine_counts, reach_distribution
+    from risk.analyses.reach import combine_counts, reach_distribution
 
     chunks = [
         ({0: 90, 1: 8, 4: 2}, {0: 0.0, 1: 8.0, 4: 30.0}),
@@ -548,13 +547,15 @@ def test_fence_reduction_rejects_mismatched_sections():
 
 
 def test_the_risk_engine_modules_are_pure():
-    """qra, reach and demo_terrain import neither Django nor a database driver."""
+    """The QRA arithmetic, reach, mf_fit and demo_terrain import neither Django nor a database
+    driver (import-linter checks the imports; this checks what importing them loads)."""
     import subprocess
     import sys
     from pathlib import Path
 
     code = (
-        "import sys, risk.qra, risk.reach, risk.demo_terrain\n"
+        "import sys, risk.qra.engine, risk.qra.exposure, risk.qra.fences, risk.qra.uncertainty\n"
+        "import risk.analyses.reach, risk.inventory.mf_fit, risk.sites.demo_terrain\n"
         "bad = sorted({m.split('.')[0] for m in sys.modules} & {'django', 'psycopg', 'rasterio'})\n"
         "assert not bad, bad\n"
     )

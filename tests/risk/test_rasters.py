@@ -7,7 +7,7 @@ import pytest
 from django.core.exceptions import ValidationError
 from rasterio.transform import Affine
 
-from risk import rasters
+from risk.sites import rasters
 from tests.risk import factories as f
 
 

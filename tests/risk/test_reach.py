@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from risk.reach import (
+from risk.analyses.reach import (
     affected_width,
     combine_counts,
     int_keys,

@@ -14,8 +14,18 @@ import pytest
 from django.db import connection
 from django.utils import timezone
 
-from risk import reruns, services
-from risk.models import Analysis, Chunk, RiskSnapshot, Scenario, Site, Status
+from risk.analyses import services as analysis_services
+from risk.analyses.fingerprints import vulnerability_version
+from risk.core.status import Status
+from risk.models import (
+    Analysis,
+    Chunk,
+    RiskSnapshot,
+    Scenario,
+    Site,
+)
+from risk.pipeline import reruns
+from risk.sites import services
 from tests.risk import factories as f
 
 CLASSES = [
@@ -52,7 +62,7 @@ def built(site):
 def fingerprints(site) -> dict[tuple[str, bool, bool], str]:
     return {
         (s.volume_class.label, s.fragmentation, s.fences): s.input_fingerprint
-        for s in services.scenario_matrix(site=Site.objects.get(pk=site.pk))
+        for s in analysis_services.scenario_matrix(site=Site.objects.get(pk=site.pk))
     }
 
 
@@ -208,20 +218,20 @@ def test_the_dem_and_land_cover_files_are_part_of_every_fingerprint(built, tmp_p
 
 def test_vulnerability_version_follows_the_rows(built):
     small = built.volume_classes.get(label="small")
-    v0 = reruns.vulnerability_version(site=built)
+    v0 = vulnerability_version(site=built)
     services.vulnerability_set(volume_class=small, value=0.4)
-    v1 = reruns.vulnerability_version(site=built)
+    v1 = vulnerability_version(site=built)
     services.vulnerability_set(volume_class=small, value=0.4)
-    assert reruns.vulnerability_version(site=built) == v1 != v0
+    assert vulnerability_version(site=built) == v1 != v0
     services.vulnerability_set(volume_class=small, value=0.4, fragments_min=1, fragments_max=3)
-    assert reruns.vulnerability_version(site=built) != v1
+    assert vulnerability_version(site=built) != v1
 
 
 # --- staleness ------------------------------------------------------------------------------------
 
 
 def test_changes_mark_the_site_stale_with_reasons_and_a_request_clears_them(built):
-    services.analysis_request(site=built)
+    analysis_services.analysis_request(site=built)
     site = Site.objects.get(pk=built.pk)
     assert not site.stale and site.stale_reasons == []
 
@@ -230,7 +240,7 @@ def test_changes_mark_the_site_stale_with_reasons_and_a_request_clears_them(buil
     services.site_feature_update(instance=site.fences.get(), capacity_kj=900.0)
     services.mf_table_activate(table=table)
     services.vulnerability_set(volume_class=site.volume_classes.get(label="large"), value=0.7)
-    services._mark_stale(site, "inventory 3 accepted")  # the inventory's entry point
+    services.site_mark_stale(site, "inventory 3 accepted")  # the inventory's entry point
     site.refresh_from_db()
     assert site.stale
     reasons = [r["reason"] for r in site.stale_reasons]
@@ -243,17 +253,17 @@ def test_changes_mark_the_site_stale_with_reasons_and_a_request_clears_them(buil
     assert all("at" in r for r in site.stale_reasons)
 
     Analysis.objects.update(status=Status.DONE)
-    analysis = services.analysis_request(site=site)
+    analysis = analysis_services.analysis_request(site=site)
     assert [r["reason"] for r in analysis.reasons] == reasons
     assert analysis.mf_table.version == 2
-    assert analysis.vulnerability_version == reruns.vulnerability_version(site=site)
+    assert analysis.vulnerability_version == vulnerability_version(site=site)
     site.refresh_from_db()
     assert not site.stale and site.stale_reasons == []
 
 
 def test_site_save_keeps_the_stale_reasons(built):
     site = Site.objects.get(pk=built.pk)  # a copy loaded before the change
-    services._mark_stale(built, "something")
+    services.site_mark_stale(built, "something")
     services.site_update(site=site, name="renamed")
     site.refresh_from_db()
     assert site.name == "renamed" and site.stale
@@ -266,7 +276,7 @@ def test_site_save_keeps_the_stale_reasons(built):
 def test_a_rerun_reuses_the_unchanged_scenarios_and_sends_only_the_changed_chunks(
     built, sent, django_capture_on_commit_callbacks
 ):
-    first = finish(services.analysis_request(site=built))
+    first = finish(analysis_services.analysis_request(site=built))
     services.site_feature_update(instance=built.fences.get(), capacity_kj=100.0)
 
     with django_capture_on_commit_callbacks(execute=True):
@@ -300,10 +310,10 @@ def test_a_rerun_reuses_the_unchanged_scenarios_and_sends_only_the_changed_chunk
 
 
 def test_a_second_rerun_while_one_runs_does_nothing(built, sent):
-    finish(services.analysis_request(site=built))
+    finish(analysis_services.analysis_request(site=built))
     services.site_feature_update(instance=built.fences.get(), capacity_kj=100.0)
     first = reruns.site_rerun(site=built)
-    services._mark_stale(built, "changed again while running")
+    services.site_mark_stale(built, "changed again while running")
     second = reruns.site_rerun(site=built)
     assert (first.action, second.action) == ("analysis", "busy")
     assert built.analyses.count() == 2
@@ -313,7 +323,7 @@ def test_a_second_rerun_while_one_runs_does_nothing(built, sent):
 @pytest.mark.django_db(transaction=True)
 def test_two_concurrent_reruns_start_one_analysis(sent, media_root):
     site = build(f.SiteFactory())
-    finish(services.analysis_request(site=site))
+    finish(analysis_services.analysis_request(site=site))
     services.site_feature_update(instance=site.fences.get(), capacity_kj=100.0)
     barrier = threading.Barrier(2)
     outcomes: list[str] = []
@@ -335,7 +345,7 @@ def test_two_concurrent_reruns_start_one_analysis(sent, media_root):
 
 
 def test_an_mf_change_only_recomputes_the_risk(built, sent, django_capture_on_commit_callbacks):
-    finish(services.analysis_request(site=built))
+    finish(analysis_services.analysis_request(site=built))
     chunks = Chunk.objects.count()
     services.mf_table_create(site=built, frequencies={"small": 2.0, "large": 0.2}, activate=True)
     with django_capture_on_commit_callbacks(execute=True):
@@ -356,7 +366,7 @@ def test_an_mf_change_only_recomputes_the_risk(built, sent, django_capture_on_co
 def test_an_exposure_change_marks_stale_and_only_recomputes_the_risk(
     built, sent, django_capture_on_commit_callbacks
 ):
-    finish(services.analysis_request(site=built))
+    finish(analysis_services.analysis_request(site=built))
     section = built.trail_sections.get()
     services.site_feature_update(instance=section, name="trail, renamed")
     assert not Site.objects.get(pk=built.pk).stale  # a name is not an input
@@ -375,10 +385,10 @@ def test_the_periodic_task_reruns_stale_analysed_sites_only(built, sent):
     from risk.tasks import rerun_stale_sites
 
     never_analysed = build(f.SiteFactory())
-    services._mark_stale(never_analysed, "new")
+    services.site_mark_stale(never_analysed, "new")
     broken = f.SiteFactory(stale=True)
     Analysis.objects.create(site=broken, status=Status.DONE)  # no classes any more
-    finish(services.analysis_request(site=built))
+    finish(analysis_services.analysis_request(site=built))
     services.site_feature_update(instance=built.fences.get(), capacity_kj=100.0)
 
     outcomes = rerun_stale_sites.apply().get()
@@ -406,10 +416,10 @@ def test_the_beat_schedule_is_installed_by_the_database_scheduler(transactional_
 
 
 def test_the_qra_names_the_versions_it_came_from(built, sent, engineer_client):
-    first = finish(services.analysis_request(site=built))
+    first = finish(analysis_services.analysis_request(site=built))
     body = engineer_client.get(f"/api/sites/{built.pk}/qra/").json()
     versions = body["versions"]
     assert versions["analysis_id"] == first.pk and versions["mf_table_version"] == 1
-    assert versions["vulnerability_version"] == reruns.vulnerability_version(site=built)
+    assert versions["vulnerability_version"] == vulnerability_version(site=built)
     # no SectionReach rows in this fake analysis: the scenarios come with the reaches
     assert versions["scenarios"] == []

@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import pytest
 
-from risk import selectors, services
-from risk.models import Status
+from risk.analyses import selectors as analysis_selectors
+from risk.analyses import services as analysis_services
+from risk.core.status import Status
+from risk.qra import assessment, selectors, uncertainty
+from risk.sites import services
 from tests.risk import factories as f
 
 pytestmark = pytest.mark.django_db
@@ -100,30 +103,42 @@ def test_site_list_and_progress(site):
         site=site,
         classes=[{"label": "a", "lower_m3": 0, "upper_m3": None, "representative_volumes": [1]}],
     )
-    analysis = services.analysis_request(site=site)
+    analysis = analysis_services.analysis_request(site=site)
     chunk = analysis.scenarios.first().chunks.first()
     chunk.status = Status.DONE
     chunk.save()
-    (listed,) = selectors.site_list()
-    progress = selectors.progress_of(listed.last_analysis)
+    (listed,) = analysis_selectors.site_list()
+    progress = analysis_selectors.progress_of(listed.last_analysis)
     assert progress["chunks_total"] == 4 * 3 and progress["chunks_done"] == 1
 
 
+def _distribution(counts: dict, width_sum: dict) -> tuple[dict[int, float], dict[int, float], int]:
+    """The reference: {f: P_f} and {f: W_f (m)} of one chunk from its counts and width sums."""
+    counts_int = {int(f): int(c) for f, c in counts.items()}
+    n = sum(counts_int.values())
+    if n == 0:
+        return {}, {}, 0
+    widths = {int(f): float(w) for f, w in width_sum.items()}
+    distribution = {f: c / n for f, c in counts_int.items()}
+    mean_width = {f: widths.get(f, 0.0) / c for f, c in counts_int.items() if c > 0}
+    return distribution, mean_width, n
+
+
 def test_vectorised_chunk_risks_equal_the_engine_class_risk_chunk_by_chunk(site):
-    from risk import qra
     from risk.models import SectionReach
+    from risk.qra import engine as qra
 
     (section,) = f.thesis_site(site)
     f.done_analysis(site, [section])
     section.visitors_per_day = 60_000.0  # busy: the exposure cap bites for wide fronts
-    vulnerability = selectors._vulnerability_function([])
+    vulnerability = assessment.vulnerability_function([])
     for reach in SectionReach.objects.filter(section=section).select_related("scenario"):
         class_input = qra.ClassInput(
             label="x", annual_frequency=0.3, distribution={}, widths={}, vulnerability=vulnerability
         )
-        n, risks = selectors.chunk_class_risks(reach, class_input, section)
+        n, risks = assessment.chunk_class_risks(reach, class_input, section)
         for k, entry in enumerate(reach.chunk_reach):
-            distribution, widths, releases = selectors._distribution(
+            distribution, widths, releases = _distribution(
                 entry["counts"], entry["width_sum"]
             )
             expected = qra.class_risk(
@@ -143,14 +158,12 @@ def test_vectorised_chunk_risks_equal_the_engine_class_risk_chunk_by_chunk(site)
 def test_batched_bootstrap_equals_the_engine_bootstrap_per_series():
     import numpy as np
 
-    from risk import qra
-
     rng = np.random.default_rng(7)
     values = rng.gamma(2.0, 1e-4, size=(9, 5))
     weights = rng.integers(50, 100, size=(9, 5)).astype(float)
-    low, high = selectors.bootstrap_many(values, weights, n_boot=500, seed=3, level=0.9)
+    low, high = uncertainty.bootstrap_many(values, weights, n_boot=500, seed=3, level=0.9)
     for j in range(5):
-        interval = qra.bootstrap_ci(
+        interval = uncertainty.bootstrap_ci(
             values[:, j], weights=weights[:, j], n_boot=500, seed=3, level=0.9
         )
         assert low[j] == pytest.approx(interval.low, rel=1e-12)

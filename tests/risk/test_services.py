@@ -9,17 +9,18 @@ import pytest
 from django.contrib.gis.geos import LineString, Polygon
 from django.core.exceptions import ValidationError
 
-from risk import services
+from risk.analyses import services as analysis_services
+from risk.core.status import Status
 from risk.models import (
     Analysis,
     Chunk,
     MagnitudeFrequencyTable,
     Scenario,
     Site,
-    Status,
     TrailSection,
     VolumeClass,
 )
+from risk.sites import services
 from tests.risk import factories as f
 
 pytestmark = pytest.mark.django_db
@@ -226,7 +227,7 @@ def test_representative_volumes_must_be_positive_and_inside_the_class(site):
 
 def test_a_class_used_by_an_analysis_cannot_be_removed(site_with_classes):
     f.SourceAreaFactory(site=site_with_classes)
-    services.analysis_request(site=site_with_classes)
+    analysis_services.analysis_request(site=site_with_classes)
     with pytest.raises(ValidationError, match="used by the scenarios"):
         services.volume_classes_replace(site=site_with_classes, classes=_classes((0, None)))
 
@@ -283,7 +284,7 @@ def test_analysis_request_builds_the_scenario_matrix_with_chunks(site_with_class
     site.parameters = {"n_releases": 25, "chunk_size": 10, "dt": 0.005}
     site.save()
     f.SourceAreaFactory(site=site)
-    analysis = services.analysis_request(site=site, user=admin_user)
+    analysis = analysis_services.analysis_request(site=site, user=admin_user)
     assert analysis.status == Status.QUEUED and analysis.requested_by == admin_user
     scenarios = list(analysis.scenarios.order_by("volume_class__order", "fragmentation", "fences"))
     assert len(scenarios) == 6 * 2 * 2
@@ -309,29 +310,29 @@ def test_seeds_are_deterministic_and_defaults_apply(site_with_classes):
     site.parameters = {}
     site.save()
     f.SourceAreaFactory(site=site)
-    first = services.analysis_request(site=site)
+    first = analysis_services.analysis_request(site=site)
     Analysis.objects.filter(pk=first.pk).update(status=Status.DONE)
-    second = services.analysis_request(site=site)
+    second = analysis_services.analysis_request(site=site)
     seeds = lambda a: sorted(a.scenarios.values_list("seed", flat=True))  # noqa: E731
     assert seeds(first) == seeds(second)
     scenario = second.scenarios.first()
     assert (scenario.n_releases, scenario.chunk_size) == (
-        services.DEFAULT_N_RELEASES,
-        services.DEFAULT_CHUNK_SIZE,
+        analysis_services.DEFAULT_N_RELEASES,
+        analysis_services.DEFAULT_CHUNK_SIZE,
     )
     assert Chunk.objects.filter(scenario=scenario).count() == 10
 
 
 def test_analysis_request_refuses_incomplete_or_busy_sites(site):
     with pytest.raises(ValidationError, match="no volume classes"):
-        services.analysis_request(site=site)
+        analysis_services.analysis_request(site=site)
     services.volume_classes_replace(site=site, classes=_classes((0, None)))
     with pytest.raises(ValidationError, match="no source areas"):
-        services.analysis_request(site=site)
+        analysis_services.analysis_request(site=site)
     f.SourceAreaFactory(site=site)
-    services.analysis_request(site=site)
+    analysis_services.analysis_request(site=site)
     with pytest.raises(ValidationError, match="still queued"):
-        services.analysis_request(site=site)
+        analysis_services.analysis_request(site=site)
     assert Analysis.objects.count() == 1 and Scenario.objects.count() == 4
 
 
@@ -340,6 +341,6 @@ def test_analysis_start_hands_the_analysis_to_the_pipeline(
 ):
     f.SourceAreaFactory(site=site_with_classes)
     with django_capture_on_commit_callbacks(execute=True):
-        analysis = services.analysis_start(site=site_with_classes)
+        analysis = analysis_services.analysis_start(site=site_with_classes)
     assert sorted(broker_queue.args("risk.run_chunk")) == f.chunk_ids(analysis.pk)
     assert analysis.status == Status.RUNNING and analysis.started is not None

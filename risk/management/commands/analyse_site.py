@@ -5,8 +5,11 @@ import time
 from django.contrib.auth import get_user_model
 from django.core.management.base import BaseCommand, CommandError
 
-from risk import pipeline, selectors, services
-from risk.models import Analysis, Site
+from risk.analyses import selectors as analysis_selectors
+from risk.analyses import services as analysis_services
+from risk.analyses.models import Analysis
+from risk.qra import selectors as qra_selectors
+from risk.sites.models import Site
 
 
 class Command(BaseCommand):
@@ -27,8 +30,8 @@ class Command(BaseCommand):
         except Site.DoesNotExist as exc:
             raise CommandError(f"no site with slug {site!r}") from exc
         user = get_user_model().objects.filter(is_staff=True).order_by("id").first()
-        analysis = services.analysis_request(site=site_obj, user=user)
-        sent = pipeline.analysis_enqueue(analysis.id)
+        analysis = analysis_services.analysis_request(site=site_obj, user=user)
+        sent = analysis_services.analysis_enqueue(analysis.id)
         self.stdout.write(f"    analysis {analysis.id}: {sent} chunks sent to the workers")
         if not wait:
             return
@@ -36,7 +39,7 @@ class Command(BaseCommand):
         last = -1
         while True:
             analysis.refresh_from_db()
-            progress = pipeline.analysis_progress(analysis)
+            progress = analysis_selectors.analysis_progress(analysis)
             if progress["chunks_done"] != last:
                 last = progress["chunks_done"]
                 self.stdout.write(
@@ -56,7 +59,9 @@ class Command(BaseCommand):
         self.stdout.write(f"    analysis {analysis.id} done in {wall:.1f} s")
         for fragmentation in (False, True):
             for fences in (False, True):
-                qra = selectors.site_qra(site=site_obj, fragmentation=fragmentation, fences=fences)
+                qra = qra_selectors.site_qra(
+                    site=site_obj, fragmentation=fragmentation, fences=fences
+                )
                 label = (
                     f"fragmentation {'on ' if fragmentation else 'off'}, "
                     f"fences {'on ' if fences else 'off'}"

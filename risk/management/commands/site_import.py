@@ -20,7 +20,8 @@ from django.core.exceptions import ValidationError
 from django.core.management.base import BaseCommand, CommandError
 from django.db import transaction
 
-from risk import importers, services
+from risk.sites import importers
+from risk.sites import services as site_services
 
 
 class Command(BaseCommand):
@@ -88,7 +89,7 @@ class Command(BaseCommand):
         site = None
         try:
             with transaction.atomic():
-                site = services.site_create(
+                site = site_services.site_create(
                     name=options["name"],
                     dem_path=options["dem"],
                     landcover_path=options["landcover"],
@@ -113,11 +114,11 @@ class Command(BaseCommand):
                     counts[kind] = len(saved)
         except ValidationError as exc:
             if site is not None:
-                services.site_files_delete(site=site)
+                site_services.site_files_delete(site=site)
             raise CommandError("Nothing was imported:\n  " + "\n  ".join(exc.messages)) from exc
         except BaseException:
             if site is not None:
-                services.site_files_delete(site=site)
+                site_services.site_files_delete(site=site)
             raise
         summary = ", ".join(f"{n} {kind}" for kind, n in counts.items()) or "no features"
         self.stdout.write(

@@ -13,6 +13,8 @@ from django.core.validators import MinValueValidator
 from django.db import models
 from django.db.models import Q
 
+from risk.core.status import Status
+
 __all__ = ["CalibrationRun", "CalibrationEvaluation", "CalibrationStage"]
 
 
@@ -24,15 +26,6 @@ class CalibrationStage(models.TextChoices):
 
 class CalibrationRun(models.Model):
     """One calibration: a target, parameter ranges, search settings, and its results."""
-
-    # Status values are risk.models.Status's (queued, running, done, failed); not imported to
-    # keep this module free of a circular import with risk.models.
-    STATUS_CHOICES = [
-        ("queued", "Queued"),
-        ("running", "Running"),
-        ("done", "Done"),
-        ("failed", "Failed"),
-    ]
 
     site = models.ForeignKey(
         "risk.Site",
@@ -79,7 +72,7 @@ class CalibrationRun(models.Model):
         "(m3, for a site without scene).",
     )
     seed = models.BigIntegerField(default=0, help_text="Seed of the Latin hypercube.")
-    status = models.CharField(max_length=10, choices=STATUS_CHOICES, default="queued")
+    status = models.CharField(max_length=10, choices=Status.choices, default=Status.QUEUED)
     error = models.TextField(blank=True)
     best_parameters = models.JSONField(
         null=True, blank=True, help_text="The best set found ({name: value})."
@@ -128,9 +121,7 @@ class CalibrationEvaluation(models.Model):
     parameters = models.JSONField(help_text="{name: value} in the parameters' units.")
     epsilons = models.JSONField(null=True, blank=True, help_text="Errors (see the run's).")
     objective = models.FloatField(null=True, blank=True)
-    status = models.CharField(
-        max_length=10, choices=CalibrationRun.STATUS_CHOICES, default="queued"
-    )
+    status = models.CharField(max_length=10, choices=Status.choices, default=Status.QUEUED)
     error = models.TextField(blank=True)
     worker = models.CharField(max_length=200, blank=True)
     attempts = models.PositiveIntegerField(default=0)

@@ -29,19 +29,21 @@ Polygons, MultiPolygons or Points. Z values are dropped.
 
 from __future__ import annotations
 
-import os
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from django.conf import settings
-from django.contrib.gis.gdal import DataSource, GDALException, OGRGeometry
+from django.contrib.gis.gdal import OGRGeometry
 from django.core.exceptions import ValidationError
 from django.db import transaction
 
-from . import services, validators
-from .models import Fence, Site, SourceArea, TrailSection
+from risk.core import validators
+from risk.core.files import local_file
+from risk.core.ogr import layer_srs, no_crs_message, open_layer
+from risk.sites import services
+from risk.sites.models import Fence, Site, SourceArea, TrailSection
 
 SUFFIXES = {".geojson", ".json", ".gpkg", ".shp"}
 
@@ -108,42 +110,18 @@ class ImportErrors(ValidationError):
 
 
 def _open(path: Path, layer: str | int | None):
-    text = os.fspath(path)
-    if "://" in text or text.startswith("/vsi"):
-        raise ValidationError(f"{text}: only a local file can be imported.")
-    if not path.is_file():
-        raise ValidationError(f"{text}: no such file.")
-    if path.suffix.lower() not in SUFFIXES:
-        raise ValidationError(
-            f"{path.name}: unsupported file type {path.suffix!r}; use GeoJSON (.geojson), "
-            f"GeoPackage (.gpkg) or Shapefile (.shp)."
-        )
-    limit = settings.ROCKRISK_MAX_VECTOR_BYTES
-    size = path.stat().st_size
-    if size > limit:
-        raise ValidationError(
-            f"{path.name}: {size} bytes, above the limit of {limit} bytes "
-            f"(ROCKRISK_MAX_VECTOR_BYTES)."
-        )
+    """(data source, layer) of a checked local vector file (``risk.core.files``, ``.ogr``)."""
     try:
-        source = DataSource(text)
-    except GDALException as exc:
-        raise ValidationError(
-            f"{path.name}: not a readable GeoJSON/GeoPackage/Shapefile: {exc}"
-        ) from exc
-    if len(source) == 0:
-        raise ValidationError(f"{path.name}: the file has no layer.")
-    if layer is None:
-        if len(source) > 1:
-            names = [lyr.name for lyr in source]
-            raise ValidationError(
-                f"{path.name}: the file has {len(source)} layers {names}; name the one to import."
-            )
-        layer = 0
-    try:
-        return source, source[layer]
-    except (IndexError, KeyError, GDALException):
-        raise ValidationError(f"{path.name}: no layer {layer!r}.") from None
+        local_file(
+            path,
+            max_bytes=settings.ROCKRISK_MAX_VECTOR_BYTES,
+            limit_setting="ROCKRISK_MAX_VECTOR_BYTES",
+            suffixes=SUFFIXES,
+            formats="GeoJSON (.geojson), GeoPackage (.gpkg) or Shapefile (.shp)",
+        )
+        return open_layer(path, layer, formats="GeoJSON/GeoPackage/Shapefile")
+    except ValidationError as exc:
+        raise ValidationError(f"{path.name}: {exc.messages[0]}.") from None
 
 
 def _field_lookup(layer) -> dict[str, list[int]]:
@@ -194,11 +172,8 @@ def features_read(
     path = Path(path)
     defaults = dict(defaults or {})
     source, lyr = _open(path, layer)
-    if lyr.srs is None:
-        raise ImportErrors(
-            f"{path.name}: the layer {lyr.name!r} has no CRS (a Shapefile without .prj?); the "
-            f"coordinates cannot be placed on the site."
-        )
+    if layer_srs(lyr) is None:
+        raise ImportErrors(f"{path.name}: {no_crs_message(lyr)} (a Shapefile without .prj?).")
     if len(lyr) == 0:
         raise ImportErrors(f"{path.name}: the layer {lyr.name!r} has no features.")
     lookup = _field_lookup(lyr)

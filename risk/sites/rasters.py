@@ -1,20 +1,22 @@
 """Checks of the rasters a site is built on (the DEM and an optional land cover).
 
 Only a saved, server-side path is opened (never a URL or a GDAL virtual file system), and its
-size is checked before GDAL reads it: Django's upload settings do not cap a file's size.
-Limits: ``settings.ROCKRISK_MAX_RASTER_BYTES`` (bytes) and ``settings.ROCKRISK_MAX_RASTER_PIXELS``.
+size is checked before GDAL reads it (``risk.core.files``): Django's upload settings do not cap
+a file's size. Limits: ``settings.ROCKRISK_MAX_RASTER_BYTES`` (bytes) and
+``settings.ROCKRISK_MAX_RASTER_PIXELS``.
 """
 
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
 from django.conf import settings
 from django.contrib.gis.geos import Polygon
 from django.core.exceptions import ValidationError
+
+from risk.core.files import local_file
 
 #: Relative tolerance for "square pixels" and "same grid".
 GRID_TOLERANCE = 1e-6
@@ -51,32 +53,17 @@ class LandcoverMetadata:
     codes_hint: str = "integer material codes"
 
 
-def _limits() -> tuple[int, int]:
-    return (
-        settings.ROCKRISK_MAX_RASTER_BYTES,
-        settings.ROCKRISK_MAX_RASTER_PIXELS,
-    )
-
-
-def _local_file(path, field: str) -> Path:
-    text = os.fspath(path)
-    if "://" in text or text.startswith("/vsi"):
-        raise ValidationError(
-            {field: f"{field}: only a saved local file can be read, not {text!r}."}
+def raster_file(path, field: str) -> Path:
+    """``path`` once it is a saved local file within ``ROCKRISK_MAX_RASTER_BYTES``; else a
+    ``ValidationError`` of ``field``."""
+    try:
+        return local_file(
+            path,
+            max_bytes=settings.ROCKRISK_MAX_RASTER_BYTES,
+            limit_setting="ROCKRISK_MAX_RASTER_BYTES",
         )
-    file_path = Path(text)
-    if not file_path.is_file():
-        raise ValidationError({field: f"{field}: no such file: {text}."})
-    max_bytes, _ = _limits()
-    size = file_path.stat().st_size
-    if size > max_bytes:
-        raise ValidationError(
-            {
-                field: f"{field}: the file is {size} bytes, above the limit of {max_bytes} bytes "
-                f"(ROCKRISK_MAX_RASTER_BYTES)."
-            }
-        )
-    return file_path
+    except ValidationError as exc:
+        raise ValidationError({field: f"{field}: {exc.messages[0]}."}) from None
 
 
 def _open(path: Path, field: str):
@@ -94,7 +81,7 @@ def _check_common(src, field: str) -> None:
         raise ValidationError({field: f"{field}: a GeoTIFF is required, got a {src.driver} file."})
     if src.count != 1:
         raise ValidationError({field: f"{field}: one band is required, the file has {src.count}."})
-    _, max_pixels = _limits()
+    max_pixels = settings.ROCKRISK_MAX_RASTER_PIXELS
     pixels = src.width * src.height
     if pixels > max_pixels:
         raise ValidationError(
@@ -113,7 +100,7 @@ def read_dem_metadata(path) -> DemMetadata:
     the settings' limits. Raises ``ValidationError`` (field ``dem``) naming what is wrong.
     """
     field = "dem"
-    file_path = _local_file(path, field)
+    file_path = raster_file(path, field)
     with _open(file_path, field) as src:
         _check_common(src, field)
         crs = src.crs
@@ -194,7 +181,7 @@ def read_landcover_metadata(path, dem: DemMetadata) -> LandcoverMetadata:
     import numpy as np
 
     field = "landcover"
-    file_path = _local_file(path, field)
+    file_path = raster_file(path, field)
     with _open(file_path, field) as src:
         _check_common(src, field)
         dtype = np.dtype(src.dtypes[0])

@@ -5,16 +5,23 @@ feature) and the unit.
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Iterable, Sequence
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 from django.contrib.gis.gdal import GDALException
-from django.contrib.gis.geos import GEOSException, GEOSGeometry
+from django.contrib.gis.geos import GEOSException, GEOSGeometry, Polygon
 from django.core.exceptions import ValidationError
 
-if TYPE_CHECKING:
-    from .models import Site
+
+class SiteGrid(Protocol):
+    """What the geometry checks read of a site (``risk.sites.models.Site`` fits)."""
+
+    name: str
+    srid: int
+    extent: Polygon | None
+
 
 SOURCE_KINDS = ("Polygon", "MultiPolygon", "Point")
 #: Two class bounds closer than this (relative) are the same bound (m3).
@@ -155,8 +162,6 @@ def parse_geometry(value, *, label: str = "geom") -> GEOSGeometry:
     if isinstance(value, GEOSGeometry):
         return value
     if isinstance(value, dict):
-        import json
-
         value = json.dumps(value)
     try:
         return GEOSGeometry(value)
@@ -166,7 +171,9 @@ def parse_geometry(value, *, label: str = "geom") -> GEOSGeometry:
         ) from exc
 
 
-def site_geometry(*, site: Site, geom, kinds: Sequence[str], label: str = "geom") -> GEOSGeometry:
+def site_geometry(
+    *, site: SiteGrid, geom, kinds: Sequence[str], label: str = "geom"
+) -> GEOSGeometry:
     """The geometry checked and in the site's SRID: has an SRID, is valid, of one of ``kinds``,
     2D, and inside the DEM extent. Returns a new geometry (the input is not modified)."""
     geom = parse_geometry(geom, label=label)

@@ -1,5 +1,6 @@
 """Calibration services (issue 6; thesis 4.3): start a run, evaluate one parameter set (a
-Celery task each), advance the search when a batch is complete, apply the best set to a site.
+Celery task each, sent by name through ``risk.core.queue``), advance the search when a batch
+is complete, apply the best set to a site.
 
 The search itself is ``simulator.calibration.SearchPlan``: a pure function of the run's
 settings and its completed evaluations in index order. ``calibration_advance`` replays it
@@ -24,7 +25,12 @@ from django.db import transaction
 from django.db.models import F
 from django.utils import timezone
 
-from .models import CalibrationEvaluation, CalibrationRun, Site, Status
+from risk.analyses.inputs import simulation_params, site_terrain, source_points
+from risk.calibration.models import CalibrationEvaluation, CalibrationRun
+from risk.core import queue
+from risk.core.status import Status
+from risk.sites.models import Site
+from risk.sites.services import site_update
 
 __all__ = [
     "calibration_start",
@@ -150,13 +156,7 @@ def calibration_enqueue(*, run_id: int) -> int:
 
 
 def _send(evaluation_ids: list[int]) -> None:
-    from .tasks import calibration_evaluate
-
-    def send() -> None:
-        for evaluation_id in evaluation_ids:
-            calibration_evaluate.delay(evaluation_id)
-
-    transaction.on_commit(send)
+    queue.send_each(queue.CALIBRATION_EVALUATE, evaluation_ids)
 
 
 def _plan(run: CalibrationRun):
@@ -236,18 +236,14 @@ def run_scene(run: CalibrationRun):
 
     if run.scene:
         return scene_from_dict(copy.deepcopy(run.scene))
-    from . import pipeline
-
     site = run.site
     if site is None:
         raise ValidationError("The run has neither a scene nor a site.")
     volumes = [float(v) for v in run.search["volumes"]]
     parameters = {k: v for k, v in (site.parameters or {}).items() if k not in _RISK_KEYS}
-    terrain = pipeline.site_terrain(site)
-    params, release_kwargs = pipeline.simulation_params(parameters, volumes)
-    releases = Releases(
-        points=pipeline.source_points(site, terrain), volumes=volumes, **release_kwargs
-    )
+    terrain = site_terrain(site)
+    params, release_kwargs = simulation_params(parameters, volumes)
+    releases = Releases(points=source_points(site, terrain), volumes=volumes, **release_kwargs)
     return Scene(name=site.slug, terrain=terrain, releases=releases, params=params)
 
 
@@ -305,8 +301,6 @@ def calibration_apply(*, run: CalibrationRun, site: Site | None = None) -> Site:
     SimulationParams scalars at the top level. The site becomes stale."""
     from simulator.calibration import MATERIAL_FIELDS
 
-    from . import services
-
     site = site or run.site
     if site is None:
         raise ValidationError("Name the site to apply the calibration to.")
@@ -321,4 +315,4 @@ def calibration_apply(*, run: CalibrationRun, site: Site | None = None) -> Site:
             code: {**m, **material} for code, m in parameters["materials"].items()
         }
     parameters.update(top)
-    return services.site_update(site=site, parameters=parameters)
+    return site_update(site=site, parameters=parameters)

@@ -282,7 +282,7 @@ def default_v_floor(classes: Sequence[tuple[float, float | None]]) -> float | No
 
 
 # --------------------------------------------------------------------------------------------
-# Plot: an inline SVG (no JavaScript, no CDN), log-log axes
+# Plot: an inline SVG (no JavaScript, no CDN), log-log axes, drawn by simulator.plots
 # --------------------------------------------------------------------------------------------
 
 
@@ -299,6 +299,45 @@ def cumulative_from_classes(
     return out[::-1]
 
 
+def _table_steps(
+    table: Sequence[tuple[float, float | None, float]],
+) -> list[tuple[float, float, float]]:
+    """(left m3, right m3, N(>left) events/yr) of each class with a positive cumulative value;
+    a class from 0 m3 starts a decade below its upper bound, an open one ends a decade above
+    its lower bound."""
+    shown = []
+    for lower, upper, frequency in table:
+        if lower <= 0:
+            lower = (upper or 1.0) / 10.0
+        shown.append((lower, upper, frequency))
+    cumulative = cumulative_from_classes(shown)
+    ordered = sorted(shown, key=lambda c: c[0])
+    steps = []
+    for (lower, upper, _f), (_lower, total) in zip(ordered, cumulative, strict=True):
+        right = upper if upper is not None else lower * 10.0
+        if total > 0:
+            steps.append((lower, right, total))
+    return steps
+
+
+def _staircase(steps: list[tuple[float, float, float]]) -> tuple[list[float], list[float]]:
+    """Vertices of the steps: across each class, down to the next class's value where they
+    touch, a break (NaN) where they do not."""
+    xs: list[float] = []
+    ys: list[float] = []
+    for i, (lower, upper, total) in enumerate(steps):
+        if i > 0 and not math.isclose(steps[i - 1][1], lower):
+            xs.append(math.nan)
+            ys.append(math.nan)
+        xs += [lower, upper]
+        ys += [total, total]
+    return xs, ys
+
+
+def _decades(values: list[float]) -> tuple[int, int]:
+    return math.floor(math.log10(min(values))), math.ceil(math.log10(max(values)))
+
+
 def exceedance_svg(
     *,
     points: tuple[Sequence[float], Sequence[float]] | None = None,
@@ -308,36 +347,28 @@ def exceedance_svg(
     width: int = 640,
     height: int = 420,
 ) -> str:
-    """An SVG of N(>V) against V on log-log axes.
+    """An SVG of N(>V) against V on log-log axes whose ranges are whole decades.
 
-    points : (volumes m3, N(>=V) events/yr), the empirical exceedance, drawn as circles;
-    law : (a, b, v_min), the fitted N(>V) = a V^-b, a line from v_min/10 (dashed below v_min);
-    table : classes (lower m3, upper m3 or None, N_i events/yr) drawn as the cumulative steps
-    of ``cumulative_from_classes`` (classes starting at 0 m3 are drawn from a decade below
-    their upper bound).
+    points : (volumes m3, N(>=V) events/yr), the empirical exceedance, drawn as open circles
+    (SVG group ``events``); law : (a, b, v_min), the fitted N(>V) = a V^-b, a line over the
+    axis range, dashed below v_min (groups ``law-extrapolated`` and ``law``); table : classes
+    (lower m3, upper m3 or None, N_i events/yr) drawn as the cumulative steps of
+    ``cumulative_from_classes`` (group ``table``; classes starting at 0 m3 are drawn from a
+    decade below their upper bound). ``width`` and ``height`` in px.
     """
-    from html import escape
+    # here, not at the top: importing the simulator package loads rasterio, and the fitting
+    # arithmetic above stays importable without it
+    from simulator.plots import Panel, Series, figure_svg
 
     xs: list[float] = []
     ys: list[float] = []
     if points is not None:
         xs += [float(v) for v in points[0]]
         ys += [float(n) for n in points[1]]
-    steps = []
-    if table:
-        shown = []
-        for lower, upper, frequency in table:
-            if lower <= 0:
-                lower = (upper or 1.0) / 10.0
-            shown.append((lower, upper, frequency))
-        cumulative = cumulative_from_classes(shown)
-        ordered = sorted(shown, key=lambda c: c[0])
-        for (lower, upper, _f), (_lower, total) in zip(ordered, cumulative, strict=True):
-            right = upper if upper is not None else lower * 10.0
-            if total > 0:
-                steps.append((lower, right, total))
-                xs += [lower, right]
-                ys.append(total)
+    steps = _table_steps(table) if table else []
+    for lower, right, total in steps:
+        xs += [lower, right]
+        ys.append(total)
     if law is not None:
         a, b, v_min = law
         xs.append(v_min / 10.0)
@@ -346,91 +377,74 @@ def exceedance_svg(
     ys = [y for y in ys if y > 0 and math.isfinite(y)]
     if not xs or not ys:
         xs, ys = [0.001, 1000.0], [1e-4, 100.0]
-    x_lo, x_hi = math.floor(math.log10(min(xs))), math.ceil(math.log10(max(xs)))
-    y_lo, y_hi = math.floor(math.log10(min(ys))), math.ceil(math.log10(max(ys)))
+    x_lo, x_hi = _decades(xs)
+    y_lo, y_hi = _decades(ys)
     x_hi, y_hi = max(x_hi, x_lo + 1), max(y_hi, y_lo + 1)
     if law is not None:
         a, b, _v = law
         ys_line = [a * (10.0**x_lo) ** -b, a * (10.0**x_hi) ** -b]
         y_lo = min(y_lo, math.floor(math.log10(max(min(ys_line), 10.0 ** (y_lo - 3)))))
-    left, right, top, bottom = 70, 20, 20, 50
-    plot_w, plot_h = width - left - right, height - top - bottom
-
-    def px(v: float) -> float:
-        return left + (math.log10(v) - x_lo) / (x_hi - x_lo) * plot_w
-
-    def py(n: float) -> float:
-        value = min(max(math.log10(n), y_lo), y_hi)
-        return top + (y_hi - value) / (y_hi - y_lo) * plot_h
-
-    parts = [
-        f'<svg xmlns="http://www.w3.org/2000/svg" width="{width}" height="{height}" '
-        f'viewBox="0 0 {width} {height}" font-family="sans-serif" font-size="11" '
-        f'role="img" aria-label="Cumulative annual frequency N(&gt;V) against V">',
-        f'<rect x="{left}" y="{top}" width="{plot_w}" height="{plot_h}" fill="white" '
-        f'stroke="#444"/>',
-    ]
-    for k in range(x_lo, x_hi + 1):
-        x = px(10.0**k)
-        parts.append(
-            f'<line x1="{x:.1f}" y1="{top}" x2="{x:.1f}" y2="{top + plot_h}" stroke="#ddd"/>'
-            f'<text x="{x:.1f}" y="{top + plot_h + 15}" text-anchor="middle">1e{k}</text>'
-        )
-    for k in range(y_lo, y_hi + 1):
-        y = py(10.0**k)
-        parts.append(
-            f'<line x1="{left}" y1="{y:.1f}" x2="{left + plot_w}" y2="{y:.1f}" stroke="#ddd"/>'
-            f'<text x="{left - 5}" y="{y + 4:.1f}" text-anchor="end">1e{k}</text>'
-        )
-    parts.append(
-        f'<text x="{left + plot_w / 2}" y="{height - 12}" text-anchor="middle">'
-        f"volume V (m3)</text>"
-        f'<text transform="translate(16 {top + plot_h / 2}) rotate(-90)" text-anchor="middle">'
-        f"N(&gt;V) (events/yr)</text>"
-    )
+    series = []
     if steps:
-        path = []  # a staircase: across each class, down to the next class's value
-        for i, (lower, upper, total) in enumerate(steps):
-            joined = i > 0 and math.isclose(steps[i - 1][1], lower)
-            path.append(
-                f"{'V' if joined else 'M'}{'' if joined else f'{px(lower):.1f},'}"
-                f"{py(total):.1f} H{px(upper):.1f}"
+        step_x, step_y = _staircase(steps)
+        series.append(
+            Series(
+                step_x,
+                step_y,
+                label=f"{table_label}, cumulative over classes",
+                gid="table",
+                color="#1b7837",
+                width=2.5,
             )
-        parts.append(
-            f'<path class="table" d="{" ".join(path)}" stroke="#1b7837" stroke-width="2.5" '
-            f'fill="none"/>'
         )
     if law is not None:
         a, b, v_min = law
         lo, hi = 10.0**x_lo, 10.0**x_hi
-        parts.append(
-            f'<line class="law-extrapolated" x1="{px(lo):.1f}" y1="{py(a * lo**-b):.1f}" '
-            f'x2="{px(v_min):.1f}" y2="{py(a * v_min**-b):.1f}" stroke="#b2182b" '
-            f'stroke-dasharray="5 4" stroke-width="1.5"/>'
-            f'<line class="law" x1="{px(v_min):.1f}" y1="{py(a * v_min**-b):.1f}" '
-            f'x2="{px(hi):.1f}" y2="{py(a * hi**-b):.1f}" stroke="#b2182b" stroke-width="2"/>'
+        series.append(
+            Series(
+                [lo, v_min],
+                [a * lo**-b, a * v_min**-b],
+                gid="law-extrapolated",
+                color="#b2182b",
+                line="--",
+            )
+        )
+        series.append(
+            Series(
+                [v_min, hi],
+                [a * v_min**-b, a * hi**-b],
+                label=f"fit N(>V) = {a:.3g} V^-{b:.3f} (V >= {v_min:g} m3)",
+                gid="law",
+                color="#b2182b",
+                width=2.0,
+            )
         )
     if points is not None:
-        for v, n in zip(points[0], points[1], strict=True):
-            if v > 0 and n > 0:
-                parts.append(
-                    f'<circle class="event" cx="{px(v):.1f}" cy="{py(n):.1f}" r="2.5" '
-                    f'fill="none" stroke="#2166ac"/>'
-                )
-    legend = []
-    if points is not None:
-        legend.append(("#2166ac", "events: empirical N(&gt;=V)"))
-    if law is not None:
-        a, b, v_min = law
-        legend.append(("#b2182b", f"fit N(&gt;V) = {a:.3g} V^-{b:.3f} (V &gt;= {v_min:g} m3)"))
-    if steps:
-        legend.append(("#1b7837", f"{escape(table_label)}, cumulative over classes"))
-    for i, (colour, text) in enumerate(legend):
-        y = top + 14 + 15 * i
-        parts.append(
-            f'<line x1="{left + plot_w - 300}" y1="{y - 4}" x2="{left + plot_w - 280}" '
-            f'y2="{y - 4}" stroke="{colour}" stroke-width="2"/>'
-            f'<text x="{left + plot_w - 275}" y="{y}">{text}</text>'
+        kept = [(v, n) for v, n in zip(points[0], points[1], strict=True) if v > 0 and n > 0]
+        series.append(
+            Series(
+                [v for v, _n in kept],
+                [n for _v, n in kept],
+                label="events: empirical N(>=V)",
+                gid="events",
+                color="#2166ac",
+                line="",
+                marker="o",
+                hollow=True,
+            )
         )
-    parts.append("</svg>")
-    return "".join(parts)
+    panel = Panel(
+        series,
+        x_label="volume V (m3)",
+        y_label="N(>V) (events/yr)",
+        log_x=True,
+        log_y=True,
+        x_limits=(10.0**x_lo, 10.0**x_hi),
+        y_limits=(10.0**y_lo, 10.0**y_hi),
+        legend=True,
+    )
+    return figure_svg(
+        [panel],
+        panel_size=(width / 100.0, height / 100.0),
+        description="Cumulative annual frequency N(>V) against V",
+    )

@@ -1,15 +1,14 @@
-"""Services: every function that changes the risk domain's state.
+"""Services of the sites: every function that changes a site or its inputs.
 
 Keyword-only and typed; each runs in a transaction and calls ``full_clean()`` before
-``save()``. Errors are django ``ValidationError``s naming the field (or feature) and the unit.
-Views, the admin, the importers and the management commands call these and nothing else to
-write. The Celery pipeline's own writes (chunks, results) live in ``risk.pipeline``.
+``save()`` (``risk.core.services.validated_save``). Errors are django ``ValidationError``s
+naming the field (or feature) and the unit. Views, the admin, the importers and the management
+commands call these to write. Every change that calls for a re-run goes through
+:func:`site_mark_stale`.
 """
 
 from __future__ import annotations
 
-import hashlib
-import math
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -17,31 +16,24 @@ from typing import Any
 from django.core.exceptions import ValidationError
 from django.core.files import File
 from django.core.files.storage import default_storage
-from django.db import IntegrityError, transaction
+from django.db import transaction
 from django.db.models import Max, ProtectedError, RestrictedError
+from django.utils import timezone
 from django.utils.text import slugify
 
-from . import rasters, validators
-from .models import (
-    Analysis,
-    Chunk,
+from risk.core import validators
+from risk.core.services import validated_save
+from risk.sites import rasters
+from risk.sites.models import (
     Fence,
     MagnitudeFrequencyRow,
     MagnitudeFrequencyTable,
-    Scenario,
     Site,
     SourceArea,
-    Status,
     TrailSection,
     VolumeClass,
     Vulnerability,
 )
-
-DEFAULT_N_RELEASES = 1000  # releases per scenario
-DEFAULT_CHUNK_SIZE = 100  # releases per chunk: a few seconds of simulation
-#: Keys of Site.parameters that configure the scenario matrix, not the simulator.
-MATRIX_KEYS = ("n_releases", "chunk_size", "seed")
-
 
 # --------------------------------------------------------------------------------------------
 # Sites
@@ -82,14 +74,14 @@ def site_create(
 ) -> Site:
     """Create a site from a DEM GeoTIFF on this server (and an optional land cover).
 
-    The files are copied into MEDIA storage and checked there (``risk.rasters``); the site's
+    The files are copied into MEDIA storage and checked there (``risk.sites.rasters``); the site's
     SRID, extent, cell size, shape and transform come from the DEM. Nothing is left behind
     when a check fails.
     """
     source = Path(dem_path)
     rasters.read_dem_metadata(source)  # fail before copying anything
     if landcover_path is not None:
-        rasters._local_file(landcover_path, "landcover")
+        rasters.raster_file(landcover_path, "landcover")
     stored_dem = stored_landcover = None
     try:
         slug_value = _unique_slug(name, slug)
@@ -136,7 +128,7 @@ def site_landcover_set(*, site: Site, landcover_path: str | Path | None) -> Site
     stored = None
     try:
         if landcover_path is not None:
-            rasters._local_file(landcover_path, "landcover")
+            rasters.raster_file(landcover_path, "landcover")
             meta = rasters.read_dem_metadata(site.dem.path)
             stored = _store(Path(landcover_path), "landcover", site.slug)
             rasters.read_landcover_metadata(default_storage.path(stored), meta)
@@ -192,10 +184,8 @@ def site_mark_stale(site: Site, reason: str) -> Site:
     magnitude-frequency version activated, sources, sections, fences, volume classes,
     vulnerability, parameters or land cover changed. ``reason`` (short text) is appended to
     ``Site.stale_reasons``; the periodic task ``risk.rerun_stale_sites`` re-runs stale sites
-    (``risk.reruns.site_rerun``: only the scenarios whose inputs changed).
+    (``risk.pipeline.reruns.site_rerun``: only the scenarios whose inputs changed).
     """
-    from django.utils import timezone
-
     with transaction.atomic():
         locked = Site.objects.select_for_update().only("pk", "stale_reasons").get(pk=site.pk)
         reasons = list(locked.stale_reasons or [])
@@ -205,21 +195,6 @@ def site_mark_stale(site: Site, reason: str) -> Site:
     site.stale = True
     site.stale_reasons = reasons
     return site
-
-
-def _mark_stale(site: Site, reason: str = "site inputs changed") -> Site:
-    """Kept for existing callers; use :func:`site_mark_stale`."""
-    return site_mark_stale(site, reason)
-
-
-def _save(instance, *, validate_constraints: bool = True):
-    instance.full_clean(validate_constraints=validate_constraints)
-    try:
-        with transaction.atomic():
-            instance.save()
-    except IntegrityError as exc:  # a race past full_clean's unique checks
-        raise ValidationError(f"{instance._meta.verbose_name}: {exc}") from exc
-    return instance
 
 
 # --------------------------------------------------------------------------------------------
@@ -232,7 +207,7 @@ def source_area_create(*, site: Site, name: str, geom, weight: float = 1.0) -> S
     """A release area (Polygon/MultiPolygon) or point; ``geom`` in any SRID (it is transformed)."""
     geom = validators.site_geometry(site=site, geom=geom, kinds=validators.SOURCE_KINDS)
     source = SourceArea(site=site, name=name, geom=geom, weight=weight)
-    _save(source)
+    validated_save(source)
     site_mark_stale(site, f"source {name!r} added")
     return source
 
@@ -257,7 +232,7 @@ def trail_section_create(
         person_width_m=person_width_m,
         walking_speed_kmh=walking_speed_kmh,
     )
-    _save(section)
+    validated_save(section)
     site_mark_stale(site, f"trail section {name!r} added")
     return section
 
@@ -273,7 +248,7 @@ def fence_create(*, site: Site, name: str, geom, height_m: float, capacity_kj: f
         height_m=height_m,
         capacity_kj=capacity_kj,
     )
-    _save(fence)
+    validated_save(fence)
     site_mark_stale(site, f"fence {name!r} added")
     return fence
 
@@ -301,7 +276,7 @@ def site_feature_update(*, instance: SourceArea | TrailSection | Fence, **fields
             kinds = validators.SOURCE_KINDS if isinstance(instance, SourceArea) else ("LineString",)
             value = validators.site_geometry(site=instance.site, geom=value, kinds=kinds)
         setattr(instance, key, value)
-    _save(instance)
+    validated_save(instance)
     changed = sorted(set(fields) & _STALE_FIELDS[type(instance)])
     if changed:
         label = instance._meta.verbose_name
@@ -393,7 +368,7 @@ def volume_classes_replace(
         vc.lower_m3 = float(data["lower_m3"])
         vc.upper_m3 = None if data.get("upper_m3") is None else float(data["upper_m3"])
         vc.representative_volumes = [float(v) for v in data["representative_volumes"]]
-        _save(vc)
+        validated_save(vc)
         result.append(vc)
     site_mark_stale(site, "volume classes replaced")
     return result
@@ -455,9 +430,9 @@ def mf_table_create(
         created_by=user,
         is_active=False,
     )
-    _save(table)
+    validated_save(table)
     for vc, value in rows.values():
-        _save(MagnitudeFrequencyRow(table=table, volume_class=vc, annual_frequency=value))
+        validated_save(MagnitudeFrequencyRow(table=table, volume_class=vc, annual_frequency=value))
     if activate:
         mf_table_activate(table=table)
     return table
@@ -472,7 +447,7 @@ def mf_table_activate(*, table: MagnitudeFrequencyTable) -> MagnitudeFrequencyTa
         pk=table.pk
     ).update(is_active=False)
     table.is_active = True
-    _save(table)
+    validated_save(table)
     if not was_active:
         # the risk changes, the simulation does not: a re-run only recomputes the QRA
         site_mark_stale(table.site, f"magnitude-frequency table v{table.version} activated")
@@ -496,7 +471,7 @@ def vulnerability_set(
     before = (row.pk, row.fragments_max, row.value)
     row.fragments_max = fragments_max
     row.value = value
-    _save(row)
+    validated_save(row)
     if before != (row.pk, fragments_max, value):
         site_mark_stale(
             volume_class.site,
@@ -505,160 +480,12 @@ def vulnerability_set(
     return row
 
 
-# --------------------------------------------------------------------------------------------
-# Analyses
-# --------------------------------------------------------------------------------------------
-
-
-def scenario_seed(*, site: Site, volume_class: VolumeClass, base_seed: int = 0) -> int:
-    """A deterministic seed (0 <= seed < 2**62) per site and volume class.
-
-    The four configurations of a class (fragmentation and fences on/off) share it on purpose
-    (common random numbers): the same releases, perturbed the same way, so the differences
-    between configurations, e.g. the risk reduction the fences buy, are not blurred by
-    independent Monte Carlo noise.
-    """
-    text = f"rockrisk:{site.pk}:{base_seed}:{volume_class.order}:{volume_class.label}"
-    return int.from_bytes(hashlib.blake2b(text.encode(), digest_size=8).digest(), "big") >> 2
-
-
-def scenario_matrix(*, site: Site) -> list[Scenario]:
-    """The scenarios (unsaved, without analysis) an analysis of ``site`` would run now.
-
-    Every volume class x fragmentation on/off x fences on/off, each with its
-    ``input_fingerprint`` (``risk.reruns.scenario_fingerprint``): a scheduled re-run compares
-    them with the latest done analysis to re-simulate only what changed.
-    """
-    from .reruns import scenario_fingerprint, site_inputs
-
-    classes = list(site.volume_classes.order_by("order"))
-    if not classes:
-        raise ValidationError(f"Site {site.name!r} has no volume classes to simulate.")
-    if not site.source_areas.exists():
-        raise ValidationError(f"Site {site.name!r} has no source areas to release blocks from.")
-    parameters = dict(site.parameters or {})
-    validators.site_parameters(parameters)
-    n_releases = int(parameters.get("n_releases", DEFAULT_N_RELEASES))
-    chunk_size = min(int(parameters.get("chunk_size", DEFAULT_CHUNK_SIZE)), n_releases)
-    base_seed = int(parameters.get("seed", 0))
-    simulation = {k: v for k, v in parameters.items() if k not in MATRIX_KEYS}
-    inputs = site_inputs(site)
-    n_chunks = math.ceil(n_releases / chunk_size)
-    scenarios = []
-    for vc in classes:
-        seed = scenario_seed(site=site, volume_class=vc, base_seed=base_seed)
-        for fragmentation in (False, True):
-            for fences in (False, True):
-                scenario = Scenario(
-                    site=site,
-                    volume_class=vc,
-                    fragmentation=fragmentation,
-                    fences=fences,
-                    n_releases=n_releases,
-                    seed=seed,
-                    chunk_size=chunk_size,
-                    parameters=simulation,
-                    status=Status.QUEUED,
-                    chunks_total=n_chunks,
-                )
-                scenario.input_fingerprint = scenario_fingerprint(
-                    inputs=inputs,
-                    volume_class=vc,
-                    fragmentation=fragmentation,
-                    fences=fences,
-                    parameters=simulation,
-                    n_releases=n_releases,
-                    chunk_size=chunk_size,
-                    seed=seed,
-                )
-                scenarios.append(scenario)
-    return scenarios
-
-
-@transaction.atomic
-def analysis_request(*, site: Site, user=None, trigger: str = "manual") -> Analysis:
-    """Create an analysis of ``site`` with its scenario matrix and chunks (queued).
-
-    Every volume class x fragmentation on/off x fences on/off is one scenario of
-    ``parameters['n_releases']`` releases split into chunks of ``parameters['chunk_size']``.
-    Nothing is enqueued here: ``risk.pipeline.analysis_enqueue`` sends the chunks after commit.
-    Clears the site's staleness (its reasons are kept on the analysis).
-    """
-    from .reruns import vulnerability_version
-
-    site = Site.objects.select_for_update().get(pk=site.pk)
-    busy = site.analyses.filter(status__in=[Status.QUEUED, Status.RUNNING]).first()
-    if busy is not None:
-        raise ValidationError(
-            f"Analysis {busy.pk} of site {site.name!r} is still {busy.status}; wait for it to "
-            f"finish."
-        )
-    scenarios = scenario_matrix(site=site)
-    analysis = Analysis(
-        site=site,
-        status=Status.QUEUED,
-        requested_by=user if getattr(user, "is_authenticated", False) else None,
-        mf_table=site.mf_tables.filter(is_active=True).first(),
-        vulnerability_version=vulnerability_version(site=site),
-        trigger=trigger,
-        reasons=list(site.stale_reasons or []),
-    )
-    _save(analysis)
-    for scenario in scenarios:
-        scenario.analysis = analysis
-        # the matrix is unique by construction; the database enforces it anyway
-        scenario.full_clean(validate_constraints=False)
-    Scenario.objects.bulk_create(scenarios)
-    chunks = []
-    for scenario in scenarios:
-        for index in range(scenario.chunks_total):
-            start = index * scenario.chunk_size
-            chunk = Chunk(
-                scenario=scenario,
-                index=index,
-                release_start=start,
-                n_releases=min(scenario.chunk_size, scenario.n_releases - start),
-                status=Status.QUEUED,
-            )
-            chunk.full_clean(validate_constraints=False)
-            chunks.append(chunk)
-    Chunk.objects.bulk_create(chunks, batch_size=2000)
-    Site.objects.filter(pk=site.pk).update(stale=False, stale_reasons=[])
-    site.stale, site.stale_reasons = False, []
-    return analysis
-
-
-def analysis_start(*, site: Site, user=None) -> Analysis:
-    """Request an analysis and hand it to the pipeline (sent to the workers after commit).
-
-    The analysis is returned as the database holds it after the hand-off: ``running`` once the
-    pipeline took it (the API's answer and the next poll then agree).
-    """
-    with transaction.atomic():
-        analysis = analysis_request(site=site, user=user)
-        enqueue = _pipeline_enqueue()
-        if enqueue is not None:
-            enqueue(analysis.id)
-            analysis.refresh_from_db()
-    return analysis
-
-
-def _pipeline_enqueue():
-    """``risk.pipeline.analysis_enqueue`` if the pipeline provides it (imported lazily: the
-    pipeline imports the simulator, which the web process need not load at start-up)."""
-    try:
-        from . import pipeline
-    except ImportError:
-        return None
-    return getattr(pipeline, "analysis_enqueue", None)
-
-
 def features_bulk_create(*, instances: Iterable[SourceArea | TrailSection | Fence]) -> list:
     """Save already-validated features (the importers' all-or-nothing write)."""
     saved = []
     with transaction.atomic():
         for instance in instances:
-            saved.append(_save(instance))
+            saved.append(validated_save(instance))
         for site in {i.site for i in saved}:
             site_mark_stale(site, f"{len(saved)} features imported")
     return saved

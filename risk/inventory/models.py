@@ -3,11 +3,12 @@
 An ``Inventory`` is what was observed on a site over an observation period: rockfall events
 (``InventoryEvent``: date or date range, detached volume, source, optional IBSD), the measured
 fragments of each event's deposit (``DepositFragment``: the RBSD), and the blocks intercepted by
-fences (``FenceInterception``). Rows arrive through ``risk.inventory`` (file upload with a
-preview). A ``MagnitudeFrequencyFit`` is the power law N(>V) = a V^-b fitted to accepted
-inventories (``risk.mf_fit``); accepting it creates a new ``MagnitudeFrequencyTable`` version.
+fences (``FenceInterception``). Rows arrive through ``risk.inventory.preview`` and
+``risk.inventory.accepting`` (file upload with a preview). A ``MagnitudeFrequencyFit`` is the
+power law N(>V) = a V^-b fitted to accepted inventories (``risk.inventory.fitting``,
+``risk.inventory.mf_fit``); accepting it creates a new ``MagnitudeFrequencyTable`` version.
 
-Imported at the end of ``risk.models``; geometries in the site's SRID (``risk.fields``).
+Geometries in the site's SRID (``risk.fields``).
 """
 
 from __future__ import annotations
@@ -18,7 +19,8 @@ from django.core.validators import MinValueValidator
 from django.db import models
 from django.db.models import F, Q
 
-from .fields import SitePointField
+from risk.fields import SitePointField
+from risk.inventory.validators import check_period
 
 __all__ = [
     "DepositFragment",
@@ -80,9 +82,7 @@ class Inventory(models.Model):
         return observation_years(self.observation_start, self.observation_end)
 
     def clean(self) -> None:
-        from . import inventory
-
-        inventory.check_period(self.observation_start, self.observation_end)
+        check_period(self.observation_start, self.observation_end)
 
 
 class InventoryEvent(models.Model):

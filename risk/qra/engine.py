@@ -1,27 +1,7 @@
-"""The fragment-aware QRA arithmetic (thesis Eq. 2.2, 4.22, 4.23; table 5.4).
+"""The risk of a volume class and of a trail section (thesis Eq. 2.2, 4.22; table 5.4).
 
-Pure functions, no Django, no database. For one trail section ``j`` and one configuration
-(fragmentation on/off, fences on/off)::
-
-    R_j = sum_i sum_{f >= 1} N_i * P_f(X/D)_i * P_f(T/X)_j * V_if
-
-    P_f(T/X)_j = min(1, f_p * (W_f + l_p) / (24 * 1000 * v_p))         (Eq. 4.23)
-
-with ``N_i`` the annual frequency of volume class ``i`` (events/yr), ``P_f(X/D)`` the
-probability that exactly ``f`` fragments of one release reach the section, ``W_f`` the mean
-affected width of those releases (m, see ``docs/adr/0004-affected-width.md``), ``f_p`` the
-visitor flow (persons/day), ``l_p`` the width of a person (m), ``v_p`` the walking speed (km/h)
-and ``V_if`` the vulnerability (0..1). The unfragmented case is the same formula with one block
-(``f`` in {0, 1}).
-
-Units: frequencies and risks per year; widths in m; speeds in km/h; flows in persons/day.
-
-Reading of Eq. 4.23: ``f_p / (24 * 1000 * v_p)`` is the linear density of walkers on the trail
-(persons per m: flow divided by speed), so ``f_p (W + l_p) / (24 000 v_p)`` is the expected
-number of persons inside the strip of width ``W + l_p`` that a rockfall of front width ``W``
-hits. Capped at 1 it is used as the probability that "the element" is there; the thesis's
-"individual risk" is therefore, below the cap, numerically the expected annual number of
-fatalities on the section (:func:`expected_fatalities` drops the cap).
+Pure functions, no Django (see ``risk.qra.exposure`` for the formulas and their units). Also
+the expected annual number of fatalities (Eq. 4.23 without the cap) and the F-N curve.
 """
 
 from __future__ import annotations
@@ -29,180 +9,32 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
-from typing import Any, NamedTuple, Protocol, TypeAlias
+from typing import Any, TypeAlias
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
-from risk.reach import int_keys
+from risk.analyses.reach import int_keys
+from risk.qra.exposure import SectionLike, check_section, exposure, persons_in_strip
 
 __all__ = [
     "ClassInput",
     "ClassRisk",
-    "ConfidenceInterval",
-    "ExposedSection",
-    "FenceReduction",
-    "Reduction",
     "SectionRisk",
-    "bootstrap_ci",
+    "Vulnerability",
     "class_risk",
     "class_risk_from_exposures",
     "expected_fatalities",
-    "exposure",
-    "fence_reduction",
     "fn_curve",
-    "persons_in_strip",
     "section_risk",
 ]
 
-HOURS_PER_DAY = 24.0
-METRES_PER_KM = 1000.0
 # tolerance on sum_f P_f <= 1 (probabilities computed from counts may round up)
 _PROBABILITY_SLACK = 1e-9
 
 Vulnerability: TypeAlias = (
     float | Mapping[int, float] | Mapping[str, float] | Callable[[int], float]
 )
-
-
-class SectionLike(Protocol):
-    """What the risk engine reads from a trail section (``risk.models.TrailSection`` fits)."""
-
-    visitors_per_day: float
-    person_width_m: float
-    walking_speed_kmh: float
-
-
-@dataclass(frozen=True)
-class ExposedSection:
-    """The exposure parameters of one trail section.
-
-    Parameters
-    ----------
-    visitors_per_day : float
-        f_p, visitor flow, persons/day, >= 0.
-    person_width_m : float
-        l_p, width of a person, m, > 0.
-    walking_speed_kmh : float
-        v_p, mean walking speed, km/h, > 0.
-    name : str
-        For reports only.
-    """
-
-    visitors_per_day: float
-    person_width_m: float = 0.5
-    walking_speed_kmh: float = 4.0
-    name: str = ""
-
-    def __post_init__(self) -> None:
-        _check_section(self)
-
-
-def _check_section(section: SectionLike) -> None:
-    _check_flow_width_speed(
-        float(section.visitors_per_day),
-        0.0,
-        float(section.person_width_m),
-        float(section.walking_speed_kmh),
-    )
-
-
-def _check_flow_width_speed(
-    visitors_per_day: float,
-    affected_width_m: float,
-    person_width_m: float,
-    walking_speed_kmh: float,
-) -> None:
-    if not math.isfinite(visitors_per_day) or visitors_per_day < 0:
-        raise ValueError(
-            f"visitor flow f_p must be a finite number >= 0 persons/day, got {visitors_per_day!r}"
-        )
-    if not math.isfinite(affected_width_m) or affected_width_m < 0:
-        raise ValueError(
-            f"affected width W must be a finite number >= 0 m, got {affected_width_m!r}"
-        )
-    if not math.isfinite(person_width_m) or person_width_m <= 0:
-        raise ValueError(f"person width l_p must be > 0 m, got {person_width_m!r}")
-    if not math.isfinite(walking_speed_kmh) or walking_speed_kmh <= 0:
-        raise ValueError(f"walking speed v_p must be > 0 km/h, got {walking_speed_kmh!r}")
-
-
-def persons_in_strip(
-    visitors_per_day: float,
-    affected_width_m: float,
-    person_width_m: float,
-    walking_speed_kmh: float,
-) -> float:
-    """Expected number of walkers inside the strip a rockfall hits: Eq. 4.23 without the cap.
-
-    Parameters
-    ----------
-    visitors_per_day : float
-        f_p, persons/day, >= 0.
-    affected_width_m : float
-        W_f, width of the rockfall front on the trail, m, >= 0.
-    person_width_m : float
-        l_p, width of a person, m, > 0.
-    walking_speed_kmh : float
-        v_p, mean walking speed, km/h, > 0.
-
-    Returns
-    -------
-    float
-        ``f_p (W_f + l_p) / (24 * 1000 * v_p)``, persons (dimensionless), >= 0.
-
-    Raises
-    ------
-    ValueError
-        On a negative flow or width, or a non-positive person width or speed.
-    """
-    # float(): model fields may hand over Decimal or int values
-    flow, width, person, speed = (
-        float(value)
-        for value in (visitors_per_day, affected_width_m, person_width_m, walking_speed_kmh)
-    )
-    _check_flow_width_speed(flow, width, person, speed)
-    metres_walked_per_day = HOURS_PER_DAY * METRES_PER_KM * speed
-    return flow * (width + person) / metres_walked_per_day
-
-
-def exposure(
-    visitors_per_day: float,
-    affected_width_m: float,
-    person_width_m: float,
-    walking_speed_kmh: float,
-) -> float:
-    """P_f(T/X), the probability that a walker is in the path of the rockfall (Eq. 4.23).
-
-    Parameters
-    ----------
-    visitors_per_day : float
-        f_p, persons/day, >= 0.
-    affected_width_m : float
-        W_f, width of the rockfall front on the trail, m, >= 0.
-    person_width_m : float
-        l_p, width of a person, m, > 0.
-    walking_speed_kmh : float
-        v_p, mean walking speed, km/h, > 0.
-
-    Returns
-    -------
-    float
-        ``min(1, f_p (W_f + l_p) / (24 * 1000 * v_p))``, between 0 and 1.
-
-    Raises
-    ------
-    ValueError
-        On a negative flow or width, or a non-positive person width or speed.
-
-    Examples
-    --------
-    >>> round(exposure(1400, 0.2, 0.5, 4.0), 4)
-    0.0102
-    """
-    return min(
-        1.0, persons_in_strip(visitors_per_day, affected_width_m, person_width_m, walking_speed_kmh)
-    )
 
 
 def _vulnerability_of(vulnerability: Vulnerability, fragments: int) -> float:
@@ -418,7 +250,7 @@ def class_risk(volume_class: ClassInput, section: SectionLike) -> ClassRisk:
     ClassRisk
         N_i, V, P(X:D), P(T:X), the risk (annual probability of loss of life) and its parts.
     """
-    _check_section(section)
+    check_section(section)
     frequency = _checked_frequency(volume_class.annual_frequency, volume_class.label)
     terms = _reaching_terms(volume_class, section, capped=True)
     return _class_risk(volume_class.label, frequency, terms, volume_class.vulnerability)
@@ -488,179 +320,6 @@ def section_risk(classes: Iterable[ClassInput], section: SectionLike) -> Section
     )
 
 
-# -- beyond the thesis ----------------------------------------------------------------------
-
-
-class ConfidenceInterval(NamedTuple):
-    """A point estimate and a bootstrap percentile interval (same unit as the values)."""
-
-    estimate: float
-    low: float | None
-    high: float | None
-    level: float
-
-
-def bootstrap_ci(
-    chunk_values: ArrayLike,
-    weights: ArrayLike | None = None,
-    n_boot: int = 2000,
-    seed: int = 0,
-    level: float = 0.95,
-) -> ConfidenceInterval:
-    """Confidence interval of a risk from the spread between simulation chunks.
-
-    The estimate is the weighted mean of the chunk values (weights = releases per chunk). The
-    chunks are resampled with replacement ``n_boot`` times (a fixed ``seed``, so the interval
-    is reproducible) and the interval is the central ``level`` range of the resampled means
-    (percentile bootstrap).
-
-    Parameters
-    ----------
-    chunk_values : array_like of shape (n_chunks,)
-        The quantity computed from each chunk alone, e.g. the class or section risk per year.
-    weights : array_like of shape (n_chunks,), optional
-        Releases per chunk, > 0; equal weights if omitted.
-    n_boot : int
-        Number of bootstrap resamples, >= 1.
-    seed : int
-        Seed of the resampling (``numpy.random.default_rng``).
-    level : float
-        Coverage, 0 < level < 1.
-
-    Returns
-    -------
-    ConfidenceInterval
-        ``(estimate, low, high, level)``; ``low`` and ``high`` are None with fewer than two
-        chunks (no spread to learn from).
-
-    Notes
-    -----
-    This is Monte Carlo (sampling) uncertainty only: N_i, V and the simulator parameters are
-    taken as exact. The risk is linear in the per-release counts and widths below the exposure
-    cap, so the weighted mean of chunk risks equals the risk of the pooled chunks there.
-    """
-    values = np.asarray(chunk_values, dtype=np.float64).ravel()
-    if values.size == 0:
-        raise ValueError("bootstrap_ci needs at least one chunk value")
-    if not np.all(np.isfinite(values)):
-        raise ValueError("chunk values must be finite")
-    if weights is None:
-        w = np.ones_like(values)
-    else:
-        w = np.asarray(weights, dtype=np.float64).ravel()
-        if w.shape != values.shape:
-            raise ValueError(f"weights has {w.size} entries for {values.size} chunk values")
-        if not (np.all(np.isfinite(w)) and np.all(w > 0)):
-            raise ValueError("weights (releases per chunk) must be finite and > 0")
-    if int(n_boot) != n_boot or n_boot < 1:
-        raise ValueError(f"n_boot must be an integer >= 1, got {n_boot!r}")
-    if not (0.0 < level < 1.0):
-        raise ValueError(f"level must be between 0 and 1 (exclusive), got {level!r}")
-    estimate = float(np.sum(w * values) / np.sum(w))
-    if values.size < 2:
-        return ConfidenceInterval(estimate, None, None, level)
-    rng = np.random.default_rng(seed)
-    picks = rng.integers(0, values.size, size=(int(n_boot), values.size))
-    picked_w = w[picks]
-    means = np.sum(picked_w * values[picks], axis=1) / np.sum(picked_w, axis=1)
-    tail = (1.0 - level) / 2.0
-    low, high = np.quantile(means, [tail, 1.0 - tail])
-    return ConfidenceInterval(estimate, float(low), float(high), level)
-
-
-class Reduction(NamedTuple):
-    """Risk reduction: ``absolute`` = without - with (per year); ``relative`` = absolute /
-    without (None when the risk without is 0). Negative values mean the fences add risk."""
-
-    absolute: float
-    relative: float | None
-
-
-@dataclass(frozen=True)
-class FenceReduction:
-    """Risk reduction bought by fences.
-
-    Attributes
-    ----------
-    sections : dict
-        ``{section: Reduction}``.
-    total : Reduction
-        On the sum of the section risks (a walker who walks every section).
-    per_fence : dict
-        ``{fence: FenceReduction}`` of each fence alone, when per-fence results were given.
-    """
-
-    sections: dict[Any, Reduction]
-    total: Reduction
-    per_fence: dict[Any, FenceReduction] = field(default_factory=dict)
-
-
-def _risk_value(value: float | SectionRisk) -> float:
-    risk = float(value.total) if isinstance(value, SectionRisk) else float(value)
-    if not (math.isfinite(risk) and risk >= 0):
-        raise ValueError(f"a risk must be a finite number >= 0 per year, got {risk!r}")
-    return risk
-
-
-def _reduction(without: float, with_: float) -> Reduction:
-    absolute = without - with_
-    return Reduction(absolute, absolute / without if without > 0 else None)
-
-
-def _section_reductions(
-    risk_without: Mapping[Any, float | SectionRisk], risk_with: Mapping[Any, float | SectionRisk]
-) -> FenceReduction:
-    if set(risk_without) != set(risk_with):
-        missing = set(risk_without) ^ set(risk_with)
-        raise ValueError(
-            f"sections differ between the two configurations: {sorted(map(str, missing))}"
-        )
-    sections = {
-        key: _reduction(_risk_value(risk_without[key]), _risk_value(risk_with[key]))
-        for key in risk_without
-    }
-    total = _reduction(
-        math.fsum(_risk_value(v) for v in risk_without.values()),
-        math.fsum(_risk_value(v) for v in risk_with.values()),
-    )
-    return FenceReduction(sections=sections, total=total)
-
-
-def fence_reduction(
-    risk_without: Mapping[Any, float | SectionRisk],
-    risk_with: Mapping[Any, float | SectionRisk],
-    per_fence: Mapping[Any, Mapping[Any, float | SectionRisk]] | None = None,
-) -> FenceReduction:
-    """The risk reduction that the fences buy, per section and in total (and per fence).
-
-    Parameters
-    ----------
-    risk_without : mapping of section to float or SectionRisk
-        Annual risk of each section with no fence (per year).
-    risk_with : mapping of section to float or SectionRisk
-        The same sections with all fences in place.
-    per_fence : mapping of fence to (mapping of section to float or SectionRisk), optional
-        For each fence, the section risks with only that fence in place.
-
-    Returns
-    -------
-    FenceReduction
-        ``sections`` and ``total`` compare ``risk_without`` with ``risk_with``; each entry of
-        ``per_fence`` compares ``risk_without`` with that fence alone.
-
-    Notes
-    -----
-    The per-fence reductions need not add up to the total: fences in series catch the same
-    blocks, and a fence can deflect blocks onto another section.
-    """
-    result = _section_reductions(risk_without, risk_with)
-    fences = {
-        fence: _section_reductions(risk_without, alone)
-        for fence, alone in (per_fence or {}).items()
-    }
-    return FenceReduction(sections=result.sections, total=result.total, per_fence=fences)
-
-
 def expected_fatalities(classes: Iterable[ClassInput], section: SectionLike) -> float:
     """Expected annual number of fatalities on a section.
 
@@ -681,7 +340,7 @@ def expected_fatalities(classes: Iterable[ClassInput], section: SectionLike) -> 
         Fatalities per year. Equal to :func:`section_risk`'s total while every exposure is
         below 1; larger when the cap bites (busy sections, wide fronts).
     """
-    _check_section(section)
+    check_section(section)
     total = []
     for volume_class in classes:
         frequency = _checked_frequency(volume_class.annual_frequency, volume_class.label)
@@ -731,7 +390,7 @@ def fn_curve(
         F(N), events/yr with N or more fatalities; non-increasing. ``sum(frequency)`` equals
         :func:`expected_fatalities` when ``n_max`` covers the tail.
     """
-    _check_section(section)
+    check_section(section)
     events: list[tuple[float, float]] = []  # (annual frequency, mean fatalities per event)
     for volume_class in classes:
         frequency = _checked_frequency(volume_class.annual_frequency, volume_class.label)

@@ -1,0 +1,308 @@
+"""Admin of sites and their inputs: a site from an uploaded DEM, volume classes, magnitude-
+frequency tables, vulnerability, trail sections, fences, source areas."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+from django import forms
+from django.conf import settings
+from django.contrib import admin, messages
+from django.core.exceptions import ValidationError
+
+from risk.admin.base import GeometryTextAdmin
+from risk.analyses import services as analyses
+from risk.core import validators
+from risk.sites import rasters
+from risk.sites import services as sites
+from risk.sites.models import (
+    Fence,
+    MagnitudeFrequencyRow,
+    MagnitudeFrequencyTable,
+    Site,
+    SourceArea,
+    TrailSection,
+    VolumeClass,
+    Vulnerability,
+)
+
+
+def _save_upload(upload, field: str) -> Path:
+    """Write an uploaded raster to a server-side temporary file (checked there, then copied
+    into storage by the service). Refuses files above ROCKRISK_MAX_RASTER_BYTES unread."""
+    limit = settings.ROCKRISK_MAX_RASTER_BYTES
+    if upload.size > limit:
+        raise ValidationError(
+            {field: f"{field}: the file is {upload.size} bytes, above the limit of {limit} bytes."}
+        )
+    handle, name = tempfile.mkstemp(suffix=".tif", prefix=f"rockrisk-{field}-")
+    with os.fdopen(handle, "wb") as out:
+        for piece in upload.chunks():
+            out.write(piece)
+    return Path(name)
+
+
+class SiteAddForm(forms.ModelForm):
+    dem = forms.FileField(
+        help_text="DEM GeoTIFF: one band, projected CRS in metres, square cells, nodata set."
+    )
+    landcover = forms.FileField(
+        required=False, help_text="Optional land-cover GeoTIFF on the DEM's grid (integer codes)."
+    )
+    slug = forms.SlugField(required=False, help_text="Default: from the name.")
+
+    class Meta:
+        model = Site
+        fields = ["name", "slug", "description", "dem", "landcover", "parameters", "is_synthetic"]
+
+    def clean(self):
+        cleaned = super().clean()
+        validators.site_parameters(cleaned.get("parameters"))
+        self.temporary_paths: dict[str, Path] = {}
+        try:
+            for field in ("dem", "landcover"):
+                upload = cleaned.get(field)
+                if upload:
+                    self.temporary_paths[field] = _save_upload(upload, field)
+            if "dem" in self.temporary_paths:
+                meta = rasters.read_dem_metadata(self.temporary_paths["dem"])
+                if "landcover" in self.temporary_paths:
+                    rasters.read_landcover_metadata(self.temporary_paths["landcover"], meta)
+        except ValidationError:
+            self.remove_temporary_files()
+            raise
+        return cleaned
+
+    def _post_clean(self):
+        # the instance is built by sites.site_create, not from the upload
+        pass
+
+    def remove_temporary_files(self) -> None:
+        for path in getattr(self, "temporary_paths", {}).values():
+            path.unlink(missing_ok=True)
+
+
+class VolumeClassInlineFormSet(forms.BaseInlineFormSet):
+    """The site's classes together: contiguous, non-overlapping (the services' rule)."""
+
+    def clean(self):
+        super().clean()
+        classes = []
+        for form in self.forms:
+            if not hasattr(form, "cleaned_data") or not form.cleaned_data:
+                continue
+            data = form.cleaned_data
+            if data.get("DELETE"):
+                if form.instance.pk and form.instance.scenarios.exists():
+                    raise ValidationError(
+                        f"Volume class {form.instance.label!r} is used by an analysis and cannot "
+                        f"be deleted."
+                    )
+                continue
+            if data.get("lower_m3") is None:
+                continue
+            classes.append((data.get("label"), data["lower_m3"], data.get("upper_m3")))
+        validators.volume_classes_contiguous(classes)
+
+
+class VolumeClassInline(admin.TabularInline):
+    model = VolumeClass
+    formset = VolumeClassInlineFormSet
+    fields = ["order", "label", "lower_m3", "upper_m3", "representative_volumes"]
+    extra = 0
+
+
+@admin.register(Site)
+class SiteAdmin(GeometryTextAdmin):
+    list_display = [
+        "name",
+        "slug",
+        "srid",
+        "cell_size",
+        "width",
+        "height",
+        "is_synthetic",
+        "stale",
+        "last_analysis",
+    ]
+    search_fields = ["name", "slug"]
+    actions = ["analyse_site"]
+    readonly_fields = [
+        "srid",
+        "dem",
+        "landcover",
+        "extent_text",
+        "cell_size",
+        "width",
+        "height",
+        "transform",
+        "stale",
+        "created",
+        "updated",
+    ]
+    fields = ["name", "slug", "description", "parameters", "is_synthetic"] + readonly_fields
+
+    def get_form(self, request, obj=None, change=False, **kwargs):
+        if obj is None:
+            kwargs["form"] = SiteAddForm
+            kwargs["fields"] = SiteAddForm.Meta.fields
+        return super().get_form(request, obj, change=change, **kwargs)
+
+    def get_fields(self, request, obj=None):
+        return SiteAddForm.Meta.fields if obj is None else self.fields
+
+    def get_readonly_fields(self, request, obj=None):
+        return [] if obj is None else self.readonly_fields
+
+    def get_inlines(self, request, obj):
+        return [VolumeClassInline] if obj is not None else []
+
+    def save_form(self, request, form, change):
+        if change:
+            return super().save_form(request, form, change)
+        form.save_m2m = lambda: None
+        try:
+            data = form.cleaned_data
+            return sites.site_create(
+                name=data["name"],
+                slug=data.get("slug") or None,
+                description=data.get("description", ""),
+                dem_path=form.temporary_paths["dem"],
+                landcover_path=form.temporary_paths.get("landcover"),
+                parameters=data.get("parameters") or {},
+                is_synthetic=data.get("is_synthetic", False),
+            )
+        finally:
+            form.remove_temporary_files()
+
+    def save_model(self, request, obj, form, change):
+        if change:
+            editable = {"name", "description", "parameters", "is_synthetic"}
+            sites.site_update(
+                site=obj, **{f: getattr(obj, f) for f in form.changed_data if f in editable}
+            )
+
+    @admin.display(description="extent (m)")
+    def extent_text(self, obj):
+        if obj.extent is None:
+            return "-"
+        xmin, ymin, xmax, ymax = obj.extent.extent
+        return f"x {xmin:.1f}..{xmax:.1f}, y {ymin:.1f}..{ymax:.1f} (EPSG:{obj.srid})"
+
+    @admin.display(description="last analysis")
+    def last_analysis(self, obj):
+        analysis = obj.analyses.order_by("-created", "-id").first()
+        return str(analysis.status) if analysis else "-"
+
+    @admin.action(description="Analyse site (every volume class x fragmentation x fences)")
+    def analyse_site(self, request, queryset):
+        for site in queryset:
+            try:
+                analysis = analyses.analysis_start(site=site, user=request.user)
+            except ValidationError as exc:
+                self.message_user(request, f"{site}: {' '.join(exc.messages)}", messages.ERROR)
+                continue
+            self.message_user(
+                request,
+                f"{site}: analysis {analysis.pk} requested ({analysis.scenarios.count()} "
+                f"scenarios).",
+                messages.SUCCESS,
+            )
+
+
+# --------------------------------------------------------------------------------------------
+# Inputs
+# --------------------------------------------------------------------------------------------
+
+
+class VolumeClassForm(forms.ModelForm):
+    class Meta:
+        model = VolumeClass
+        fields = ["site", "order", "label", "lower_m3", "upper_m3", "representative_volumes"]
+
+    def clean(self):
+        cleaned = super().clean()
+        site = cleaned.get("site")
+        if site is not None and cleaned.get("lower_m3") is not None:
+            others = VolumeClass.objects.filter(site=site).exclude(pk=self.instance.pk)
+            validators.volume_classes_contiguous(
+                [(o.label, o.lower_m3, o.upper_m3) for o in others]
+                + [(cleaned.get("label"), cleaned["lower_m3"], cleaned.get("upper_m3"))]
+            )
+        return cleaned
+
+
+@admin.register(VolumeClass)
+class VolumeClassAdmin(admin.ModelAdmin):
+    form = VolumeClassForm
+    list_display = ["label", "site", "order", "lower_m3", "upper_m3", "representative_volumes"]
+    list_filter = ["site"]
+    ordering = ["site", "order"]
+
+
+class MagnitudeFrequencyRowInline(admin.TabularInline):
+    model = MagnitudeFrequencyRow
+    fields = ["volume_class", "annual_frequency"]
+    extra = 0
+
+    def formfield_for_foreignkey(self, db_field, request, **kwargs):
+        if db_field.name == "volume_class":
+            table_id = request.resolver_match.kwargs.get("object_id")
+            if table_id:
+                kwargs["queryset"] = VolumeClass.objects.filter(site__mf_tables=table_id)
+        return super().formfield_for_foreignkey(db_field, request, **kwargs)
+
+
+@admin.register(MagnitudeFrequencyTable)
+class MagnitudeFrequencyTableAdmin(admin.ModelAdmin):
+    inlines = [MagnitudeFrequencyRowInline]
+    list_display = ["site", "version", "is_active", "created", "created_by", "note"]
+    list_filter = ["site", "is_active"]
+    readonly_fields = ["version", "is_active", "created", "created_by"]
+    fields = ["site", "note"] + readonly_fields
+    actions = ["activate"]
+
+    def save_model(self, request, obj, form, change):
+        if not change:
+            obj.version = sites.mf_next_version(site=obj.site)
+            obj.created_by = request.user
+        obj.full_clean()
+        obj.save()
+
+    @admin.action(description="Activate (the version the QRA uses)")
+    def activate(self, request, queryset):
+        if queryset.values("site").distinct().count() != queryset.count():
+            self.message_user(request, "Select at most one table per site.", messages.ERROR)
+            return
+        for table in queryset:
+            sites.mf_table_activate(table=table)
+            self.message_user(request, f"{table} activated.", messages.SUCCESS)
+
+
+@admin.register(Vulnerability)
+class VulnerabilityAdmin(admin.ModelAdmin):
+    list_display = ["volume_class", "site", "fragments_min", "fragments_max", "value"]
+    list_filter = ["site"]
+
+
+@admin.register(TrailSection)
+class TrailSectionAdmin(GeometryTextAdmin):
+    list_display = ["name", "site", "visitors_per_day", "person_width_m", "walking_speed_kmh"]
+    list_filter = ["site"]
+    search_fields = ["name"]
+
+
+@admin.register(Fence)
+class FenceAdmin(GeometryTextAdmin):
+    list_display = ["name", "site", "height_m", "capacity_kj"]
+    list_filter = ["site"]
+    search_fields = ["name"]
+
+
+@admin.register(SourceArea)
+class SourceAreaAdmin(GeometryTextAdmin):
+    list_display = ["name", "site", "weight"]
+    list_filter = ["site"]
+    search_fields = ["name"]

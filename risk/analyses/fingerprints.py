@@ -1,0 +1,146 @@
+"""Input fingerprints: what a scenario's simulation depends on, and the vulnerability's version.
+
+Every scenario stores an *input fingerprint* (:func:`scenario_fingerprint`), a sha256 over
+everything its simulation depends on. Equal fingerprints give identical results (the pipeline is
+deterministic, ADR 0001): a scheduled re-run (``risk.pipeline.reruns``) re-simulates only the
+scenarios whose fingerprint changed. :func:`vulnerability_version` is the version of a site's
+vulnerability rows that the analyses and the risk history record.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from collections.abc import Iterable
+from dataclasses import dataclass
+from typing import Any
+
+from risk.sites.models import Site, VolumeClass, Vulnerability
+
+__all__ = [
+    "FINGERPRINT_SCHEMA",
+    "SiteInputs",
+    "file_checksum",
+    "scenario_fingerprint",
+    "site_inputs",
+    "vulnerability_version",
+]
+
+#: Bump when the meaning of the simulation inputs changes (e.g. a simulator change that alters
+#: results for the same inputs): every scenario then re-simulates once.
+FINGERPRINT_SCHEMA = 2
+
+
+_FILE_CHECKSUMS: dict[tuple[str, int, int], str] = {}
+
+
+def file_checksum(field_file) -> str | None:
+    """sha256 of a stored file's bytes (cached per path, size and modification time).
+
+    None without a file; ``"missing:<name>"`` when the name points at nothing readable (the
+    simulation would fail anyway, and the name still tells two files apart).
+    """
+    if not field_file:
+        return None
+    try:
+        path = field_file.path
+        stat = os.stat(path)
+    except (OSError, ValueError, NotImplementedError):
+        return f"missing:{field_file.name}"
+    key = (path, stat.st_size, stat.st_mtime_ns)
+    cached = _FILE_CHECKSUMS.get(key)
+    if cached is None:
+        digest = hashlib.sha256()
+        with open(path, "rb") as handle:
+            for block in iter(lambda: handle.read(1 << 20), b""):
+                digest.update(block)
+        cached = _FILE_CHECKSUMS[key] = digest.hexdigest()
+    return cached
+
+
+@dataclass(frozen=True)
+class SiteInputs:
+    """The site-level inputs of every scenario, in a canonical, JSON-able form."""
+
+    srid: int
+    dem: str | None  # sha256 of the DEM file
+    landcover: str | None  # sha256 of the land-cover file, None without one
+    sources: tuple  # (id, WKB hex, weight) by id
+    sections: tuple  # (id, WKB hex) by id: crossings and the SectionReach rows depend on them
+    fences: tuple  # (id, WKB hex, height m, capacity kJ) by id
+
+
+def site_inputs(site: Site) -> SiteInputs:
+    """Read the site's simulation inputs once (4 queries, plus the file checksums)."""
+    return SiteInputs(
+        srid=int(site.srid),
+        dem=file_checksum(site.dem),
+        landcover=file_checksum(site.landcover),
+        sources=tuple(
+            (s.pk, bytes(s.geom.wkb).hex(), float(s.weight))
+            for s in site.source_areas.order_by("id")
+        ),
+        sections=tuple((s.pk, bytes(s.geom.wkb).hex()) for s in site.trail_sections.order_by("id")),
+        fences=tuple(
+            (f.pk, bytes(f.geom.wkb).hex(), float(f.height_m), float(f.capacity_kj))
+            for f in site.fences.order_by("id")
+        ),
+    )
+
+
+def _digest(payload: Any) -> str:
+    text = json.dumps(payload, sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def scenario_fingerprint(
+    *,
+    inputs: SiteInputs,
+    volume_class: VolumeClass,
+    fragmentation: bool,
+    fences: bool,
+    parameters: dict,
+    n_releases: int,
+    chunk_size: int,
+    seed: int,
+) -> str:
+    """sha256 (hex) over everything a scenario's simulation depends on.
+
+    The DEM and land-cover checksums, the source geometries and weights, the trail sections
+    (their ids and geometries: the crossings are computed for them), the fences (geometry,
+    height, capacity) only when ``fences`` is on, the class's representative volumes, the
+    simulator parameters, the fragmentation switch, ``n_releases``, ``chunk_size`` and the
+    seed. Not the magnitude-frequency table, the vulnerability or the sections' exposure
+    (visitors, widths, speeds): those change the risk, not the simulation.
+    """
+    payload = {
+        "schema": FINGERPRINT_SCHEMA,
+        "srid": inputs.srid,
+        "dem": inputs.dem,
+        "landcover": inputs.landcover,
+        "sources": [list(s) for s in inputs.sources],
+        "sections": [list(s) for s in inputs.sections],
+        "fences_on": bool(fences),
+        "fences": [list(f) for f in inputs.fences] if fences else [],
+        "fragmentation": bool(fragmentation),
+        "volume_class": volume_class.pk,
+        "volumes": [float(v) for v in volume_class.representative_volumes],
+        "parameters": parameters or {},
+        "n_releases": int(n_releases),
+        "chunk_size": int(chunk_size),
+        "seed": int(seed),
+    }
+    return _digest(payload)
+
+
+def vulnerability_version(
+    *, site: Site | None = None, rows: Iterable[Vulnerability] | None = None
+) -> str:
+    """sha256 (hex) of a site's vulnerability rows (class, f range, V): the V version."""
+    if rows is None:
+        rows = Vulnerability.objects.filter(site=site)
+    canonical = sorted(
+        (r.volume_class_id, r.fragments_min, r.fragments_max or 0, float(r.value)) for r in rows
+    )
+    return _digest({"schema": FINGERPRINT_SCHEMA, "vulnerability": canonical})

@@ -1,0 +1,219 @@
+"""Selectors of the analyses: progress, scenarios, the map layers of the latest done analysis.
+
+Each runs a number of queries that does not grow with the number of sites, sections or
+classes. The QRA is read by ``risk.qra.selectors``.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+from django.contrib.gis.db.models.functions import AsGeoJSON, Transform
+from django.contrib.gis.gdal import CoordTransform, SpatialReference
+from django.contrib.gis.geos import LineString
+from django.db.models import Count, OuterRef, Q, QuerySet, Subquery
+
+from risk.analyses.models import Analysis, Chunk, Deposit, Scenario
+from risk.analyses.storage import trajectories_path
+from risk.core.status import Status
+from risk.sites.models import Site
+
+__all__ = [
+    "analyses_with_progress",
+    "analysis_progress",
+    "chunks_of",
+    "deposits",
+    "deposits_feature_collection",
+    "latest_done_analysis",
+    "progress_of",
+    "scenarios_of",
+    "site_detail",
+    "site_list",
+    "trajectories_feature_collection",
+]
+
+
+def analyses_with_progress(queryset: QuerySet[Analysis] | None = None) -> QuerySet[Analysis]:
+    """Analyses annotated with ``chunks_total`` and ``chunks_done`` (one query)."""
+    queryset = Analysis.objects.all() if queryset is None else queryset
+    return queryset.annotate(
+        chunks_total=Count("scenarios__chunks"),
+        chunks_done=Count("scenarios__chunks", filter=Q(scenarios__chunks__status=Status.DONE)),
+    )
+
+
+def progress_of(obj) -> dict[str, Any]:
+    """{chunks_done, chunks_total, fraction (0..1)} of an annotated analysis or a scenario."""
+    total = getattr(obj, "chunks_total", 0) or 0
+    done = getattr(obj, "chunks_done", 0) or 0
+    return {"chunks_done": done, "chunks_total": total, "fraction": done / total if total else 0.0}
+
+
+def site_list() -> list[Site]:
+    """All sites, each with ``last_analysis`` (annotated with progress, or None): 2 queries."""
+    latest = Analysis.objects.filter(site=OuterRef("pk")).order_by("-created", "-id")
+    sites = list(Site.objects.annotate(last_analysis_id=Subquery(latest.values("id")[:1])))
+    ids = [s.last_analysis_id for s in sites if s.last_analysis_id]
+    analyses = (
+        {a.pk: a for a in analyses_with_progress(Analysis.objects.filter(pk__in=ids))}
+        if ids
+        else {}
+    )
+    for site in sites:
+        site.last_analysis = analyses.get(site.last_analysis_id)
+    return sites
+
+
+def site_detail(*, site: Site) -> Site:
+    latest = analyses_with_progress(site.analyses.order_by("-created", "-id")).first()
+    site.last_analysis = latest
+    return site
+
+
+def scenarios_of(*, site: Site, analysis: Analysis | None = None) -> QuerySet[Scenario]:
+    """The scenarios of ``analysis`` (default: the site's latest), with their volume class."""
+    analysis = analysis or site.analyses.order_by("-created", "-id").first()
+    if analysis is None:
+        return Scenario.objects.none()
+    return (
+        Scenario.objects.filter(analysis=analysis)
+        .select_related("volume_class")
+        .order_by("volume_class__order", "fragmentation", "fences")
+    )
+
+
+def latest_done_analysis(*, site: Site) -> Analysis | None:
+    """The site's most recently finished done analysis: the one the QRA and the map read."""
+    return site.analyses.latest_done()
+
+
+def deposits(
+    *,
+    site: Site,
+    fragmentation: bool,
+    fences: bool,
+    volume_class: int | None = None,
+    limit: int = 20_000,
+) -> QuerySet[Deposit]:
+    """Deposit points of the latest done analysis in one configuration."""
+    analysis = latest_done_analysis(site=site)
+    if analysis is None:
+        return Deposit.objects.none()
+    queryset = Deposit.objects.filter(
+        scenario__analysis=analysis,
+        scenario__fragmentation=fragmentation,
+        scenario__fences=fences,
+    )
+    if volume_class is not None:
+        queryset = queryset.filter(scenario__volume_class_id=volume_class)
+    return queryset.select_related("scenario__volume_class").order_by("id")[:limit]
+
+
+def deposits_feature_collection(
+    *,
+    site: Site,
+    fragmentation: bool,
+    fences: bool,
+    volume_class: int | None = None,
+    limit: int = 20_000,
+) -> dict:
+    """The deposits of :func:`deposits` as a GeoJSON FeatureCollection in EPSG:4326.
+
+    PostGIS transforms and rounds the points (``ST_AsGeoJSON(ST_Transform(geom, 4326), 7)``,
+    about 1 cm); no GEOS object is built per row, so tens of thousands of points take well
+    under a second.
+    """
+    rows = (
+        deposits(
+            site=site,
+            fragmentation=fragmentation,
+            fences=fences,
+            volume_class=volume_class,
+            limit=limit,
+        )
+        .annotate(geojson=AsGeoJSON(Transform("geom", 4326), precision=7))
+        .values(
+            "id",
+            "geojson",
+            "volume_m3",
+            "release",
+            "generation",
+            "status",
+            "runout_m",
+            "scenario__volume_class_id",
+        )
+    )
+    features = [
+        {
+            "type": "Feature",
+            "geometry": json.loads(row["geojson"]),
+            "properties": {
+                "id": row["id"],
+                "volume_m3": row["volume_m3"],
+                "release": row["release"],
+                "generation": row["generation"],
+                "status": row["status"],
+                "runout_m": row["runout_m"],
+                "volume_class": row["scenario__volume_class_id"],
+            },
+        }
+        for row in rows
+    ]
+    return {"type": "FeatureCollection", "features": features}
+
+
+def trajectories_feature_collection(
+    *, site: Site, fragmentation: bool, fences: bool, volume_class: int | None = None
+) -> dict:
+    """The kept sample of trajectories of the latest done analysis in one configuration, as
+    GeoJSON LineStrings in EPSG:4326 (x, y; the height is dropped), one per fragment."""
+    analysis = latest_done_analysis(site=site)
+    features: list[dict] = []
+    if analysis is None:
+        return {"type": "FeatureCollection", "features": features}
+    scenarios = analysis.scenarios.filter(fragmentation=fragmentation, fences=fences)
+    if volume_class is not None:
+        scenarios = scenarios.filter(volume_class_id=volume_class)
+    transform = CoordTransform(SpatialReference(site.srid), SpatialReference(4326))
+    for scenario in scenarios.select_related("volume_class").order_by("volume_class__order"):
+        path = trajectories_path(scenario.pk)
+        if not path.exists():
+            continue
+        data = json.loads(path.read_text())
+        for line in data["lines"]:
+            geom = LineString([(x, y) for x, y, _z in line["coords"]], srid=site.srid)
+            geom.transform(transform)
+            features.append(
+                {
+                    "type": "Feature",
+                    "geometry": {
+                        "type": "LineString",
+                        "coordinates": [[round(x, 7), round(y, 7)] for x, y in geom.coords],
+                    },
+                    "properties": {
+                        "volume_class": scenario.volume_class_id,
+                        "volume_class_label": scenario.volume_class.label,
+                        "release": line["release"],
+                        "fragment": line["fragment"],
+                    },
+                }
+            )
+    return {"type": "FeatureCollection", "features": features}
+
+
+def chunks_of(*, scenario: Scenario) -> QuerySet[Chunk]:
+    return scenario.chunks.order_by("index")
+
+
+def analysis_progress(analysis: Analysis) -> dict:
+    """Chunks done / total over the whole scenario matrix."""
+    chunks = Chunk.objects.filter(scenario__analysis=analysis)
+    total = chunks.count()
+    done = chunks.filter(status=Status.DONE).count()
+    return {
+        "chunks_done": done,
+        "chunks_total": total,
+        "fraction": (done / total) if total else 0.0,
+        "status": analysis.status,
+    }

@@ -1,0 +1,305 @@
+"""Reading an inventory file (CSV, GeoJSON, GeoPackage) into raw rows, and parsing cells.
+
+An upload goes in two steps: ``risk.inventory.preview.inventory_preview`` reads a file of one
+``kind`` into an inventory, validates every row and writes nothing; then
+``risk.inventory.accepting.inventory_accept`` stores it. This module reads the file (a checked
+local file, ``risk.core.files``; OGR layers through ``risk.core.ogr``) and parses the cells.
+
+Columns (case-insensitive; aliases in brackets):
+
+=========  ===================================================================================
+kind       columns
+=========  ===================================================================================
+events     ``volume_m3`` [volume] required; ``date`` or ``date_start`` (+ ``date_end``)
+           required; ``label`` [name, id, event]; ``volume_unit``; ``source`` (name of one of
+           the site's source areas); ``ibsd`` (JSON list or ';'-separated volumes, in
+           volume_unit); ``notes``. A point geometry is the detachment point.
+fragments  ``event`` (label of an event of the inventory; or pass ``event=``); ``volume_m3``
+           [volume] or ``area_m2`` [area] (converted by the area-volume law) or a polygon
+           geometry (its area in the site's CRS, its point on surface); ``volume_unit``. A
+           geometry is required.
+fences     ``fence`` (name of one of the site's fences), ``observation_start``,
+           ``observation_end``, ``blocks`` (integer >= 0) required; ``volume_class`` (label)
+           or ``volume_min_m3`` / ``volume_max_m3`` optional; ``volume_unit``; ``notes``.
+=========  ===================================================================================
+
+Geometry: GeoJSON and GeoPackage through OGR (their layer's CRS; a GeoJSON without ``crs`` is
+WGS84 by RFC 7946); CSV with ``x``/``y`` plus a ``crs`` column ("EPSG:2056" or "2056") or a
+declared ``epsg=``, or ``lon``/``lat`` (WGS84 unless a crs is given), or ``wkt``. Input without a
+CRS is rejected; geometries are reprojected to the site's SRID and must lie in its extent.
+
+Units: volumes are m3; a ``volume_unit`` column may say ``m3``, ``dm3``, ``l`` (litres) or
+``cm3`` and the value is converted to m3; any other unit is an error. Volumes must be > 0.
+Dates: ISO ``YYYY-MM-DD`` or a year ``YYYY`` (the whole year, for old events); not in the future;
+``date_end >= date_start``; events must overlap the inventory's observation period.
+"""
+
+from __future__ import annotations
+
+import csv
+import datetime as dt
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from django.conf import settings
+from django.contrib.gis.gdal import GDALException
+from django.contrib.gis.geos import GEOSException, GEOSGeometry, Point
+from django.core.exceptions import ValidationError
+
+from risk.core.files import local_file
+from risk.core.ogr import layer_srs, no_crs_message, open_layer
+
+KINDS = ("events", "fragments", "fences")
+SUFFIXES = {".csv", ".geojson", ".json", ".gpkg"}
+#: Volume units accepted in a ``volume_unit`` column, and their factor to m3.
+VOLUME_UNITS = {"m3": 1.0, "m^3": 1.0, "m³": 1.0, "dm3": 1e-3, "l": 1e-3, "cm3": 1e-6}
+
+GEOMETRY_COLUMNS = {"x", "y", "lon", "lat", "longitude", "latitude", "crs", "epsg", "wkt"}
+ALIASES: dict[str, dict[str, tuple[str, ...]]] = {
+    "events": {
+        "label": ("label", "name", "id", "event"),
+        "volume_m3": ("volume_m3", "volume"),
+        "date": ("date",),
+        "date_start": ("date_start",),
+        "date_end": ("date_end",),
+        "volume_unit": ("volume_unit", "unit"),
+        "source": ("source",),
+        "ibsd": ("ibsd",),
+        "notes": ("notes", "note"),
+    },
+    "fragments": {
+        "event": ("event",),
+        "volume_m3": ("volume_m3", "volume"),
+        "area_m2": ("area_m2", "area"),
+        "volume_unit": ("volume_unit", "unit"),
+        "label": ("label", "name", "id"),
+    },
+    "fences": {
+        "fence": ("fence",),
+        "observation_start": ("observation_start",),
+        "observation_end": ("observation_end",),
+        "blocks": ("blocks", "count"),
+        "volume_class": ("volume_class",),
+        "volume_min_m3": ("volume_min_m3",),
+        "volume_max_m3": ("volume_max_m3",),
+        "volume_unit": ("volume_unit", "unit"),
+        "notes": ("notes", "note"),
+    },
+}
+REQUIRED: dict[str, tuple[tuple[str, ...], ...]] = {
+    # each entry: one of these fields must be a column
+    "events": (("volume_m3",), ("date", "date_start")),
+    "fragments": (),  # checked per row (volume or area or polygon; event column or event=)
+    "fences": (("fence",), ("observation_start",), ("observation_end",), ("blocks",)),
+}
+
+
+class RowError(Exception):
+    def __init__(self, field_name: str, message: str):
+        super().__init__(f"{field_name}: {message}")
+        self.field = field_name
+
+
+@dataclass
+class RawRow:
+    number: int
+    values: dict[str, Any]  # lower-case column -> raw value (None / "" = empty)
+    geom: GEOSGeometry | None
+    geom_error: str | None = None
+
+
+def _epsg_text(value) -> int:
+    text = str(value).strip().upper()
+    if text.startswith("EPSG:"):
+        text = text[5:]
+    try:
+        return int(text)
+    except ValueError:
+        raise RowError("crs", f"{value!r} is not an EPSG code (e.g. 'EPSG:2056')") from None
+
+
+def _read_csv(path: Path, epsg: int | None) -> tuple[list[str], list[RawRow]]:
+    with path.open(newline="", encoding="utf-8-sig") as handle:
+        reader = csv.reader(handle)
+        try:
+            header = next(reader)
+        except StopIteration:
+            raise ValidationError("the file is empty") from None
+        columns = [name.strip().lower() for name in header]
+        rows = []
+        for number, cells in enumerate(reader, start=1):
+            if not any(cell.strip() for cell in cells):
+                continue
+            values = {
+                c: (cells[i].strip() if i < len(cells) else "") for i, c in enumerate(columns)
+            }
+            geom, error = None, None
+            try:
+                geom = _csv_geometry(values, epsg)
+            except RowError as exc:
+                error = str(exc)
+            rows.append(RawRow(number, values, geom, error))
+    return columns, rows
+
+
+def _csv_geometry(values: Mapping[str, str], epsg: int | None) -> GEOSGeometry | None:
+    crs = values.get("crs") or values.get("epsg")
+    srid = _epsg_text(crs) if crs else epsg
+    if values.get("wkt"):
+        try:
+            geom = GEOSGeometry(values["wkt"])
+        except (GEOSException, GDALException, ValueError) as exc:
+            raise RowError("wkt", f"not a readable WKT geometry: {exc}") from None
+        if geom.srid in (None, 0):
+            if srid is None:
+                raise RowError("crs", "no CRS: add a crs column (e.g. EPSG:2056) or declare one")
+            geom.srid = srid
+        return geom
+    for xs, ys, default in (
+        ("x", "y", None),
+        ("lon", "lat", 4326),
+        ("longitude", "latitude", 4326),
+    ):
+        if values.get(xs) or values.get(ys):
+            coords = []
+            for name in (xs, ys):
+                try:
+                    coords.append(float(values.get(name) or "nan"))
+                except ValueError:
+                    raise RowError(name, f"{values.get(name)!r} is not a number") from None
+                if not math.isfinite(coords[-1]):
+                    raise RowError(name, f"{name} is empty or not finite")
+            use = srid if srid is not None else default
+            if use is None:
+                raise RowError(
+                    "crs", "no CRS for x/y: add a crs column (e.g. EPSG:2056) or declare the EPSG"
+                )
+            return Point(*coords, srid=use)
+    return None
+
+
+def _read_ogr(path: Path, epsg: int | None, layer) -> tuple[list[str], list[RawRow]]:
+    # the data source stays alive while the layer is read
+    source, lyr = open_layer(path, layer, formats="GeoJSON/GeoPackage")
+    srs = layer_srs(lyr)
+    if srs is None and epsg is None:
+        raise ValidationError(no_crs_message(lyr))
+    columns = [name.lower() for name in lyr.fields]
+    rows = []
+    for number, feature in enumerate(lyr, start=1):
+        values = {}
+        for index, name in enumerate(columns):
+            values[name] = feature[index].value
+        geom, error = None, None
+        ogr = feature.geom
+        if ogr is not None:
+            try:
+                if epsg is not None and srs is None:
+                    geom = ogr.geos
+                    geom.srid = epsg
+                else:
+                    if ogr.srs is None:
+                        ogr.srs = srs
+                    geom = ogr.geos
+                    if geom.srid is None:
+                        error = f"geometry: its CRS ({srs.name}) has no EPSG code; reproject it"
+                        geom = None
+            except (GDALException, GEOSException) as exc:
+                error = f"geometry: unreadable: {exc}"
+        rows.append(RawRow(number, values, geom, error))
+    return columns, rows
+
+
+def read_rows(path: Path, epsg: int | None, layer) -> tuple[list[str], list[RawRow]]:
+    """(lower-case columns, raw rows) of a checked local inventory file."""
+    local_file(
+        path,
+        max_bytes=settings.ROCKRISK_MAX_INVENTORY_BYTES,
+        limit_setting="ROCKRISK_MAX_INVENTORY_BYTES",
+        suffixes=SUFFIXES,
+        formats="CSV (.csv), GeoJSON (.geojson) or GeoPackage (.gpkg)",
+    )
+    if path.suffix.lower() == ".csv":
+        return _read_csv(path, epsg)
+    return _read_ogr(path, epsg, layer)
+
+
+def columns_check(kind: str, columns: Sequence[str], *, has_event: bool) -> list[str]:
+    aliases = ALIASES[kind]
+    known = {alias for names in aliases.values() for alias in names} | GEOMETRY_COLUMNS
+    errors = []
+    unknown = sorted(set(columns) - known)
+    if unknown:
+        errors.append(
+            f"unknown columns {unknown}; the columns of {kind} are "
+            f"{sorted(known - GEOMETRY_COLUMNS)} (and geometry: x/y, lon/lat, crs, wkt)"
+        )
+    present = {name for name, names in aliases.items() if any(a in columns for a in names)}
+    missing = [" or ".join(group) for group in REQUIRED[kind] if not set(group) & present]
+    if kind == "fragments" and not has_event and "event" not in present:
+        missing.append("event (or choose the event the fragments belong to)")
+    if missing:
+        errors.append(f"missing required columns: {', '.join(missing)}")
+    duplicated = sorted({c for c in columns if columns.count(c) > 1})
+    if duplicated:
+        errors.append(f"duplicated columns {duplicated}")
+    return errors
+
+
+def value_of(raw: RawRow, kind: str, name: str):
+    """The first non-empty value of the columns that stand for ``name`` (its aliases)."""
+    for alias in ALIASES[kind][name]:
+        value = raw.values.get(alias)
+        if value not in (None, ""):
+            return value.strip() if isinstance(value, str) else value
+    return None
+
+
+def parse_number(value, name: str, unit: str) -> float:
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise RowError(name, f"{value!r} is not a number ({unit})") from None
+    if not math.isfinite(number):
+        raise RowError(name, f"{value!r} is not finite ({unit})")
+    return number
+
+
+def volume_unit_factor(raw: RawRow, kind: str) -> float:
+    unit = value_of(raw, kind, "volume_unit")
+    if unit is None:
+        return 1.0
+    factor = VOLUME_UNITS.get(str(unit).strip().lower())
+    if factor is None:
+        raise RowError(
+            "volume_unit",
+            f"unknown volume unit {unit!r}; use m3 (or dm3, l, cm3, converted to m3)",
+        )
+    return factor
+
+
+def parse_volume(value, name: str, factor: float) -> float:
+    volume = parse_number(value, name, "m3") * factor
+    if volume <= 0:
+        raise RowError(name, f"the volume must be > 0 m3, got {value}")
+    return volume
+
+
+def parse_date(value, name: str) -> tuple[dt.date, dt.date]:
+    """(first, last) day: a date, an ISO date text, or a year (the whole year)."""
+    if isinstance(value, dt.datetime):
+        return value.date(), value.date()
+    if isinstance(value, dt.date):
+        return value, value
+    text = str(value).strip()
+    try:
+        if len(text) == 4 and text.isdigit():
+            year = int(text)
+            return dt.date(year, 1, 1), dt.date(year, 12, 31)
+        day = dt.date.fromisoformat(text[:10])
+        return day, day
+    except ValueError:
+        raise RowError(name, f"{value!r} is not a date (YYYY-MM-DD or YYYY)") from None

@@ -1,0 +1,313 @@
+"""The QRA of a site computed from its stored inputs, in a fixed number of queries.
+
+It reads the site's latest *done* analysis (its SectionReach rows), the *active*
+magnitude-frequency table and the vulnerabilities as they are now (N_i and V may be revised
+without re-simulating), and applies the pure arithmetic of ``risk.qra.engine`` and
+``risk.qra.uncertainty``. Both the selectors that serve the QRA (``risk.qra.selectors``) and the
+service that stores it as risk history (``risk.qra.snapshots``) call it: a write never goes
+through the read layer.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from collections.abc import Iterable
+from typing import Any
+
+import numpy as np
+from django.db.models import Q
+
+from risk.analyses.fingerprints import vulnerability_version
+from risk.analyses.models import Analysis, SectionReach
+from risk.core.jsonkeys import json_keys
+from risk.qra import engine
+from risk.qra.exposure import HOURS_PER_DAY, METRES_PER_KM
+from risk.qra.uncertainty import bootstrap_many
+from risk.sites.models import (
+    MagnitudeFrequencyRow,
+    MagnitudeFrequencyTable,
+    Site,
+    TrailSection,
+    VolumeClass,
+    Vulnerability,
+)
+
+__all__ = [
+    "CONFIGURATIONS",
+    "DEFAULT_VULNERABILITY",
+    "CiBatch",
+    "QraInputs",
+    "chunk_class_risks",
+    "qra_header",
+    "section_entry",
+    "site_assessment",
+    "vulnerability_function",
+]
+
+#: V used for a volume class without any vulnerability row: conservative (every hit fatal).
+DEFAULT_VULNERABILITY = 1.0
+#: (fragmentation, fences) of the four configurations of every analysis.
+CONFIGURATIONS = [(False, False), (True, False), (False, True), (True, True)]
+
+
+def vulnerability_function(rows: list[Vulnerability]):
+    """V(f) of one class: the row whose range [fragments_min, fragments_max] holds f; else the
+    row with the largest fragments_min <= f; else the smallest range; no row: 1 (conservative)."""
+    rows = sorted(rows, key=lambda r: r.fragments_min)
+    if not rows:
+        return DEFAULT_VULNERABILITY
+
+    def v(fragments: int) -> float:
+        below = None
+        for row in rows:
+            if row.fragments_min <= fragments and (
+                row.fragments_max is None or fragments <= row.fragments_max
+            ):
+                return row.value
+            if row.fragments_min <= fragments:
+                below = row
+        return (below or rows[0]).value
+
+    return v
+
+
+class QraInputs:
+    """Everything the QRA of a site needs, read in a fixed number of queries."""
+
+    def __init__(self, site: Site, sections: list[TrailSection] | None = None):
+        self.site = site
+        self.analysis: Analysis | None = site.analyses.latest_done()
+        self.sections = (
+            sections if sections is not None else list(site.trail_sections.order_by("name", "id"))
+        )
+        self.classes: list[VolumeClass] = list(site.volume_classes.order_by("order"))
+        self.table = MagnitudeFrequencyTable.objects.filter(site=site, is_active=True).first()
+        self.frequency: dict[int, float] = {}
+        if self.table is not None:
+            self.frequency = {
+                row.volume_class_id: row.annual_frequency
+                for row in MagnitudeFrequencyRow.objects.filter(table=self.table)
+            }
+        vulnerability_rows: dict[int, list[Vulnerability]] = defaultdict(list)
+        self.vulnerability_rows = list(Vulnerability.objects.filter(site=site))
+        for row in self.vulnerability_rows:
+            vulnerability_rows[row.volume_class_id].append(row)
+        self.vulnerability = {
+            vc.pk: vulnerability_function(vulnerability_rows.get(vc.pk, [])) for vc in self.classes
+        }
+        # (section id, class id, fragmentation, fences) -> SectionReach
+        self.reaches: dict[tuple[int, int, bool, bool], SectionReach] = {}
+
+    def load_reaches(self, configurations: Iterable[tuple[bool, bool]]) -> None:
+        if self.analysis is None:
+            return
+        configurations = list(configurations)
+        condition = Q()
+        for fragmentation, fences in configurations:
+            condition |= Q(scenario__fragmentation=fragmentation, scenario__fences=fences)
+        queryset = (
+            SectionReach.objects.filter(condition, scenario__analysis=self.analysis)
+            .select_related("scenario")
+            .defer("scenario__parameters", "scenario__error")
+        )
+        if len(self.sections) < 50:
+            queryset = queryset.filter(section__in=[s.pk for s in self.sections])
+        for reach in queryset:
+            s = reach.scenario
+            self.reaches[(reach.section_id, s.volume_class_id, s.fragmentation, s.fences)] = reach
+
+    def class_inputs(self, section, fragmentation, fences):
+        """[(VolumeClass, ClassInput, SectionReach or None)] of one section and configuration."""
+        rows = []
+        for vc in self.classes:
+            reach = self.reaches.get((section.pk, vc.pk, fragmentation, fences))
+            rows.append(
+                (
+                    vc,
+                    engine.ClassInput(
+                        label=vc.label,
+                        annual_frequency=self.frequency.get(vc.pk, 0.0),
+                        distribution=reach.distribution if reach else {},
+                        widths=reach.mean_width if reach else {},
+                        vulnerability=self.vulnerability[vc.pk],
+                    ),
+                    reach,
+                )
+            )
+        return rows
+
+
+def chunk_class_risks(
+    reach: SectionReach | None, class_input: engine.ClassInput, section
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per chunk of ``reach`` (in chunk order): its releases and the class risk (per year)
+    computed from that chunk alone, vectorised over the chunks.
+
+    It is the arithmetic of ``risk.qra.engine.class_risk`` (Eq. 4.22/4.23, exposure capped at
+    1) applied to each chunk's own P_f(X/D) and W_f; ``tests/risk/qra/test_qra_selectors.py``
+    checks it against ``engine.class_risk`` chunk by chunk. Only the confidence intervals use
+    it: the point estimate is always ``engine.section_risk`` of the pooled chunks.
+    """
+    entries = [e for e in (reach.chunk_reach or []) if e.get("n")] if reach is not None else []
+    if not entries:
+        return np.zeros(0), np.zeros(0)
+    fragments = sorted({int(f) for e in entries for f in e.get("counts", {}) if int(f) >= 1})
+    n = np.array([float(e["n"]) for e in entries])
+    if not fragments:
+        return n, np.zeros(len(entries))
+    column = {f: j for j, f in enumerate(fragments)}
+    counts = np.zeros((len(entries), len(fragments)))
+    width_sums = np.zeros_like(counts)
+    for k, entry in enumerate(entries):
+        for f, c in entry.get("counts", {}).items():
+            if int(f) >= 1:
+                counts[k, column[int(f)]] = c
+        for f, w in entry.get("width_sum", {}).items():
+            if int(f) >= 1:
+                width_sums[k, column[int(f)]] = w
+    probability = counts / n[:, None]
+    width = np.divide(width_sums, counts, out=np.zeros_like(counts), where=counts > 0)
+    exposure = np.minimum(
+        1.0,
+        section.visitors_per_day
+        * (width + section.person_width_m)
+        / (HOURS_PER_DAY * METRES_PER_KM * section.walking_speed_kmh),
+    )
+    vulnerability = class_input.vulnerability
+    v = np.array(
+        [vulnerability(f) if callable(vulnerability) else float(vulnerability) for f in fragments]
+    )
+    risks = class_input.annual_frequency * (probability * exposure * v).sum(axis=1)
+    return n, risks
+
+
+class CiBatch:
+    """Collects per-chunk risk series and fills their entries' ``ci_low``/``ci_high``."""
+
+    def __init__(self):
+        self.groups: dict[int, list[tuple[dict, np.ndarray, np.ndarray]]] = defaultdict(list)
+
+    def add(self, entry: dict, n: np.ndarray, risks: np.ndarray) -> None:
+        if len(risks) >= 2:
+            self.groups[len(risks)].append((entry, n, risks))
+
+    def run(self) -> None:
+        for items in self.groups.values():
+            weights = np.stack([n for _, n, _ in items], axis=1)
+            values = np.stack([r for _, _, r in items], axis=1)
+            low, high = bootstrap_many(values, weights)
+            for (entry, _, _), lo, hi in zip(items, low, high, strict=True):
+                entry["ci_low"], entry["ci_high"] = float(lo), float(hi)
+
+
+def section_entry(
+    inputs: QraInputs, section, fragmentation: bool, fences: bool, batch: CiBatch | None = None
+) -> dict[str, Any]:
+    """One section's breakdown; with ``batch``, its chunk series are queued for the CIs."""
+    rows = inputs.class_inputs(section, fragmentation, fences)
+    result = engine.section_risk([ci for _, ci, _ in rows], section)
+    classes = []
+    section_series: list[tuple[np.ndarray, np.ndarray]] = []
+    for (vc, class_input, reach), row in zip(rows, result.classes, strict=True):
+        entry = {
+            "volume_class": vc.pk,
+            "label": vc.label,
+            "annual_frequency": inputs.frequency.get(vc.pk),
+            "vulnerability": row.vulnerability,
+            "reach_probability": row.reach_probability,
+            "exposure": row.exposure,
+            "risk": row.risk,
+            "ci_low": None,
+            "ci_high": None,
+            "n_releases": reach.n_releases if reach else 0,
+            "distribution": json_keys(reach.distribution) if reach else {},
+            "widths": json_keys(reach.mean_width) if reach else {},
+        }
+        classes.append(entry)
+        if batch is not None:
+            n, risks = chunk_class_risks(reach, class_input, section)
+            batch.add(entry, n, risks)
+            if len(risks):
+                section_series.append((n, risks))
+    entry = {
+        "section_id": section.pk,
+        "name": section.name,
+        "visitors_per_day": section.visitors_per_day,
+        "person_width_m": section.person_width_m,
+        "walking_speed_kmh": section.walking_speed_kmh,
+        "total_risk": result.total,
+        "ci_low": None,
+        "ci_high": None,
+        "expected_fatalities": engine.expected_fatalities([ci for _, ci, _ in rows], section),
+        "classes": classes,
+    }
+    if batch is not None and section_series:
+        # the classes' chunks share their release indices (same chunking, common seeds): the
+        # section's risk of chunk k is the sum of its classes' risks of chunk k
+        length = min(len(r) for _, r in section_series)
+        n = np.max([n[:length] for n, _ in section_series], axis=0)
+        batch.add(entry, n, np.sum([r[:length] for _, r in section_series], axis=0))
+    return entry
+
+
+def qra_header(inputs: QraInputs) -> dict[str, Any]:
+    analysis = inputs.analysis
+    return {
+        "site_id": inputs.site.pk,
+        "analysis_id": analysis.pk if analysis else None,
+        "analysis_finished": analysis.finished if analysis else None,
+        "stale": inputs.site.stale,
+        "mf_table": {"id": inputs.table.pk, "version": inputs.table.version}
+        if inputs.table
+        else None,
+        "versions": _versions(inputs),
+        "unit": "annual probability of loss of life (1/yr)",
+    }
+
+
+def _versions(inputs: QraInputs) -> dict[str, Any]:
+    """The versions of the inputs this QRA came from (no extra query): the analysis, the MF
+    table version, the vulnerability fingerprint and the scenarios' input fingerprints."""
+    scenarios = {reach.scenario.pk: reach.scenario for reach in inputs.reaches.values()}
+    return {
+        "analysis_id": inputs.analysis.pk if inputs.analysis else None,
+        "mf_table_version": inputs.table.version if inputs.table else None,
+        "vulnerability_version": vulnerability_version(rows=inputs.vulnerability_rows),
+        "scenarios": [
+            {
+                "id": s.pk,
+                "volume_class": s.volume_class_id,
+                "fragmentation": s.fragmentation,
+                "fences": s.fences,
+                "input_fingerprint": s.input_fingerprint,
+                "reused_from": s.reused_from_id,
+            }
+            for s in sorted(
+                scenarios.values(),
+                key=lambda s: (s.volume_class_id, s.fragmentation, s.fences, s.pk),
+            )
+        ],
+    }
+
+
+def site_assessment(*, site: Site, fragmentation: bool, fences: bool, with_ci: bool = True) -> dict:
+    """The QRA of every trail section of ``site`` in one configuration (thesis table 5.4).
+
+    ``total_risk`` is the sum of the sections' risks: the annual probability of loss of life of
+    a visitor who walks every section (per year). Query count: constant (7).
+    """
+    inputs = QraInputs(site)
+    inputs.load_reaches([(fragmentation, fences)])
+    batch = CiBatch() if with_ci else None
+    sections = [
+        section_entry(inputs, section, fragmentation, fences, batch) for section in inputs.sections
+    ]
+    if batch is not None:
+        batch.run()
+    return {
+        **qra_header(inputs),
+        "configuration": {"fragmentation": fragmentation, "fences": fences},
+        "total_risk": math.fsum(s["total_risk"] for s in sections),
+        "sections": sections,
+    }
