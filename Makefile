@@ -10,7 +10,7 @@ help:
 	@echo "make demo   - set up, migrate, load the demo site, analyse it on Celery, serve http://127.0.0.1:8000"
 	@echo "make test   - set up and run the whole test suite (PostGIS, Redis, Celery worker, Chromium)"
 	@echo "make bench  - simulator and pipeline benchmarks (prints a table, writes bench-results/)"
-	@echo "make lint   - ruff and cython-lint"
+	@echo "make lint   - ruff, cython-lint and the import contracts (lint-imports, .importlinter)"
 	@echo "make stop   - stop the demo's worker, beat and web server"
 
 setup:
@@ -37,6 +37,7 @@ bench: setup
 lint:
 	$(VENV)/bin/ruff check .
 	PATH=$(VENV)/bin:$$PATH cython-lint --max-line-length 100 simulator/
+	$(VENV)/bin/lint-imports --no-cache
 
 stop:
 	@scripts/demo.sh --stop

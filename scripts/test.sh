@@ -6,6 +6,8 @@ cd "$(dirname "$0")/.."
 PY=${VENV:-.venv}/bin/python
 export DJANGO_SETTINGS_MODULE=rockrisk.settings.test
 mkdir -p artifacts
+echo "==> import contracts (lint-imports, .importlinter)"
+"${VENV:-.venv}/bin/lint-imports" --no-cache
 echo "==> migrations are up to date (makemigrations --check)"
 "$PY" manage.py makemigrations --check --dry-run --settings=rockrisk.settings.test
 echo "==> pytest"
