@@ -2,7 +2,7 @@
 
 Services enqueue work through :func:`send` and :func:`send_each` and never import
 ``risk.tasks`` (the tasks import the services: HackSoft's rule, and no import circle). The
-names below are the tasks ``risk.tasks`` registers; ``tests/risk/test_tasks.py`` checks that
+names below are the tasks ``risk.tasks`` registers; ``tests/risk/core/test_core.py`` checks
 each is registered. Routing (``task_routes``) applies to tasks sent by name as to ``.delay``.
 """
 

@@ -559,7 +559,7 @@ def test_the_risk_engine_modules_are_pure():
         "bad = sorted({m.split('.')[0] for m in sys.modules} & {'django', 'psycopg', 'rasterio'})\n"
         "assert not bad, bad\n"
     )
-    root = Path(__file__).resolve().parents[2]
+    root = Path(__file__).resolve().parents[3]
     subprocess.run([sys.executable, "-c", code], cwd=root, check=True)
 
 

@@ -61,8 +61,10 @@ def test_send_each_publishes_by_name_after_commit(broker_queue):
 def test_every_model_keeps_its_table_and_app_label():
     from django.apps import apps
 
-    models = list(apps.get_app_config("risk").get_models())
-    assert len(models) == 23
-    for model in models:
-        assert model._meta.app_label == "risk"
+    from risk import models
+
+    assert len(models.__all__) == 23
+    for name in models.__all__:
+        model = getattr(models, name)
+        assert apps.get_model("risk", name) is model
         assert model._meta.db_table == f"risk_{model._meta.model_name}"

@@ -1,5 +1,5 @@
-"""Services: sites from DEMs, features with checked geometry, classes, MF tables,
-vulnerability and the scenario matrix of an analysis."""
+"""Site services: sites from DEMs, features with checked geometry, volume classes, MF tables
+and vulnerability (the analyses' services: tests/risk/analyses/)."""
 
 from __future__ import annotations
 
@@ -10,12 +10,8 @@ from django.contrib.gis.geos import LineString, Polygon
 from django.core.exceptions import ValidationError
 
 from risk.analyses import services as analysis_services
-from risk.core.status import Status
 from risk.models import (
-    Analysis,
-    Chunk,
     MagnitudeFrequencyTable,
-    Scenario,
     Site,
     TrailSection,
     VolumeClass,
@@ -155,7 +151,7 @@ def test_feature_update_and_delete_mark_the_site_stale(site):
     services.site_feature_update(instance=section, name="renamed")
     site.refresh_from_db()
     assert not site.stale  # a name is no input
-    # exposure: stale too (the re-run only recomputes the risk, tests/risk/test_reruns.py)
+    # exposure: stale too (the re-run only recomputes the risk, tests/risk/pipeline/test_reruns.py)
     services.site_feature_update(instance=section, visitors_per_day=20)
     site.refresh_from_db()
     assert site.stale and "visitors_per_day" in site.stale_reasons[-1]["reason"]
@@ -277,70 +273,3 @@ def test_vulnerability_set_upserts_and_checks_0_to_1(site_with_classes):
 
 
 # --- analyses ------------------------------------------------------------------------------
-
-
-def test_analysis_request_builds_the_scenario_matrix_with_chunks(site_with_classes, admin_user):
-    site = site_with_classes
-    site.parameters = {"n_releases": 25, "chunk_size": 10, "dt": 0.005}
-    site.save()
-    f.SourceAreaFactory(site=site)
-    analysis = analysis_services.analysis_request(site=site, user=admin_user)
-    assert analysis.status == Status.QUEUED and analysis.requested_by == admin_user
-    scenarios = list(analysis.scenarios.order_by("volume_class__order", "fragmentation", "fences"))
-    assert len(scenarios) == 6 * 2 * 2
-    combos = {(s.volume_class.label, s.fragmentation, s.fences) for s in scenarios}
-    assert len(combos) == 24
-    for scenario in scenarios:
-        assert scenario.n_releases == 25 and scenario.chunk_size == 10
-        assert scenario.chunks_total == 3 and scenario.status == Status.QUEUED
-        assert scenario.parameters == {"dt": 0.005}  # matrix keys are not simulator params
-        chunks = list(scenario.chunks.order_by("index"))
-        assert [(c.release_start, c.n_releases) for c in chunks] == [(0, 10), (10, 10), (20, 5)]
-    seeds = {}
-    for s in scenarios:
-        seeds.setdefault(s.volume_class_id, set()).add(s.seed)
-    assert all(len(v) == 1 for v in seeds.values())  # common random numbers per class
-    assert len({next(iter(v)) for v in seeds.values()}) == 6
-    site.refresh_from_db()
-    assert not site.stale
-
-
-def test_seeds_are_deterministic_and_defaults_apply(site_with_classes):
-    site = site_with_classes
-    site.parameters = {}
-    site.save()
-    f.SourceAreaFactory(site=site)
-    first = analysis_services.analysis_request(site=site)
-    Analysis.objects.filter(pk=first.pk).update(status=Status.DONE)
-    second = analysis_services.analysis_request(site=site)
-    seeds = lambda a: sorted(a.scenarios.values_list("seed", flat=True))  # noqa: E731
-    assert seeds(first) == seeds(second)
-    scenario = second.scenarios.first()
-    assert (scenario.n_releases, scenario.chunk_size) == (
-        analysis_services.DEFAULT_N_RELEASES,
-        analysis_services.DEFAULT_CHUNK_SIZE,
-    )
-    assert Chunk.objects.filter(scenario=scenario).count() == 10
-
-
-def test_analysis_request_refuses_incomplete_or_busy_sites(site):
-    with pytest.raises(ValidationError, match="no volume classes"):
-        analysis_services.analysis_request(site=site)
-    services.volume_classes_replace(site=site, classes=_classes((0, None)))
-    with pytest.raises(ValidationError, match="no source areas"):
-        analysis_services.analysis_request(site=site)
-    f.SourceAreaFactory(site=site)
-    analysis_services.analysis_request(site=site)
-    with pytest.raises(ValidationError, match="still queued"):
-        analysis_services.analysis_request(site=site)
-    assert Analysis.objects.count() == 1 and Scenario.objects.count() == 4
-
-
-def test_analysis_start_hands_the_analysis_to_the_pipeline(
-    site_with_classes, broker_queue, django_capture_on_commit_callbacks
-):
-    f.SourceAreaFactory(site=site_with_classes)
-    with django_capture_on_commit_callbacks(execute=True):
-        analysis = analysis_services.analysis_start(site=site_with_classes)
-    assert sorted(broker_queue.args("risk.run_chunk")) == f.chunk_ids(analysis.pk)
-    assert analysis.status == Status.RUNNING and analysis.started is not None
