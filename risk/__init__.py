@@ -1,9 +1,9 @@
-"""The RockRisk Django app: the risk domain and the fragment-aware QRA.
+"""The RockRisk Django app (label ``risk``): the risk domain and the fragment-aware QRA.
 
-What belongs here: the GeoDjango models of sites, source areas, volume classes,
-magnitude-frequency tables, vulnerability, trail sections, fences, scenarios and their results
-(``models``); the functions that change state (``services``) and that read (``selectors``); the
-pure QRA arithmetic (``qra``); Celery tasks that take ids and call services (``tasks``); the
-REST API (``api/``); the admin; importers of rasters and vector layers. It uses the simulator
-only through ``simulator``'s public API.
+One room per sub-domain, data flowing down (docs/package-map.md; enforced by ``.importlinter``):
+``core`` (shared rules, file checks, the task queue), ``sites`` (a site and its inputs),
+``analyses`` (scenarios, chunks, their results), ``qra`` (the risk: pure arithmetic, the QRA
+of a site, its history), ``pipeline`` (chunks on Celery through to the risk history, re-runs),
+``inventory`` and ``calibration``; on top ``admin``, ``api`` and ``tasks``. ``models``
+re-exports every room's models for Django. The simulator is used only through its public API.
 """
