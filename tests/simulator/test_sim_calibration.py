@@ -11,6 +11,7 @@ from sim_scenes import RAMP_SCENE
 
 from simulator import DEPOSIT_DTYPE, simulate
 from simulator import calibration as cal
+from simulator.calibration.search import _CMAES
 from simulator.errors import ParameterError
 from simulator.scene import scene_from_dict
 
@@ -205,7 +206,7 @@ def test_restarts_from_the_latin_hypercube_start_at_its_next_best_sets():
     firsts = [b for i, b in enumerate(order) if i and len(sizes[b]) > len(sizes[order[i - 1]])]
     assert [len(sizes[b]) for b in firsts] == [8, 16]
     for restart, (b, start) in enumerate(zip(firsts, lhs[1:3], strict=True), start=1):
-        strategy = cal._CMAES(
+        strategy = _CMAES(
             2,
             np.asarray(start["unit"]),
             settings.initial_step,

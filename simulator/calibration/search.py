@@ -1,36 +1,9 @@
-"""Calibration of simulator parameters against a deposit (thesis 4.3, 5.4; Matas et al. 2020).
+"""The search of a calibration: a seeded Latin hypercube, CMA-ES or compass refinement, a
+one-at-a-time sensitivity batch (``SearchPlan``, a pure function of its settings and the
+completed evaluations), the parameter space with its law coordinates, and ``calibrate``
+(the whole search in one process).
 
-Pure (NumPy only, no Django). The pieces:
-
-- **Distributions of a deposit** (:func:`deposit_distributions`): the RBSD (percentage of the
-  fragments, by number, with volume <= V, against log10 V in m3), the runout distribution
-  (percentage of the fragments with runout <= r, against r in m) and the cumulative volume
-  against runout (percentage of the deposited volume with runout <= r, against r in m). Each
-  is a piecewise-linear curve ``(x, y)`` through the deposit's sorted values.
-- **The mean over repetitions** (:func:`mean_curve`): one curve per stochastic repetition
-  (seed / release stream), interpolated on a common grid of ``n`` points and averaged, as the
-  thesis averages its 1000 simulations per parameter set.
-- **epsilon** (:func:`epsilon`, thesis Eq. 4.21): ``(1/n) sum (O_i - E_i)^2 / E_i`` on ``n``
-  = 1000 checkpoints spread evenly between the smallest and the largest x of *both* curves,
-  each curve linearly interpolated there (constant beyond its ends). O is the simulation, E the
-  field (target). A checkpoint with E_i = 0 cannot carry a relative error and is left out of
-  the sum (the curves built here never have one: their first point is 100/m %).
-- **Centre of gravity** of the deposit (volume-weighted x, y; m) and **number of fragments**
-  (mean per event): errors ``cog_m`` (horizontal distance, m) and ``fragments_rel``
-  (|N_sim - N_target| / N_target).
-- **The search** (:class:`SearchPlan`): a seeded Latin hypercube over the parameter ranges,
-  then refinement batches started at its best set: a seeded CMA-ES (default; optionally
-  followed by compass "polish" batches) or a compass (pattern) search (+- step along every
-  axis, step halved when a batch does not improve); then a one-at-a-time sensitivity batch
-  around the best set (thesis Fig. 5.15). The plan is a pure function of its settings
-  and the completed evaluations (in index order), so the same seed gives the same evaluations
-  and the same best set whoever evaluates them, in any order, on any number of workers.
-  :func:`calibrate` runs it in-process; ``risk.calibration`` runs every evaluation as a
-  Celery task.
-
-Parameters are named by :class:`simulator.Material` fields (``a1, a2, b1, b2, q1, q2, kna,
-knb, et05, cone_deg, break_ratio, ...``; applied to the default material and every land-cover
-material) or by scalar :class:`simulator.SimulationParams` fields (``stop_speed``, ...).
+Pure (NumPy only, no Django); see ``simulator.calibration`` for the whole method.
 """
 
 from __future__ import annotations
@@ -38,305 +11,20 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from simulator import plots
+from simulator.calibration.objective import EPSILON_CRITERIA, MATERIAL_FIELDS, PARAM_FIELDS
 from simulator.errors import ParameterError
-from simulator.params import Material, SimulationParams
 
-__all__ = [
-    "CHECKPOINTS", "CRITERIA", "EPSILON_CRITERIA", "COMBINE", "REFINE", "RESTART_FROM",
-    "LOG_FLOORS", "LAW_COORDINATES", "DEFAULT_REFERENCES", "MATERIAL_FIELDS", "Target",
-    "ParameterSpace", "SearchSettings", "SearchPlan", "Batch",
-    "epsilon", "ecdf_curve", "deposit_distributions", "mean_curve", "centre_of_gravity",
-    "split_events", "target_from_deposits", "score", "apply_parameters", "law_coordinates",
-    "scene_evaluator", "latin_hypercube", "calibrate", "sensitivity_table", "sensitivity_svg",
-]
-
-#: Checkpoints of Eq. 4.21 (thesis: n = 1000).
-CHECKPOINTS = 1000
-#: The three distributions compared by epsilon.
-EPSILON_CRITERIA = ("rbsd", "runout", "cumulative_volume")
-#: Every error of an evaluation (the three epsilons, then the deposit's centre of gravity, m,
-#: and the relative error of the number of fragments).
-CRITERIA = EPSILON_CRITERIA + ("cog_m", "fragments_rel")
-DEFAULT_WEIGHTS = {"rbsd": 1.0, "runout": 1.0, "cumulative_volume": 1.0, "cog_m": 0.0,
-                   "fragments_rel": 0.0}
-
-#: How :func:`score` combines the errors into the objective.
-COMBINE = ("sum", "product", "log")
 #: How the search refines after the Latin hypercube (``SearchSettings.refine``).
 REFINE = ("cmaes", "compass")
 #: Where a CMA-ES restart starts (``SearchSettings.restart_from``).
 RESTART_FROM = ("best", "lhs")
-#: Errors below these count as these in the ``"log"`` objective (epsilons; m; fraction).
-LOG_FLOORS = {"rbsd": 1e-5, "runout": 1e-5, "cumulative_volume": 1e-5, "cog_m": 0.01,
-              "fragments_rel": 0.01}
-
-#: Names of the Material fields: a searched parameter of one of these names applies to the
-#: default material and to every land-cover material.
-MATERIAL_FIELDS = frozenset(f.name for f in dataclasses.fields(Material))
-_PARAM_FIELDS = {f.name for f in dataclasses.fields(SimulationParams)} - {
-    "materials", "default_material"}
-
-Curve = tuple  # (x: ndarray (m,), y: ndarray (m,)), x strictly increasing
 
 
-# --------------------------------------------------------------------------------------------
-# epsilon and the distributions
-# --------------------------------------------------------------------------------------------
-def epsilon(observed: Curve, expected: Curve, n: int = CHECKPOINTS) -> float:
-    """Thesis Eq. 4.21 between two piecewise-linear curves on ``n`` checkpoints.
-
-    Parameters
-    ----------
-    observed, expected : (x, y) pairs of 1-D float arrays
-        O (simulation) and E (field / target); x strictly increasing.
-    n : int
-        Checkpoints, evenly spaced from min(x_O[0], x_E[0]) to max(x_O[-1], x_E[-1]).
-
-    Returns
-    -------
-    float
-        ``sum((O_i - E_i)^2 / E_i) / n`` over the checkpoints with E_i > 0.
-    """
-    xo, yo = (np.asarray(a, dtype=np.float64) for a in observed)
-    xe, ye = (np.asarray(a, dtype=np.float64) for a in expected)
-    if n < 1:
-        raise ParameterError(f"epsilon needs n >= 1 checkpoints, got {n}")
-    if len(xo) == 0 or len(xe) == 0:
-        raise ParameterError("epsilon needs two non-empty distributions")
-    lo, hi = min(xo[0], xe[0]), max(xo[-1], xe[-1])
-    checkpoints = np.linspace(lo, hi, n)
-    o = np.interp(checkpoints, xo, yo)
-    e = np.interp(checkpoints, xe, ye)
-    keep = e > 0
-    return float(np.sum((o[keep] - e[keep]) ** 2 / e[keep]) / n)
-
-
-def ecdf_curve(values, weights=None) -> Curve:
-    """Cumulative percentage (0-100] of ``weights`` (default: counts) at values <= x.
-
-    Points at the sorted distinct values; ties take the cumulative value after the last of
-    them. Returns (x, y) float64 arrays.
-    """
-    v = np.asarray(values, dtype=np.float64)
-    if v.size == 0:
-        raise ParameterError("a distribution needs at least one fragment")
-    w = np.ones_like(v) if weights is None else np.asarray(weights, dtype=np.float64)
-    order = np.argsort(v, kind="stable")
-    v, w = v[order], w[order]
-    cum = np.cumsum(w)
-    total = cum[-1]
-    if not total > 0:
-        raise ParameterError("a distribution needs a positive total weight")
-    last = np.r_[v[1:] != v[:-1], True]  # the last row of each run of equal values
-    return v[last], 100.0 * cum[last] / total
-
-
-def deposit_distributions(volume, runout) -> dict:
-    """The three distributions of one deposit.
-
-    Parameters
-    ----------
-    volume : array_like (m,)
-        Fragment volumes, m3 (> 0).
-    runout : array_like (m,)
-        Horizontal distance of each fragment from the release point, m.
-
-    Returns
-    -------
-    dict
-        ``rbsd``: (log10 V [log10 m3], % of fragments with volume <= V);
-        ``runout``: (r [m], % of fragments with runout <= r);
-        ``cumulative_volume``: (r [m], % of the deposited volume with runout <= r).
-    """
-    volume = np.asarray(volume, dtype=np.float64)
-    runout = np.asarray(runout, dtype=np.float64)
-    if np.any(volume <= 0):
-        raise ParameterError("fragment volumes must be > 0 m3")
-    return {"rbsd": ecdf_curve(np.log10(volume)), "runout": ecdf_curve(runout),
-            "cumulative_volume": ecdf_curve(runout, volume)}
-
-
-def mean_curve(curves: Sequence[Curve], n: int = CHECKPOINTS) -> Curve:
-    """Mean of several curves: each interpolated on ``n`` points spanning all of them.
-
-    One curve is returned as it is.
-    """
-    curves = list(curves)
-    if not curves:
-        raise ParameterError("mean_curve needs at least one curve")
-    if len(curves) == 1:
-        x, y = curves[0]
-        return np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
-    lo = min(float(c[0][0]) for c in curves)
-    hi = max(float(c[0][-1]) for c in curves)
-    if hi <= lo:
-        return np.array([lo]), np.array([float(np.mean([c[1][-1] for c in curves]))])
-    grid = np.linspace(lo, hi, n)
-    total = np.zeros(n)
-    for x, y in curves:
-        total += np.interp(grid, x, y)
-    return grid, total / len(curves)
-
-
-def centre_of_gravity(x, y, volume) -> tuple[float, float]:
-    """Volume-weighted centre (x, y) of a deposit, m."""
-    v = np.asarray(volume, dtype=np.float64)
-    w = v / v.sum()
-    return float(np.sum(w * np.asarray(x))), float(np.sum(w * np.asarray(y)))
-
-
-def split_events(deposits: np.ndarray) -> list[np.ndarray]:
-    """Deposit rows (simulator DEPOSIT_DTYPE) split per release (one event each), in order."""
-    if len(deposits) == 0:
-        return []
-    rel = deposits["release"]
-    order = np.argsort(rel, kind="stable")
-    d = deposits[order]
-    cuts = np.flatnonzero(np.diff(d["release"])) + 1
-    return np.split(d, cuts)
-
-
-@dataclass
-class Target:
-    """What a calibration reproduces: the mean distributions of one or more deposits.
-
-    ``curves``: {criterion: (x, y)}, ``cog``: (x, y) m, ``fragments``: mean fragments per
-    event, ``n_events``: number of deposits averaged (1 for a field deposit).
-    """
-
-    curves: dict
-    cog: tuple
-    fragments: float
-    n_events: int = 1
-    description: str = ""
-
-    def to_json(self) -> dict:
-        return {"curves": {k: [np.asarray(c[0]).tolist(), np.asarray(c[1]).tolist()]
-                           for k, c in self.curves.items()},
-                "cog": [float(self.cog[0]), float(self.cog[1])],
-                "fragments": float(self.fragments), "n_events": int(self.n_events),
-                "description": self.description}
-
-    @classmethod
-    def from_json(cls, d: dict) -> Target:
-        try:
-            curves = {k: (np.asarray(d["curves"][k][0], dtype=np.float64),
-                          np.asarray(d["curves"][k][1], dtype=np.float64))
-                      for k in EPSILON_CRITERIA}
-            return cls(curves=curves, cog=(float(d["cog"][0]), float(d["cog"][1])),
-                       fragments=float(d["fragments"]), n_events=int(d.get("n_events", 1)),
-                       description=str(d.get("description", "")))
-        except (KeyError, IndexError, TypeError, ValueError) as exc:
-            raise ParameterError(f"a calibration target needs curves {EPSILON_CRITERIA}, cog "
-                                 f"and fragments: {exc!r}") from None
-
-    @classmethod
-    def from_fragments(cls, x, y, volume, release_point, description="") -> Target:
-        """A field deposit: fragment positions (m), volumes (m3), the release point (m)."""
-        x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
-        runout = np.hypot(x - release_point[0], y - release_point[1])
-        return cls(curves=deposit_distributions(volume, runout),
-                   cog=centre_of_gravity(x, y, volume), fragments=float(len(x)), n_events=1,
-                   description=description)
-
-
-def _summarise(events: list[np.ndarray], n: int) -> Target:
-    if not events:
-        raise ParameterError("no deposits to summarise")
-    per = [deposit_distributions(e["volume"], e["runout"]) for e in events]
-    curves = {k: mean_curve([p[k] for p in per], n) for k in EPSILON_CRITERIA}
-    allrows = np.concatenate(events)
-    return Target(curves=curves, cog=centre_of_gravity(allrows["x"], allrows["y"],
-                                                       allrows["volume"]),
-                  fragments=float(len(allrows)) / len(events), n_events=len(events))
-
-
-def target_from_deposits(deposits: np.ndarray, n: int = CHECKPOINTS, description="") -> Target:
-    """The mean target of simulated events (deposit rows, one event per release)."""
-    t = _summarise(split_events(deposits), n)
-    t.description = description
-    return t
-
-
-def score(deposits: np.ndarray, target: Target, weights: dict | None = None,
-          n: int = CHECKPOINTS, n_events: int | None = None, combine: str = "sum") -> dict:
-    """Errors of simulated events (deposit rows, one event per release) against ``target``.
-
-    Returns {rbsd, runout, cumulative_volume (the epsilons), cog_m (m), fragments_rel,
-    objective, fragments (mean per event)}. The objective (thesis 4.3 compares both): with
-    ``combine="sum"`` the weighted sum of the errors (default weights: the three epsilons);
-    with ``"product"`` the product of the weighted errors with a non-zero weight; with
-    ``"log"`` the weighted sum of ``log10(error + floor)`` (floors :data:`LOG_FLOORS`): like the
-    product it weighs a halving of any error alike, whatever its scale, but an error at its
-    floor (for example a fragment count right to 1 %) cannot buy off the others.
-    ``n_events`` counts releases that left no deposit.
-    """
-    events = split_events(deposits)
-    sim = _summarise(events, n)
-    if n_events is not None and n_events > len(events):
-        sim.fragments = float(len(deposits)) / n_events
-    out = {k: epsilon(sim.curves[k], target.curves[k], n) for k in EPSILON_CRITERIA}
-    out["cog_m"] = float(math.hypot(sim.cog[0] - target.cog[0], sim.cog[1] - target.cog[1]))
-    out["fragments_rel"] = float(abs(sim.fragments - target.fragments) / target.fragments)
-    w = dict(DEFAULT_WEIGHTS, **(weights or {}))
-    if combine == "sum":
-        out["objective"] = float(sum(w[k] * out[k] for k in CRITERIA))
-    elif combine == "product":
-        out["objective"] = float(np.prod([w[k] * out[k] for k in CRITERIA if w[k]]))
-    elif combine == "log":
-        out["objective"] = float(sum(w[k] * math.log10(out[k] + LOG_FLOORS[k])
-                                     for k in CRITERIA if w[k]))
-    else:
-        raise ParameterError(f"combine must be one of {COMBINE}, got {combine!r}")
-    out["fragments"] = sim.fragments
-    return out
-
-
-# --------------------------------------------------------------------------------------------
-# Parameter sets on a scene
-# --------------------------------------------------------------------------------------------
-def apply_parameters(params: SimulationParams, values: dict) -> SimulationParams:
-    """A copy of ``params`` with ``values`` set (Material fields on every material)."""
-    mat = {k: float(v) for k, v in values.items() if k in MATERIAL_FIELDS}
-    top = {k: v for k, v in values.items() if k in _PARAM_FIELDS}
-    unknown = set(values) - set(mat) - set(top)
-    if unknown:
-        raise ParameterError(f"unknown calibration parameters {sorted(unknown)}: use Material "
-                             f"or SimulationParams field names")
-    return dataclasses.replace(
-        params, default_material=dataclasses.replace(params.default_material, **mat),
-        materials={k: dataclasses.replace(m, **mat) for k, m in params.materials.items()},
-        **top)
-
-
-def scene_evaluator(scene, target: Target, *, repetitions: int, seed: int,
-                    weights: dict | None = None, n: int = CHECKPOINTS,
-                    fragmentation: bool = True, combine: str = "sum") -> Callable[[dict], dict]:
-    """``evaluate(values) -> errors``: the scene run with ``values`` over ``repetitions``
-    events (releases 0..repetitions-1 of ``seed``: every parameter set sees the same random
-    streams) and scored against ``target``."""
-    from simulator.core import simulate
-
-    def evaluate(values: dict) -> dict:
-        # calibration scores the full simulation: every fragment flown (docs/adr/0010)
-        params = dataclasses.replace(apply_parameters(scene.params, values), tracking="full")
-        res = simulate(scene.terrain, scene.releases, params, fences=scene.fences,
-                       control_lines=scene.control_lines, fragmentation=fragmentation,
-                       seed=seed, release_start=0, n_releases=repetitions)
-        return score(res.deposits, target, weights, n, n_events=repetitions, combine=combine)
-
-    return evaluate
-
-
-# --------------------------------------------------------------------------------------------
-# The search
-# --------------------------------------------------------------------------------------------
 def latin_hypercube(n: int, d: int, seed: int) -> np.ndarray:
     """``n`` points in [0, 1)^d, exactly one in each of the ``n`` strata of every dimension.
 
@@ -405,7 +93,7 @@ class ParameterSpace:
                 raise ParameterError(f"range of {k} must have low < high, got [{a}, {b}]")
             lo.append(a)
             hi.append(b)
-        bad = set(self.names) - MATERIAL_FIELDS - _PARAM_FIELDS - set(LAW_COORDINATES)
+        bad = set(self.names) - MATERIAL_FIELDS - PARAM_FIELDS - set(LAW_COORDINATES)
         if bad:
             raise ParameterError(f"unknown calibration parameters {sorted(bad)}")
         for name, (replaces, partner) in LAW_COORDINATES.items():
@@ -786,47 +474,3 @@ def calibrate(evaluate: Callable[[dict], dict], ranges: dict, settings: SearchSe
                 best_index=best["index"], n_evaluations=len(history),
                 wall_time_s=time.perf_counter() - t0, history=history,
                 sensitivity=sensitivity_table(space, history, best), ranges=space.to_json())
-
-
-# --------------------------------------------------------------------------------------------
-# The sensitivity plot (inline SVG, simulator.plots)
-# --------------------------------------------------------------------------------------------
-_COLOURS = {"rbsd": "#1f77b4", "runout": "#d62728", "cumulative_volume": "#2ca02c"}
-_LABELS = {"rbsd": "RBSD", "runout": "runout", "cumulative_volume": "cum. volume"}
-
-
-def sensitivity_svg(sensitivity: dict, *, columns: int = 5, panel_w: int = 190,
-                    panel_h: int = 150) -> str:
-    """Small multiples (thesis Fig. 5.15): per parameter, the three epsilons (log scale, one
-    range for all panels) against its value, the best value dashed. Returns an ``<svg>``
-    string; the line of criterion ``k`` of parameter ``name`` is the group
-    ``epsilon-<k>-<name>``, the best value's marker ``best-<name>``. Sizes in px."""
-    names = list(sensitivity)
-    if not names:
-        return plots.figure_svg([])
-    vals = [v for s in sensitivity.values() for k in EPSILON_CRITERIA for v in s[k]
-            if v is not None and v > 0]
-    ymin = math.floor(math.log10(min(vals))) if vals else -3
-    ymax = math.ceil(math.log10(max(vals))) if vals else 0
-    if ymax <= ymin:
-        ymax = ymin + 1
-    floor = 10.0 ** ymin  # an epsilon of 0 is drawn on the axis
-    panels = []
-    for name in names:
-        s = sensitivity[name]
-        series = []
-        for k in EPSILON_CRITERIA:
-            pts = [(x, max(e, floor)) for x, e in zip(s["values"], s[k], strict=True)
-                   if e is not None]
-            if pts:
-                series.append(plots.Series([x for x, _ in pts], [e for _, e in pts],
-                                           gid=f"epsilon-{k}-{name}", color=_COLOURS[k],
-                                           marker="o", marker_size=3.0))
-        panels.append(plots.Panel(series, title=name, log_y=True,
-                                  y_limits=(10.0 ** ymin, 10.0 ** ymax),
-                                  vlines=[(s["best"], f"best-{name}")]))
-    legend = [(_COLOURS[k], f"epsilon {_LABELS[k]}", "-") for k in EPSILON_CRITERIA]
-    legend.append(("#555555", "best set", "--"))
-    return plots.figure_svg(panels, columns=columns, panel_size=(panel_w / 100, panel_h / 100),
-                            legend=legend,
-                            description="Sensitivity of the epsilons to each parameter")
