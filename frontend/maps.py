@@ -503,14 +503,17 @@ def _meta_response(request, meta: dict, key: str):
 
 
 def _source_path(field_file) -> Path:
+    """A local path of a stored raster (its storage may be another host's: a local copy)."""
     from django.http import Http404
+
+    from risk.core.stored import local_copy
 
     if not field_file:
         raise Http404("No file.")
-    path = Path(field_file.path)
-    if not path.is_file():
-        raise Http404("The raster file is missing on the server.")
-    return path
+    try:
+        return local_copy(field_file)
+    except (FileNotFoundError, OSError) as exc:
+        raise Http404("The raster file is missing on the server.") from exc
 
 
 def _render_or_404(path: Path, name: str, render):

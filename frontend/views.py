@@ -51,7 +51,9 @@ def site_map(request, site_id: int):
             "deposits": f"{api}deposits/",
             "qra": f"{api}qra/",
             "analyse": f"{api}analyse/",
+            "estimate": f"{api}estimate/",
             "analysis": "/api/analyses/{id}/",
+            "cancel": "/api/analyses/{id}/cancel/",
             "section_qra": "/api/sections/{id}/qra/",
         },
         "maps": {

@@ -9,6 +9,7 @@ layers.
 from risk.analyses.models import (
     Analysis,
     Chunk,
+    ChunkOutput,
     Deposit,
     Scenario,
     ScenarioRaster,
@@ -16,6 +17,7 @@ from risk.analyses.models import (
     SectionReach,
 )
 from risk.calibration.models import CalibrationEvaluation, CalibrationRun
+from risk.core.models import StoredFile
 from risk.inventory.models import (
     DepositFragment,
     FenceInterception,
@@ -40,6 +42,7 @@ __all__ = [
     "CalibrationEvaluation",
     "CalibrationRun",
     "Chunk",
+    "ChunkOutput",
     "Deposit",
     "DepositFragment",
     "Fence",
@@ -56,6 +59,7 @@ __all__ = [
     "SectionReach",
     "Site",
     "SourceArea",
+    "StoredFile",
     "TrailSection",
     "VolumeClass",
     "Vulnerability",

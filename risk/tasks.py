@@ -1,20 +1,39 @@
 """Celery tasks of the risk app: thin, they take ids and call one service each.
 
 Delivery is at least once (acks late, re-queued when a worker dies); every task is idempotent.
-The services send these by name (``risk.core.queue``) and never import this module.
+The services send these by name (``risk.core.queue``) and never import this module. A chunk
+that meets a database or storage outage (``chunks.TRANSIENT_ERRORS``) is retried with
+exponential backoff instead of being acknowledged as failed (docs/adr/0012).
 """
 
 from celery import shared_task
 
 from risk.calibration import services as calibration
 from risk.core import queue
-from risk.pipeline import chunks, reruns
+from risk.pipeline import chunks, reruns, watchdog
+
+#: Backoff of the retries after a transient error: 2, 4, 8, ... s, at most 60 s, about 10 min.
+RETRY = dict(
+    autoretry_for=chunks.TRANSIENT_ERRORS,
+    retry_backoff=2,
+    retry_backoff_max=60,
+    retry_jitter=True,
+    max_retries=15,
+)
 
 
-@shared_task(name=queue.RUN_CHUNK, acks_late=True, reject_on_worker_lost=True)
-def run_chunk(chunk_id: int) -> str:
+@shared_task(
+    name=queue.RUN_CHUNK, bind=True, acks_late=True, reject_on_worker_lost=True, **RETRY
+)
+def run_chunk(self, chunk_id: int) -> str:
     """Simulate one chunk of releases of a scenario and store its result once."""
-    return chunks.chunk_run(chunk_id=chunk_id)
+    return chunks.chunk_run(chunk_id=chunk_id, worker=self.request.hostname or "")
+
+
+@shared_task(name=queue.PIPELINE_WATCHDOG, acks_late=True, ignore_result=True)
+def pipeline_watchdog() -> dict:
+    """Periodic (celery beat): re-send lost chunks, fail exhausted ones, dispatch."""
+    return watchdog.sweep()
 
 
 @shared_task(name=queue.RERUN_STALE_SITES, acks_late=True, reject_on_worker_lost=True)

@@ -26,9 +26,9 @@ django.setup()
 from django.core.management import call_command  # noqa: E402
 from django.test import Client  # noqa: E402
 
-from risk.analyses import services as analysis_services  # noqa: E402
 from risk.analyses.models import Analysis  # noqa: E402
 from risk.core.status import Status  # noqa: E402
+from risk.pipeline import control  # noqa: E402
 from risk.sites import services as site_services  # noqa: E402
 from risk.sites.models import Site  # noqa: E402
 from rockrisk.celery import app  # noqa: E402
@@ -74,12 +74,13 @@ def stop_workers(procs) -> None:
 
 
 def analyse(site: Site) -> tuple[float, Analysis]:
-    analysis = analysis_services.analysis_request(site=site)
+    """Start a full analysis (every scenario simulated again: no re-use) and wait for it; the
+    time counts from the start request (the cost pilot included)."""
     started = time.perf_counter()
-    analysis_services.analysis_enqueue(analysis.id)
+    analysis = control.analysis_start(site=site, confirm=True, force_full=True)
     while True:
         analysis.refresh_from_db()
-        if analysis.status in (Status.DONE, Status.FAILED):
+        if analysis.status in (Status.DONE, Status.FAILED, Status.CANCELLED):
             break
         time.sleep(0.2)
     if analysis.status != Status.DONE:

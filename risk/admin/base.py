@@ -82,14 +82,15 @@ class GeometryTextAdmin(admin.ModelAdmin):
     formfield_overrides = GEOMETRY_TEXT
 
 
-def progress_bar(done: int, total: int) -> str:
+def progress_bar(done: int, total: int, unit: str = "chunks") -> str:
     fraction = done / total if total else 0.0
     return format_html(
-        '<progress value="{}" max="{}"></progress> {} / {} chunks ({}%)',
+        '<progress value="{}" max="{}"></progress> {} / {} {} ({}%)',
         done,
         total or 1,
         done,
         total,
+        unit,
         f"{100 * fraction:.0f}",
     )
 

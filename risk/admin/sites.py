@@ -11,10 +11,11 @@ from django import forms
 from django.conf import settings
 from django.contrib import admin, messages
 from django.core.exceptions import ValidationError
+from django.template.response import TemplateResponse
 
 from risk.admin.base import GeometryTextAdmin
-from risk.analyses import services as analyses
 from risk.core import validators
+from risk.pipeline import control
 from risk.sites import rasters
 from risk.sites import services as sites
 from risk.sites.models import (
@@ -128,7 +129,7 @@ class SiteAdmin(GeometryTextAdmin):
         "last_analysis",
     ]
     search_fields = ["name", "slug"]
-    actions = ["analyse_site"]
+    actions = ["analyse_site", "analyse_site_full"]
     readonly_fields = [
         "srid",
         "dem",
@@ -198,18 +199,55 @@ class SiteAdmin(GeometryTextAdmin):
 
     @admin.action(description="Analyse site (every volume class x fragmentation x fences)")
     def analyse_site(self, request, queryset):
+        return self._analyse(request, queryset, force_full=False, action="analyse_site")
+
+    @admin.action(description="Analyse site, simulating every scenario again (full re-run)")
+    def analyse_site_full(self, request, queryset):
+        return self._analyse(request, queryset, force_full=True, action="analyse_site_full")
+
+    def _analyse(self, request, queryset, *, force_full: bool, action: str):
+        """Estimate each site's analysis; start those below the confirmation ceiling (or all,
+        once confirmed); show the estimates of the others on a confirmation page."""
+        confirm = request.POST.get("confirm") == "1"
+        pending = []
         for site in queryset:
             try:
-                analysis = analyses.analysis_start(site=site, user=request.user)
+                estimate = control.analysis_estimate(site=site, force_full=force_full)
+                if estimate.refused or (estimate.needs_confirmation and not confirm):
+                    pending.append({"site": site, "estimate": estimate.to_dict()})
+                    continue
+                analysis = control.analysis_start(
+                    site=site,
+                    user=request.user,
+                    confirm=True,
+                    force_full=force_full,
+                    estimate=estimate,
+                )
             except ValidationError as exc:
                 self.message_user(request, f"{site}: {' '.join(exc.messages)}", messages.ERROR)
                 continue
+            reused = analysis.scenarios.filter(reused_from__isnull=False).count()
             self.message_user(
                 request,
-                f"{site}: analysis {analysis.pk} requested ({analysis.scenarios.count()} "
-                f"scenarios).",
+                f"{site}: analysis {analysis.pk} started ({analysis.scenarios.count()} "
+                f"scenarios, {reused} re-used); {estimate.message}.",
                 messages.SUCCESS,
             )
+        if not pending:
+            return None
+        return TemplateResponse(
+            request,
+            "admin/risk/site/analyse_confirm.html",
+            {
+                **self.admin_site.each_context(request),
+                "opts": self.model._meta,
+                "estimates": pending,
+                "site_ids": [row["site"].pk for row in pending],
+                "confirmable": not any(row["estimate"]["refused"] for row in pending),
+                "action": action,
+                "title": "Start analysis",
+            },
+        )
 
 
 # --------------------------------------------------------------------------------------------

@@ -11,11 +11,11 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
 
+from risk.core.stored import stored_checksum
 from risk.sites.models import Site, VolumeClass, Vulnerability
 
 __all__ = [
@@ -29,34 +29,14 @@ __all__ = [
 
 #: Bump when the meaning of the simulation inputs changes (e.g. a simulator change that alters
 #: results for the same inputs): every scenario then re-simulates once.
-FINGERPRINT_SCHEMA = 2
-
-
-_FILE_CHECKSUMS: dict[tuple[str, int, int], str] = {}
+#: 3: bounded tracking and weights (ADR 0010), rolling resistance on by default (ADR 0009),
+#: harm volume, batches, rounds and the stop rule (ADR 0011).
+FINGERPRINT_SCHEMA = 3
 
 
 def file_checksum(field_file) -> str | None:
-    """sha256 of a stored file's bytes (cached per path, size and modification time).
-
-    None without a file; ``"missing:<name>"`` when the name points at nothing readable (the
-    simulation would fail anyway, and the name still tells two files apart).
-    """
-    if not field_file:
-        return None
-    try:
-        path = field_file.path
-        stat = os.stat(path)
-    except (OSError, ValueError, NotImplementedError):
-        return f"missing:{field_file.name}"
-    key = (path, stat.st_size, stat.st_mtime_ns)
-    cached = _FILE_CHECKSUMS.get(key)
-    if cached is None:
-        digest = hashlib.sha256()
-        with open(path, "rb") as handle:
-            for block in iter(lambda: handle.read(1 << 20), b""):
-                digest.update(block)
-        cached = _FILE_CHECKSUMS[key] = digest.hexdigest()
-    return cached
+    """sha256 of a stored file's bytes, read through its storage (``risk.core.stored``)."""
+    return stored_checksum(field_file)
 
 
 @dataclass(frozen=True)

@@ -9,17 +9,20 @@ the calibration (``risk.calibration.services``).
 from __future__ import annotations
 
 from functools import lru_cache
-from pathlib import Path
 
 import numpy as np
 from django.contrib.gis.geos import Point
 
 from risk.analyses.models import Scenario
+from risk.core.stored import local_copy, stored_checksum
 from risk.sites.models import Site
 
 __all__ = [
+    "DEFAULT_HARM_VOLUME_M3",
     "MIN_FRAGMENT_FRACTION_KEY",
+    "RISK_KEYS",
     "SOURCE_ORDER_SEED",
+    "harm_thresholds",
     "scenario_inputs",
     "simulation_params",
     "site_terrain",
@@ -31,17 +34,19 @@ SOURCE_ORDER_SEED = 20201
 
 
 @lru_cache(maxsize=8)
-def _terrain(dem_path: str, landcover_path: str | None, mtime: float):
+def _terrain(dem_path: str, landcover_path: str | None, checksums: tuple):
     from simulator import Terrain
 
     return Terrain.from_geotiff(dem_path, landcover=landcover_path)
 
 
 def site_terrain(site: Site):
-    """The site's Terrain, cached per worker process by file path and modification time."""
-    dem_path = site.dem.path
-    landcover = site.landcover.path if site.landcover else None
-    return _terrain(dem_path, landcover, Path(dem_path).stat().st_mtime)
+    """The site's Terrain, read through the storage (any host: ``risk.core.stored``) and
+    cached per process by the files' checksums."""
+    dem = local_copy(site.dem)
+    landcover = local_copy(site.landcover) if site.landcover else None
+    checksums = (stored_checksum(site.dem), stored_checksum(site.landcover))
+    return _terrain(str(dem), str(landcover) if landcover else None, checksums)
 
 
 def source_points(site: Site, terrain) -> np.ndarray:
@@ -78,6 +83,27 @@ def source_points(site: Site, terrain) -> np.ndarray:
 
 #: Risk-level keys of a site's parameters that are not SimulationParams fields.
 MIN_FRAGMENT_FRACTION_KEY = "min_fragment_fraction"
+#: Every risk-level key a scenario's parameters may hold besides the simulator's: the harm
+#: thresholds (ADR 0010), the stop rule (ADR 0011), the chunk length (s).
+RISK_KEYS = (
+    MIN_FRAGMENT_FRACTION_KEY,
+    "harm_volume_m3",
+    "harm_energy_kj",
+    "stop_rule",
+    "chunk_seconds",
+)
+#: m3; a fragment smaller than this cannot harm a person (a 2.7 kg stone): the default of the
+#: site parameter harm_volume_m3.
+DEFAULT_HARM_VOLUME_M3 = 1e-3
+
+
+def harm_thresholds(parameters: dict) -> tuple[float, float]:
+    """(harm volume m3, harm energy kJ) of a site's or scenario's parameters."""
+    parameters = parameters or {}
+    return (
+        float(parameters.get("harm_volume_m3", DEFAULT_HARM_VOLUME_M3)),
+        float(parameters.get("harm_energy_kj", 0.0)),
+    )
 
 
 def simulation_params(parameters: dict, volumes: list[float]):
@@ -89,12 +115,22 @@ def simulation_params(parameters: dict, volumes: list[float]):
     smaller than this fraction of the class's largest released block (m3/m3) are not
     tracked, so the fragment count per release stays bounded for large volume classes; the
     simulator's ``min_fragment_volume`` (m3) is the larger of the two.
+
+    The harm volume (``harm_volume_m3``, default 1e-3 m3) is also the simulator's
+    ``track_volume`` (every harmful fragment flies one by one, ADR 0010) and ``raster_volume``
+    (the reach, energy and height rasters show harmful fragments) unless those are given.
+    The other risk-level keys (``RISK_KEYS``) are not the simulator's.
     """
     from simulator import Material, SimulationParams
 
     parameters = dict(parameters or {})
     release_kwargs = dict(parameters.pop("releases", {}) or {})
+    harm_volume, _harm_energy = harm_thresholds(parameters)
+    parameters.setdefault("track_volume", harm_volume)
+    parameters.setdefault("raster_volume", harm_volume)
     fraction = parameters.pop(MIN_FRAGMENT_FRACTION_KEY, None)
+    for key in RISK_KEYS:
+        parameters.pop(key, None)
     default_material = parameters.pop("default_material", None)
     materials = parameters.pop("materials", None)
     kwargs = dict(parameters)

@@ -1,10 +1,14 @@
 """GeoDjango models of the runs and their results (docs/risk-design.md).
 
 An ``Analysis`` is the scenario matrix of a site (every volume class x fragmentation on/off x
-fences on/off); a ``Scenario`` is one simulation, split into ``Chunk``s of releases, each run by
-one task. A chunk's results (``SectionChunkResult`` per trail section, ``Deposit`` points) are
-keyed by it; a finished scenario's results are aggregated into ``SectionReach`` rows and
-``ScenarioRaster`` GeoTIFFs on the DEM grid.
+fences on/off); a ``Scenario`` is one simulation of up to ``n_releases`` releases in *batches*
+of ``chunk_size`` releases (the unit of the statistics: a result never depends on how batches
+are grouped), run in *rounds* (docs/adr/0011: a scenario may stop early once its risk is
+known well enough) by ``Chunk``s of whole batches sized by their expected cost, each run by
+one task. A chunk's results (``SectionChunkResult`` per trail section with its batches,
+``ChunkOutput`` rasters and deposit summaries, a sample of ``Deposit`` points) are keyed by it;
+a finished scenario's results are aggregated into ``SectionReach`` rows and ``ScenarioRaster``
+GeoTIFFs on the DEM grid, and its chunk outputs are deleted (storage bounded per scenario).
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ __all__ = [
     "RASTER_UNITS",
     "Analysis",
     "Chunk",
+    "ChunkOutput",
     "Deposit",
     "RasterKind",
     "Scenario",
@@ -76,6 +81,27 @@ class Analysis(models.Model):
         blank=True,
         help_text="The site's stale reasons when it was requested (see Site.stale_reasons).",
     )
+    estimate = models.JSONField(
+        default=dict,
+        blank=True,
+        help_text="The cost estimate it was started with (risk.analyses.estimate): per "
+        "scenario the pilot's seconds per release, the total compute seconds and the wall "
+        "time on the expected workers.",
+    )
+    force_full = models.BooleanField(
+        default=False,
+        help_text="Simulate every scenario again, even those whose inputs did not change.",
+    )
+    cancel_requested = models.DateTimeField(
+        null=True, blank=True, help_text="When a user asked to cancel it."
+    )
+    cancelled_by = models.ForeignKey(
+        settings.AUTH_USER_MODEL,
+        null=True,
+        blank=True,
+        on_delete=models.SET_NULL,
+        related_name="+",
+    )
     created = models.DateTimeField(auto_now_add=True)
     started = models.DateTimeField(null=True, blank=True)
     finished = models.DateTimeField(null=True, blank=True)
@@ -106,9 +132,63 @@ class Scenario(models.Model):
     )
     fragmentation = models.BooleanField(help_text="Blocks may break into fragments.")
     fences = models.BooleanField(help_text="The site's fences are in place.")
-    n_releases = models.PositiveIntegerField(help_text="Number of simulated releases (events).")
+    n_releases = models.PositiveIntegerField(
+        help_text="Most releases (events) to simulate; the stop rule may end it sooner."
+    )
     seed = models.BigIntegerField(help_text="Random seed of the scenario (>= 0).")
-    chunk_size = models.PositiveIntegerField(help_text="Releases per chunk (task).")
+    chunk_size = models.PositiveIntegerField(
+        help_text="Releases per batch, the unit of the statistics (confidence intervals, the "
+        "stop rule); a chunk (task) runs whole batches."
+    )
+    tracking = models.CharField(
+        max_length=10,
+        default="bounded",
+        help_text="How fragments were followed (simulator SimulationParams.tracking): "
+        "'bounded' (ADR 0010) or 'full'.",
+    )
+    harm_volume_m3 = models.FloatField(
+        default=0.0,
+        help_text="Fragments smaller than this (m3) are harmless: not counted at the trail "
+        "sections (site parameter harm_volume_m3).",
+    )
+    harm_energy_kj = models.FloatField(
+        default=0.0,
+        help_text="Fragments crossing a section with less kinetic energy (kJ) are harmless.",
+    )
+    releases_planned = models.PositiveIntegerField(
+        default=0, help_text="Releases of the rounds planned so far (chunks created)."
+    )
+    releases_done = models.PositiveIntegerField(
+        default=0, help_text="Releases of the chunks done so far."
+    )
+    cost_per_release_s = models.FloatField(
+        null=True,
+        blank=True,
+        help_text="Compute seconds per release: the pilot's, then the done chunks' mean.",
+    )
+    stop_rule = models.JSONField(
+        default=dict, blank=True, help_text="The stop rule it ran with (ADR 0011)."
+    )
+    stop_reason = models.TextField(
+        blank=True, help_text="Why it stopped: converged (and the CI reached) or all releases."
+    )
+    ci_half_width = models.FloatField(
+        null=True,
+        blank=True,
+        help_text="Largest relative half-width of the sections' risk CIs when it stopped.",
+    )
+    trajectories = models.JSONField(
+        default=dict,
+        blank=True,
+        help_text="A thinned sample of trajectories for the map: {'srid', 'lines': [{release, "
+        "fragment, coords: [[x, y, z] m]}]}.",
+    )
+    deposit_summary = models.JSONField(
+        default=dict,
+        blank=True,
+        help_text="Weighted histograms of every deposit (real fragments): counts and volumes "
+        "(m3) per log-volume bin and per runout bin (m); see risk.analyses.deposits.",
+    )
     parameters = models.JSONField(
         default=dict,
         blank=True,
@@ -180,8 +260,22 @@ class Chunk(models.Model):
     release_start = models.PositiveIntegerField(help_text="Global index of the first release.")
     n_releases = models.PositiveIntegerField(help_text="Releases in this chunk.")
     status = models.CharField(max_length=10, choices=Status.choices, default=Status.QUEUED)
-    attempts = models.PositiveIntegerField(default=0)
+    attempts = models.PositiveIntegerField(
+        default=0, help_text="Times a worker started it (a kill or a failure counts)."
+    )
     worker = models.CharField(max_length=200, blank=True, help_text="Hostname of the worker.")
+    round = models.PositiveSmallIntegerField(
+        default=0, help_text="The scenario's round (0, 1, ...) it belongs to."
+    )
+    sent = models.DateTimeField(
+        null=True, blank=True, help_text="When it was last handed to the broker."
+    )
+    heartbeat = models.DateTimeField(
+        null=True,
+        blank=True,
+        help_text="Last sign of life of the worker running it (the watchdog re-sends a chunk "
+        "whose worker went silent).",
+    )
     started = models.DateTimeField(null=True, blank=True)
     finished = models.DateTimeField(null=True, blank=True)
     elapsed_s = models.FloatField(null=True, blank=True, help_text="Compute time (s).")
@@ -193,10 +287,31 @@ class Chunk(models.Model):
             models.UniqueConstraint(fields=["scenario", "index"], name="chunk_unique_index"),
             models.CheckConstraint(condition=Q(n_releases__gt=0), name="chunk_n_releases_gt_0"),
         ]
-        indexes = [models.Index(fields=["scenario", "status"], name="chunk_scenario_status")]
+        indexes = [
+            models.Index(fields=["scenario", "status"], name="chunk_scenario_status"),
+            models.Index(fields=["status", "sent"], name="chunk_status_sent"),
+        ]
 
     def __str__(self) -> str:
         return f"Chunk {self.index} of scenario {self.scenario_id} ({self.status})"
+
+
+class ChunkOutput(models.Model):
+    """A done chunk's bulk outputs, in the database (every worker and the web server reach
+    them, whatever host): its rasters (sparse, compressed) and its deposit histograms. Kept
+    until its scenario is finalised, then deleted."""
+
+    chunk = models.OneToOneField(Chunk, on_delete=models.CASCADE, related_name="output")
+    rasters = models.BinaryField(
+        help_text="The chunk's rasters on the DEM grid, sparse and compressed "
+        "(risk.analyses.storage.rasters_pack)."
+    )
+    deposit_summary = models.JSONField(
+        default=dict, blank=True, help_text="Weighted deposit histograms of the chunk."
+    )
+
+    def __str__(self) -> str:
+        return f"Outputs of chunk {self.chunk_id}"
 
 
 # --------------------------------------------------------------------------------------------
@@ -218,6 +333,12 @@ class SectionChunkResult(models.Model):
         blank=True, help_text="{f: sum of the affected width W over those releases (m)}."
     )
     n_releases = models.PositiveIntegerField(help_text="Releases of the chunk.")
+    batches = models.JSONField(
+        default=list,
+        blank=True,
+        help_text="The same per batch of the chunk, in release order: [{'n': releases, "
+        "'counts': {f: releases}, 'width_sum': {f: m}}].",
+    )
 
     class Meta:
         constraints = [
@@ -250,8 +371,9 @@ class SectionReach(models.Model):
     chunk_reach = models.JSONField(
         default=list,
         blank=True,
-        help_text="Per chunk, in chunk order: {'n': releases, 'counts': {f: releases}, "
-        "'width_sum': {f: m}}, for the confidence intervals.",
+        help_text="Per batch of releases, in release order: {'n': releases, 'counts': {f: "
+        "releases}, 'width_sum': {f: m}}, for the confidence intervals (independent of how "
+        "the batches were grouped into chunks).",
     )
 
     class Meta:
@@ -269,10 +391,18 @@ class SectionReach(models.Model):
 
 
 class Deposit(models.Model):
-    """Where a block or fragment stopped."""
+    """Where a block or fragment stopped: a bounded sample per scenario for the map (every
+    deposit is in the rasters and in Scenario.deposit_summary)."""
 
     scenario = models.ForeignKey(Scenario, on_delete=models.CASCADE, related_name="deposits")
-    chunk = models.ForeignKey(Chunk, on_delete=models.CASCADE, related_name="deposits")
+    chunk = models.ForeignKey(
+        Chunk,
+        null=True,
+        blank=True,
+        on_delete=models.CASCADE,
+        related_name="deposits",
+        help_text="The chunk that simulated it; empty for a copy from a re-used scenario.",
+    )
     geom = SitePointField(help_text="Stop point in the site's SRID (m).")
     volume_m3 = models.FloatField(help_text="Volume of the block or fragment (m3).")
     release = models.BigIntegerField(help_text="Global release index.")
@@ -282,6 +412,11 @@ class Deposit(models.Model):
     )
     runout_m = models.FloatField(
         null=True, blank=True, help_text="Horizontal distance from the release point (m)."
+    )
+    weight = models.FloatField(
+        default=1.0,
+        help_text="Real fragments this point stands for (1 unless it flew for a bundle of "
+        "small fragments, bounded tracking: ADR 0010).",
     )
 
     class Meta:

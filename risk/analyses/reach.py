@@ -8,9 +8,13 @@ from its first vertex); ``time`` (s since release) is used when present.
 
 Definitions (``docs/adr/0004-affected-width.md``):
 
+- only harmful fragments count: at least the site's harm volume (m3) and, when it crosses,
+  at least its harm energy (J); smaller or slower ones never reach anyone (ADR 0010);
 - a release "reaches" a section with ``f`` fragments when exactly ``f`` distinct fragments of
   that release cross the section's control line; a fragment that crosses the line more than
-  once counts once, at its first crossing by time;
+  once counts once, at its first crossing by time; a crossing of weight w (a particle that
+  flew for w fragments, bounded tracking, ADR 0010) counts w, and f is the weights' sum
+  rounded to the nearest integer (an integer anyway for fragments flown one by one);
 - the affected width ``W`` of one release on one section is the length (m) of the union of the
   intervals ``[chainage - radius, chainage + radius]`` of those first crossings: one block gives
   its diameter, fragments that hit the same stretch are not counted twice;
@@ -35,6 +39,7 @@ __all__ = [
     "REQUIRED_CROSSING_FIELDS",
     "affected_width",
     "combine_counts",
+    "harmful",
     "int_keys",
     "reach_distribution",
     "reach_probability",
@@ -147,6 +152,24 @@ def _check_range(release_start: int, n_releases: int) -> None:
         raise ValueError(f"n_releases must be an integer >= 1, got {n_releases!r}")
 
 
+def harmful(
+    crossings: np.ndarray, harm_volume_m3: float = 0.0, harm_energy_j: float = 0.0
+) -> np.ndarray:
+    """The crossings of fragments that can harm: volume >= ``harm_volume_m3`` (m3) and energy
+    at the crossing >= ``harm_energy_j`` (J). With both 0, every crossing."""
+    _check_crossings(crossings)
+    if not (np.isfinite(harm_volume_m3) and harm_volume_m3 >= 0):
+        raise ValueError(f"harm volume must be >= 0 m3, got {harm_volume_m3!r}")
+    if not (np.isfinite(harm_energy_j) and harm_energy_j >= 0):
+        raise ValueError(f"harm energy must be >= 0 J, got {harm_energy_j!r}")
+    keep = np.ones(crossings.size, dtype=bool)
+    if harm_volume_m3 > 0:
+        keep &= crossings["volume"] >= harm_volume_m3
+    if harm_energy_j > 0:
+        keep &= crossings["energy"] >= harm_energy_j
+    return crossings[keep]
+
+
 def release_reach(
     crossings: np.ndarray, line: int, release_start: int, n_releases: int
 ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
@@ -167,7 +190,8 @@ def release_reach(
     Returns
     -------
     n_fragments : ndarray of shape (n_releases,), int64
-        Number of distinct fragments of each release that cross the line.
+        Number of distinct fragments of each release that cross the line (the sum of their
+        ``weight`` when the crossings carry one, rounded to the nearest integer).
     width : ndarray of shape (n_releases,), float64, m
         Affected width W of each release (0 where no fragment crosses).
     """
@@ -197,7 +221,11 @@ def release_reach(
     rows = rows[first]
 
     index = rows["release"].astype(np.int64) - release_start
-    n_fragments += np.bincount(index, minlength=n_releases)
+    if "weight" in (rows.dtype.names or ()):
+        weighted = np.bincount(index, weights=rows["weight"], minlength=n_releases)
+        n_fragments += np.floor(weighted + 0.5).astype(np.int64)
+    else:
+        n_fragments += np.bincount(index, minlength=n_releases)
     # rows are sorted by release: one slice per release that reached the line
     bounds = np.flatnonzero(np.diff(index)) + 1
     for group in np.split(np.arange(rows.size), bounds):

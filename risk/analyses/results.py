@@ -1,23 +1,28 @@
 """Storing a scenario's results: a chunk's rows, their aggregation, copies for re-used runs.
 
 A chunk writes one ``SectionChunkResult`` per trail section (the counts and width sums of
-``risk.analyses.reach``) and a sample of ``Deposit`` points; a finished scenario aggregates its
-chunks into ``SectionReach`` rows and ``ScenarioRaster`` GeoTIFFs. A re-run whose scenario has
-the fingerprint of a done one copies that one's rows (``scenario_results_copy``). The callers
-(``risk.pipeline.chunks``, ``risk.pipeline.reruns``) hold the transactions and the row locks.
+``risk.analyses.reach`` for each of its batches), a ``ChunkOutput`` (its rasters and deposit
+histograms) and a bounded sample of ``Deposit`` points; a finished scenario aggregates its
+batches into ``SectionReach`` rows, its chunks' outputs into ``ScenarioRaster`` GeoTIFFs and
+``Scenario.deposit_summary``, then deletes the chunk outputs. A re-run whose scenario has the
+fingerprint of a done one copies that one's results (``scenario_results_copy``). The callers
+(``risk.pipeline``) hold the transactions and the row locks.
+
+Every aggregate depends on the releases only, never on how they were grouped into chunks:
+per-section statistics are kept per batch (a fixed number of releases) and merged in release
+order, rasters are exact sums (dyadic weights and volumes) and maxima.
 """
 
 from __future__ import annotations
-
-import shutil
 
 import numpy as np
 from django.contrib.gis.geos import Point
 from django.utils import timezone
 
-from risk.analyses import reach, storage
+from risk.analyses import deposits, reach, storage
 from risk.analyses.models import (
     Chunk,
+    ChunkOutput,
     Deposit,
     Scenario,
     ScenarioRaster,
@@ -29,19 +34,24 @@ from risk.core.status import Status
 from risk.sites.models import TrailSection
 
 __all__ = [
+    "DEPOSIT_SAMPLE_PER_RELEASE",
     "DEPOSIT_SAMPLE_RELEASES",
     "RASTER_KINDS",
     "chunk_deposit_rows",
+    "chunk_output",
     "chunk_section_rows",
-    "scenario_rasters_aggregate",
+    "scenario_batches",
+    "scenario_outputs_aggregate",
     "scenario_reach_aggregate",
     "scenario_results_copy",
 ]
 
 #: Deposits are stored as points for the releases with a global index below this (per
-#: scenario): enough for the map and the RBSD/runout charts without storing every fragment
-#: of every release. The rasters hold the deposits of all releases.
+#: scenario), at most DEPOSIT_SAMPLE_PER_RELEASE each (the first fragments: the largest):
+#: enough for the map, bounded whatever the number of fragments. The rasters and the deposit
+#: summary hold every deposit of every release.
 DEPOSIT_SAMPLE_RELEASES = 25
+DEPOSIT_SAMPLE_PER_RELEASE = 80
 
 RASTER_KINDS = {
     # kind: (array in SimulationResult.rasters, unit shown, scale from SI)
@@ -54,15 +64,35 @@ RASTER_KINDS = {
 }
 
 
+def _section_crossings(result, scenario: Scenario):
+    """The crossings of harmful fragments (the scenario's harm volume and energy)."""
+    return reach.harmful(
+        result.crossings,
+        harm_volume_m3=float(scenario.harm_volume_m3),
+        harm_energy_j=float(scenario.harm_energy_kj) * 1e3,
+    )
+
+
 def chunk_section_rows(
-    result, sections: list[TrailSection], chunk: Chunk
+    result, sections: list[TrailSection], chunk: Chunk, scenario: Scenario
 ) -> list[SectionChunkResult]:
-    """One unsaved row per trail section (in the order of the simulator's control lines)."""
+    """One unsaved row per trail section (in the order of the simulator's control lines):
+    the chunk's counts and width sums, and the same per batch of ``scenario.chunk_size``
+    releases."""
+    crossings = _section_crossings(result, scenario)
+    batch = int(scenario.chunk_size)
     rows = []
     for line_index, section in enumerate(sections):
         counts, width_sums = reach.section_reach_counts(
-            result.crossings, line_index, chunk.release_start, chunk.n_releases
+            crossings, line_index, chunk.release_start, chunk.n_releases
         )
+        batches = []
+        for start in range(chunk.release_start, chunk.release_start + chunk.n_releases, batch):
+            n = min(batch, chunk.release_start + chunk.n_releases - start)
+            b_counts, b_widths = reach.section_reach_counts(crossings, line_index, start, n)
+            batches.append(
+                {"n": n, "counts": json_keys(b_counts), "width_sum": json_keys(b_widths)}
+            )
         rows.append(
             SectionChunkResult(
                 chunk=chunk,
@@ -70,15 +100,40 @@ def chunk_section_rows(
                 n_releases=chunk.n_releases,
                 counts=json_keys(counts),
                 width_sum=json_keys(width_sums),
+                batches=batches,
             )
         )
     return rows
 
 
+def chunk_output(result, chunk: Chunk) -> ChunkOutput:
+    """The chunk's rasters and deposit histograms (unsaved). The deposit rasters are rebuilt
+    from the rows with quantised volumes, so that they add exactly over chunks."""
+    rasters = dict(result.rasters)
+    rows = result.deposits
+    shape = rasters["passages"].shape
+    x0, y0 = result.meta["origin"]
+    inv = 1.0 / float(result.meta["cell_size"])
+    col = np.floor((rows["x"] - x0) * inv)
+    row = np.floor((y0 - rows["y"]) * inv)
+    inside = (col >= 0) & (row >= 0) & (col < shape[1]) & (row < shape[0])
+    flat = (row[inside] * shape[1] + col[inside]).astype(np.int64)
+    mass = deposits.quantized_volume(rows["volume"][inside], rows["weight"][inside])
+    rasters["deposit_volume"] = np.bincount(
+        flat, weights=mass, minlength=shape[0] * shape[1]
+    ).reshape(shape)
+    return ChunkOutput(
+        chunk=chunk,
+        rasters=storage.rasters_pack(rasters),
+        deposit_summary=deposits.deposit_summary(rows),
+    )
+
+
 def chunk_deposit_rows(result, scenario: Scenario, chunk: Chunk) -> list[Deposit]:
-    """Unsaved deposit points of the releases below ``DEPOSIT_SAMPLE_RELEASES``."""
-    deposits = result.deposits
-    keep = deposits[deposits["release"] < DEPOSIT_SAMPLE_RELEASES]
+    """Unsaved deposit points: the bounded sample of :func:`deposits.deposit_sample`."""
+    keep = deposits.deposit_sample(
+        result.deposits, DEPOSIT_SAMPLE_RELEASES, DEPOSIT_SAMPLE_PER_RELEASE
+    )
     srid = scenario.site.srid
     return [
         Deposit(
@@ -90,25 +145,33 @@ def chunk_deposit_rows(result, scenario: Scenario, chunk: Chunk) -> list[Deposit
             generation=int(d["generation"]),
             status=int(d["status"]),
             runout_m=float(d["runout"]),
+            weight=float(d["weight"]),
         )
         for d in keep
     ]
 
 
-def scenario_reach_aggregate(scenario: Scenario, chunks: list[Chunk]) -> None:
-    """Replace the scenario's SectionReach rows by the aggregate of its chunks' rows."""
+def scenario_batches(scenario: Scenario) -> dict[int, list[dict]]:
+    """{section id: its batches in release order}: the done chunks' per-batch rows."""
+    by_section: dict[int, list[dict]] = {}
+    rows = (
+        SectionChunkResult.objects.filter(chunk__scenario=scenario, chunk__status=Status.DONE)
+        .order_by("chunk__release_start", "section_id")
+        .values_list("section_id", "batches")
+    )
+    for section_id, batches in rows:
+        by_section.setdefault(section_id, []).extend(batches)
+    return by_section
+
+
+def scenario_reach_aggregate(scenario: Scenario) -> None:
+    """Replace the scenario's SectionReach rows by the aggregate of its done chunks' batches
+    (in release order: the same rows however the batches were grouped into chunks)."""
     SectionReach.objects.filter(scenario=scenario).delete()
-    by_section: dict[int, list[SectionChunkResult]] = {}
-    for row in SectionChunkResult.objects.filter(chunk__in=chunks).order_by("chunk__index"):
-        by_section.setdefault(row.section_id, []).append(row)
     reaches = []
-    for section_id, rows in sorted(by_section.items()):
-        counts, width_sums = reach.combine_counts((r.counts, r.width_sum) for r in rows)
+    for section_id, batches in sorted(scenario_batches(scenario).items()):
+        counts, width_sums = reach.combine_counts((b["counts"], b["width_sum"]) for b in batches)
         distribution, mean_width = reach.reach_distribution(counts, width_sums)
-        # per chunk, in chunk order, for the confidence intervals
-        chunk_reach = [
-            {"n": r.n_releases, "counts": r.counts, "width_sum": r.width_sum} for r in rows
-        ]
         reaches.append(
             SectionReach(
                 scenario=scenario,
@@ -117,15 +180,17 @@ def scenario_reach_aggregate(scenario: Scenario, chunks: list[Chunk]) -> None:
                 distribution=json_keys(distribution),
                 mean_width=json_keys(mean_width),
                 reach_probability=min(1.0, reach.reach_probability(distribution)),
-                chunk_reach=chunk_reach,
+                chunk_reach=batches,
             )
         )
     SectionReach.objects.bulk_create(reaches)
 
 
-def scenario_rasters_aggregate(scenario: Scenario, chunks: list[Chunk]) -> None:
-    """Merge the chunks' rasters (sums, maxima) and store them as GeoTIFFs on the DEM grid,
-    one ScenarioRaster row each (values in the kind's unit, ``RASTER_KINDS``)."""
+def scenario_outputs_aggregate(scenario: Scenario, chunks: list[Chunk]) -> None:
+    """Merge the done chunks' outputs: the rasters (sums, maxima) as GeoTIFFs on the DEM
+    grid, one ScenarioRaster row each (values in the kind's unit, ``RASTER_KINDS``), and the
+    deposit summary; then delete the chunk outputs (storage bounded per scenario)."""
+    chunks = sorted(chunks, key=lambda c: c.release_start)
     merged = storage.chunk_rasters_merged(chunks)
     n_releases = sum(c.n_releases for c in chunks)
     grid = storage.dem_grid(scenario.site)
@@ -142,31 +207,20 @@ def scenario_rasters_aggregate(scenario: Scenario, chunks: list[Chunk]) -> None:
             min_value=float(array.min()),
             max_value=float(array.max()),
         )
+    summaries = (
+        ChunkOutput.objects.filter(chunk__in=chunks)
+        .order_by("chunk__release_start")
+        .values_list("deposit_summary", flat=True)
+    )
+    scenario.deposit_summary = deposits.summaries_merged(summaries)
+    ChunkOutput.objects.filter(chunk__in=chunks).delete()
 
 
 def scenario_results_copy(*, source: Scenario, target: Scenario) -> None:
-    """Give ``target`` (queued, same fingerprint) the results of ``source`` (done).
-
-    Its chunks become done without running (attempts 0, no worker); the result rows are
-    copied chunk index by chunk index; the rasters' GeoTIFFs are shared.
-    """
+    """Give ``target`` (queued, same fingerprint, no chunks yet) the results of ``source``
+    (done): its SectionReach rows, its deposit points and summary, its rasters (the GeoTIFFs
+    are shared: written once, never modified), its trajectories and its stopping point."""
     now = timezone.now()
-    new_chunks = {c.index: c.pk for c in Chunk.objects.filter(scenario=target)}
-    old_index = dict(Chunk.objects.filter(scenario=source).values_list("pk", "index"))
-    if sorted(new_chunks) != sorted(old_index.values()):
-        raise ValueError(f"scenario {source.pk} and {target.pk} are not chunked alike")
-    chunk_of = {old: new_chunks[index] for old, index in old_index.items()}
-
-    SectionChunkResult.objects.bulk_create(
-        SectionChunkResult(
-            chunk_id=chunk_of[row["chunk_id"]],
-            section_id=row["section_id"],
-            counts=row["counts"],
-            width_sum=row["width_sum"],
-            n_releases=row["n_releases"],
-        )
-        for row in SectionChunkResult.objects.filter(chunk__scenario=source).values()
-    )
     SectionReach.objects.bulk_create(
         SectionReach(
             scenario=target,
@@ -183,13 +237,14 @@ def scenario_results_copy(*, source: Scenario, target: Scenario) -> None:
         (
             Deposit(
                 scenario=target,
-                chunk_id=chunk_of[d.chunk_id],
+                chunk=None,
                 geom=d.geom,
                 volume_m3=d.volume_m3,
                 release=d.release,
                 generation=d.generation,
                 status=d.status,
                 runout_m=d.runout_m,
+                weight=d.weight,
             )
             for d in Deposit.objects.filter(scenario=source).order_by("id")
         ),
@@ -205,18 +260,18 @@ def scenario_results_copy(*, source: Scenario, target: Scenario) -> None:
         )
         for r in ScenarioRaster.objects.filter(scenario=source)
     )
-    trajectories = storage.trajectories_path(source.pk)
-    if trajectories.exists():
-        destination = storage.trajectories_path(target.pk)
-        destination.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(trajectories, destination)
-
-    Chunk.objects.filter(scenario=target).update(status=Status.DONE, finished=now, error="")
     Scenario.objects.filter(pk=target.pk).update(
         status=Status.DONE,
-        chunks_done=len(new_chunks),
         started=now,
         finished=now,
         elapsed_s=0.0,  # nothing computed in this analysis
         reused_from=source,
+        releases_planned=source.releases_done,
+        releases_done=source.releases_done,
+        cost_per_release_s=source.cost_per_release_s,
+        stop_rule=source.stop_rule,
+        stop_reason=source.stop_reason,
+        ci_half_width=source.ci_half_width,
+        trajectories=source.trajectories,
+        deposit_summary=source.deposit_summary,
     )

@@ -9,14 +9,28 @@ from __future__ import annotations
 import json
 from typing import Any
 
+from django.conf import settings
 from django.contrib.gis.db.models.functions import AsGeoJSON, Transform
 from django.contrib.gis.gdal import CoordTransform, SpatialReference
 from django.contrib.gis.geos import LineString
-from django.db.models import Count, OuterRef, Q, QuerySet, Subquery
+from django.db.models import (
+    Case,
+    Count,
+    F,
+    FloatField,
+    IntegerField,
+    OuterRef,
+    Q,
+    QuerySet,
+    Subquery,
+    Sum,
+    Value,
+    When,
+)
+from django.db.models.functions import Coalesce
 
 from risk.analyses.models import Analysis, Chunk, Deposit, Scenario
-from risk.analyses.storage import trajectories_path
-from risk.core.status import Status
+from risk.core.status import FINISHED, Status
 from risk.sites.models import Site
 
 __all__ = [
@@ -27,6 +41,7 @@ __all__ = [
     "deposits_feature_collection",
     "latest_done_analysis",
     "progress_of",
+    "queue_of",
     "scenarios_of",
     "site_detail",
     "site_list",
@@ -34,20 +49,81 @@ __all__ = [
 ]
 
 
+def _scenario_sum(expression, output) -> Subquery:
+    """A per-analysis sum over its scenarios, as a subquery (no join fan-out)."""
+    rows = (
+        Scenario.objects.filter(analysis=OuterRef("pk"))
+        .order_by()
+        .values("analysis")
+        .annotate(total=Sum(expression, output_field=output))
+        .values("total")
+    )
+    return Coalesce(Subquery(rows, output_field=output), Value(0), output_field=output)
+
+
 def analyses_with_progress(queryset: QuerySet[Analysis] | None = None) -> QuerySet[Analysis]:
-    """Analyses annotated with ``chunks_total`` and ``chunks_done`` (one query)."""
+    """Analyses annotated with ``chunks_total``, ``chunks_done``, ``releases_done``,
+    ``releases_total`` (a finished scenario counts the releases it ran: the stop rule may end
+    it early) and ``remaining_s`` (compute seconds left at the scenarios' cost), one query."""
     queryset = Analysis.objects.all() if queryset is None else queryset
+    unfinished = ~Q(status__in=FINISHED)
     return queryset.annotate(
         chunks_total=Count("scenarios__chunks"),
         chunks_done=Count("scenarios__chunks", filter=Q(scenarios__chunks__status=Status.DONE)),
+        releases_done=_scenario_sum(F("releases_done"), IntegerField()),
+        releases_total=_scenario_sum(
+            Case(When(unfinished, then=F("n_releases")), default=F("releases_done")),
+            IntegerField(),
+        ),
+        remaining_s=_scenario_sum(
+            Case(
+                When(
+                    unfinished,
+                    then=(F("n_releases") - F("releases_done"))
+                    * Coalesce(F("cost_per_release_s"), Value(0.0)),
+                ),
+                default=Value(0.0),
+            ),
+            FloatField(),
+        ),
     )
 
 
 def progress_of(obj) -> dict[str, Any]:
-    """{chunks_done, chunks_total, fraction (0..1)} of an annotated analysis or a scenario."""
-    total = getattr(obj, "chunks_total", 0) or 0
-    done = getattr(obj, "chunks_done", 0) or 0
-    return {"chunks_done": done, "chunks_total": total, "fraction": done / total if total else 0.0}
+    """Progress of an annotated analysis (:func:`analyses_with_progress`) or a scenario:
+    ``{chunks_done, chunks_total, releases_done, releases_total, fraction (0..1, releases),
+    eta_s (s of wall time at most, on ROCKRISK_ESTIMATE_WORKERS workers; None when
+    finished)}``."""
+    chunks_total = getattr(obj, "chunks_total", 0) or 0
+    chunks_done = getattr(obj, "chunks_done", 0) or 0
+    if isinstance(obj, Scenario):
+        releases_done = obj.releases_done
+        releases_total = obj.releases_done if obj.status in FINISHED else obj.n_releases
+        remaining = (
+            None
+            if obj.status in FINISHED
+            else (obj.n_releases - obj.releases_done) * (obj.cost_per_release_s or 0.0)
+        )
+    else:
+        releases_done = getattr(obj, "releases_done", 0) or 0
+        releases_total = getattr(obj, "releases_total", 0) or 0
+        remaining = getattr(obj, "remaining_s", None)
+    status = getattr(obj, "status", None)
+    if status == Status.DONE:
+        fraction = 1.0
+    else:
+        fraction = releases_done / releases_total if releases_total else 0.0
+    eta = None
+    if status not in FINISHED and remaining is not None:
+        eta = float(remaining) / max(1, int(settings.ROCKRISK_ESTIMATE_WORKERS))
+    return {
+        "chunks_done": chunks_done,
+        "chunks_total": chunks_total,
+        "releases_done": releases_done,
+        "releases_total": releases_total,
+        "fraction": min(1.0, fraction),
+        "eta_s": eta,
+    }
 
 
 def site_list() -> list[Site]:
@@ -79,6 +155,7 @@ def scenarios_of(*, site: Site, analysis: Analysis | None = None) -> QuerySet[Sc
     return (
         Scenario.objects.filter(analysis=analysis)
         .select_related("volume_class")
+        .defer("trajectories", "deposit_summary")
         .order_by("volume_class__order", "fragmentation", "fences")
     )
 
@@ -177,11 +254,8 @@ def trajectories_feature_collection(
         scenarios = scenarios.filter(volume_class_id=volume_class)
     transform = CoordTransform(SpatialReference(site.srid), SpatialReference(4326))
     for scenario in scenarios.select_related("volume_class").order_by("volume_class__order"):
-        path = trajectories_path(scenario.pk)
-        if not path.exists():
-            continue
-        data = json.loads(path.read_text())
-        for line in data["lines"]:
+        data = scenario.trajectories or {}
+        for line in data.get("lines", []):
             geom = LineString([(x, y) for x, y, _z in line["coords"]], srid=site.srid)
             geom.transform(transform)
             features.append(
@@ -206,14 +280,32 @@ def chunks_of(*, scenario: Scenario) -> QuerySet[Chunk]:
     return scenario.chunks.order_by("index")
 
 
-def analysis_progress(analysis: Analysis) -> dict:
-    """Chunks done / total over the whole scenario matrix."""
-    chunks = Chunk.objects.filter(scenario__analysis=analysis)
-    total = chunks.count()
-    done = chunks.filter(status=Status.DONE).count()
+def queue_of(analysis: Analysis) -> dict[str, int]:
+    """Where an analysis stands in the line (``risk.pipeline.dispatch``): its chunks in
+    flight and waiting, and the chunks of other analyses in flight ahead of its waiting ones
+    (``queued behind N chunks``)."""
+    counts = dict(
+        Chunk.objects.filter(scenario__analysis=analysis)
+        .order_by()
+        .values("status")
+        .annotate(n=Count("id"))
+        .values_list("status", "n")
+    )
+    flying = (Status.SENT, Status.RUNNING)
+    waiting = counts.get(Status.QUEUED, 0)
+    behind = 0
+    if waiting:
+        behind = (
+            Chunk.objects.filter(status__in=flying).exclude(scenario__analysis=analysis).count()
+        )
     return {
-        "chunks_done": done,
-        "chunks_total": total,
-        "fraction": (done / total) if total else 0.0,
-        "status": analysis.status,
+        "in_flight": sum(counts.get(s, 0) for s in flying),
+        "waiting": waiting,
+        "behind": behind,
     }
+
+
+def analysis_progress(analysis: Analysis) -> dict:
+    """Progress of one analysis (:func:`progress_of`) with its status."""
+    annotated = analyses_with_progress(Analysis.objects.filter(pk=analysis.pk)).get()
+    return {**progress_of(annotated), "status": annotated.status}

@@ -1,41 +1,49 @@
-"""Services of the analyses: the scenario matrix, requesting an analysis, sending it.
+"""Services of the analyses: the scenario matrix and requesting an analysis.
 
-An analysis is every volume class x fragmentation on/off x fences on/off of a site, each
-scenario split into chunks of releases (``risk.analyses.models``). :func:`analysis_request`
-creates the rows; :func:`analysis_enqueue` sends the chunks that are not done to the workers by
-task name (``risk.core.queue``), after commit. Running a chunk and finishing a scenario and an
-analysis is the pipeline's (``risk.pipeline.chunks``).
+An analysis is every volume class x fragmentation on/off x fences on/off of a site
+(``risk.analyses.models``). :func:`analysis_request` creates the analysis and its scenarios;
+their chunks are planned round by round and sent by the pipeline (``risk.pipeline.planning``,
+``risk.pipeline.dispatch``), which also starts, cancels and resumes analyses
+(``risk.pipeline.control``).
 """
 
 from __future__ import annotations
 
 import hashlib
-import math
 
 from django.core.exceptions import ValidationError
 from django.db import transaction
-from django.utils import timezone
 
 from risk.analyses.fingerprints import scenario_fingerprint, site_inputs, vulnerability_version
-from risk.analyses.models import Analysis, Chunk, Scenario
-from risk.core import queue, validators
+from risk.analyses.inputs import harm_thresholds
+from risk.analyses.models import Analysis, Scenario
+from risk.analyses.rounds import StopRule
+from risk.core import validators
 from risk.core.services import validated_save
 from risk.core.status import Status
 from risk.sites.models import Site, VolumeClass
 
 __all__ = [
+    "BUSY",
+    "AnalysisBusy",
     "DEFAULT_CHUNK_SIZE",
     "DEFAULT_N_RELEASES",
     "MATRIX_KEYS",
-    "analysis_enqueue",
     "analysis_request",
-    "analysis_start",
     "scenario_matrix",
     "scenario_seed",
 ]
 
+#: States of an analysis that block a new one of the same site.
+BUSY = (Status.QUEUED, Status.RUNNING)
+
+
+class AnalysisBusy(ValidationError):
+    """Another analysis of the site is queued or running."""
+
+
 DEFAULT_N_RELEASES = 1000  # releases per scenario
-DEFAULT_CHUNK_SIZE = 100  # releases per chunk: a few seconds of simulation
+DEFAULT_CHUNK_SIZE = 100  # releases per batch, the unit of the statistics
 #: Keys of Site.parameters that configure the scenario matrix, not the simulator.
 MATRIX_KEYS = ("n_releases", "chunk_size", "seed")
 
@@ -70,8 +78,12 @@ def scenario_matrix(*, site: Site) -> list[Scenario]:
     chunk_size = min(int(parameters.get("chunk_size", DEFAULT_CHUNK_SIZE)), n_releases)
     base_seed = int(parameters.get("seed", 0))
     simulation = {k: v for k, v in parameters.items() if k not in MATRIX_KEYS}
+    harm_volume, harm_energy = harm_thresholds(simulation)
+    try:
+        stop_rule = StopRule.from_dict(simulation.get("stop_rule")).to_dict()
+    except (TypeError, ValueError) as exc:
+        raise ValidationError({"parameters": f"stop_rule: {exc}"}) from None
     inputs = site_inputs(site)
-    n_chunks = math.ceil(n_releases / chunk_size)
     scenarios = []
     for vc in classes:
         seed = scenario_seed(site=site, volume_class=vc, base_seed=base_seed)
@@ -87,7 +99,11 @@ def scenario_matrix(*, site: Site) -> list[Scenario]:
                     chunk_size=chunk_size,
                     parameters=simulation,
                     status=Status.QUEUED,
-                    chunks_total=n_chunks,
+                    chunks_total=0,
+                    tracking=str(simulation.get("tracking", "bounded")),
+                    harm_volume_m3=harm_volume,
+                    harm_energy_kj=harm_energy,
+                    stop_rule=stop_rule,
                 )
                 scenario.input_fingerprint = scenario_fingerprint(
                     inputs=inputs,
@@ -104,20 +120,23 @@ def scenario_matrix(*, site: Site) -> list[Scenario]:
 
 
 @transaction.atomic
-def analysis_request(*, site: Site, user=None, trigger: str = "manual") -> Analysis:
-    """Create an analysis of ``site`` with its scenario matrix and chunks (queued).
+def analysis_request(
+    *, site: Site, user=None, trigger: str = "manual", force_full: bool = False
+) -> Analysis:
+    """Create an analysis of ``site`` with its scenario matrix (queued, no chunks yet).
 
-    Every volume class x fragmentation on/off x fences on/off is one scenario of
-    ``parameters['n_releases']`` releases split into chunks of ``parameters['chunk_size']``.
-    Nothing is enqueued here: :func:`analysis_enqueue` sends the chunks after commit.
-    Clears the site's staleness (its reasons are kept on the analysis).
+    Every volume class x fragmentation on/off x fences on/off is one scenario of up to
+    ``parameters['n_releases']`` releases in batches of ``parameters['chunk_size']``. Nothing
+    is sent here: the pipeline plans the rounds and dispatches the chunks
+    (``risk.pipeline.control.analysis_start``). Clears the site's staleness (its reasons are
+    kept on the analysis). Refused while another analysis of the site is queued or running.
     """
     site = Site.objects.select_for_update().get(pk=site.pk)
-    busy = site.analyses.filter(status__in=[Status.QUEUED, Status.RUNNING]).first()
+    busy = site.analyses.filter(status__in=BUSY).first()
     if busy is not None:
-        raise ValidationError(
+        raise AnalysisBusy(
             f"Analysis {busy.pk} of site {site.name!r} is still {busy.status}; wait for it to "
-            f"finish."
+            f"finish or cancel it."
         )
     scenarios = scenario_matrix(site=site)
     analysis = Analysis(
@@ -128,6 +147,7 @@ def analysis_request(*, site: Site, user=None, trigger: str = "manual") -> Analy
         vulnerability_version=vulnerability_version(site=site),
         trigger=trigger,
         reasons=list(site.stale_reasons or []),
+        force_full=bool(force_full),
     )
     validated_save(analysis)
     for scenario in scenarios:
@@ -135,52 +155,6 @@ def analysis_request(*, site: Site, user=None, trigger: str = "manual") -> Analy
         # the matrix is unique by construction; the database enforces it anyway
         scenario.full_clean(validate_constraints=False)
     Scenario.objects.bulk_create(scenarios)
-    chunks = []
-    for scenario in scenarios:
-        for index in range(scenario.chunks_total):
-            start = index * scenario.chunk_size
-            chunk = Chunk(
-                scenario=scenario,
-                index=index,
-                release_start=start,
-                n_releases=min(scenario.chunk_size, scenario.n_releases - start),
-                status=Status.QUEUED,
-            )
-            chunk.full_clean(validate_constraints=False)
-            chunks.append(chunk)
-    Chunk.objects.bulk_create(chunks, batch_size=2000)
     Site.objects.filter(pk=site.pk).update(stale=False, stale_reasons=[])
     site.stale, site.stale_reasons = False, []
-    return analysis
-
-
-def analysis_enqueue(analysis_id: int) -> int:
-    """Send every chunk of the analysis that is not done to the workers, after commit.
-
-    Safe to call again (for example to resume after all workers died): chunks already done
-    are not sent, and a chunk sent twice counts once. Returns the number of chunks sent.
-    """
-    pending = list(
-        Chunk.objects.filter(scenario__analysis_id=analysis_id)
-        .exclude(status=Status.DONE)
-        .order_by("scenario__volume_class__lower_m3", "scenario_id", "index")
-        .values_list("id", flat=True)
-    )
-    Analysis.objects.filter(pk=analysis_id, status=Status.QUEUED).update(
-        status=Status.RUNNING, started=timezone.now()
-    )
-    queue.send_each(queue.RUN_CHUNK, pending)
-    return len(pending)
-
-
-def analysis_start(*, site: Site, user=None) -> Analysis:
-    """Request an analysis and send it to the workers (after commit).
-
-    The analysis is returned as the database holds it after the hand-off: ``running`` once the
-    pipeline took it (the API's answer and the next poll then agree).
-    """
-    with transaction.atomic():
-        analysis = analysis_request(site=site, user=user)
-        analysis_enqueue(analysis.id)
-        analysis.refresh_from_db()
     return analysis

@@ -1,41 +1,47 @@
-"""The files of a scenario under ``MEDIA_ROOT/scenarios/<scenario id>/``.
+"""Where a scenario's bulk outputs are kept, so that every worker and web server reach them.
 
-A chunk's rasters (``chunk-NNNNN.npz``, written by every run of the chunk, atomically), the
-scenario's merged rasters as GeoTIFFs on the DEM grid (``<kind>.tif``, through
-``simulator.io.write_geotiff``) and its sample of trajectories (``trajectories.json``, site
-CRS, m). Files are written under a temporary name of their own and renamed into place: two runs
-of one chunk (at-least-once delivery, ADR 0001) may write at the same time, with identical
-content.
+- A chunk's rasters are packed (sparse, compressed: :func:`rasters_pack`) into its
+  ``ChunkOutput`` row, written in the transaction that marks the chunk done (so a duplicate
+  run writes nothing, ADR 0001) and deleted when its scenario is finalised.
+- A scenario's merged rasters are GeoTIFFs on the DEM grid, saved through Django's default
+  storage (:func:`scenario_raster_write`): files under MEDIA_ROOT, rows of the database
+  storage or objects of an S3 store (``ROCKRISK_STORAGE``, docs/deployment.md).
+- Its sample of trajectories is JSON on the scenario row (:func:`trajectories_sample`).
+
+Nothing here reads or writes a path of another process's disk: a worker on another host with
+another MEDIA_ROOT works (``tests/pipeline/test_multihost.py``).
 """
 
 from __future__ import annotations
 
-import json
-import uuid
+import io
+import tempfile
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 
 import numpy as np
 from django.conf import settings
+from django.core.files import File
+from django.core.files.storage import default_storage
 
-from risk.analyses.models import Chunk, Scenario
+from risk.analyses.models import Chunk, ChunkOutput, Scenario
+from risk.core.stored import local_copy
 
 __all__ = [
+    "RASTER_TAGS",
     "TRAJECTORY_MAX_LINES",
     "TRAJECTORY_MAX_VERTICES",
     "TRAJECTORY_SAMPLE_RELEASES",
-    "chunk_raster_path",
     "chunk_rasters_merged",
-    "chunk_rasters_save",
     "dem_grid",
-    "scenario_folder",
+    "rasters_pack",
+    "rasters_unpack",
+    "scenario_raster_name",
     "scenario_raster_write",
-    "trajectories_path",
-    "trajectories_write",
+    "trajectories_sample",
 ]
 
-#: Trajectories (every fragment) of the first releases of chunk 0 of each scenario are kept
-#: for display, as a JSON file next to the rasters.
+#: Trajectories (every fragment) of the first releases of a scenario are kept for display.
 TRAJECTORY_SAMPLE_RELEASES = 8
 #: At most this many polylines are kept per scenario (every release's first fragments before
 #: any release's later ones), each thinned to at most TRAJECTORY_MAX_VERTICES vertices, so the
@@ -43,40 +49,65 @@ TRAJECTORY_SAMPLE_RELEASES = 8
 TRAJECTORY_MAX_LINES = 60
 TRAJECTORY_MAX_VERTICES = 120
 
+#: GeoTIFF metadata of a scenario raster kind: its unit and what it is.
+RASTER_TAGS = {
+    "passages": ("fragments", "real fragments entering the cell (weighted), all releases"),
+    "reach_probability": ("1", "share of the releases with a harmful fragment in the cell"),
+    "max_energy_kj": ("kJ", "largest kinetic energy of a harmful fragment in the cell"),
+    "max_height_m": ("m", "largest passing height of a harmful fragment above the ground"),
+    "deposit_count": ("fragments", "real fragments that stopped in the cell (weighted)"),
+    "deposit_volume": ("m3", "volume that stopped in the cell"),
+}
 
-def scenario_folder(scenario_id: int) -> Path:
-    """The folder of a scenario's files."""
-    return Path(settings.MEDIA_ROOT) / "scenarios" / str(scenario_id)
+
+def rasters_pack(rasters: Mapping[str, np.ndarray]) -> bytes:
+    """Pack rasters (same shape) into bytes: per raster the flat indices of its non-zero
+    cells and their values, compressed. Exact: :func:`rasters_unpack` restores every bit."""
+    arrays: dict[str, np.ndarray] = {}
+    for name, array in rasters.items():
+        array = np.asarray(array)
+        flat = array.ravel()
+        index = np.flatnonzero(flat)
+        arrays[f"{name}.shape"] = np.asarray(array.shape, dtype=np.int64)
+        arrays[f"{name}.index"] = index.astype(np.int64)
+        arrays[f"{name}.value"] = flat[index]
+        arrays[f"{name}.dtype"] = np.frombuffer(array.dtype.str.encode(), dtype=np.uint8)
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, **arrays)
+    return buffer.getvalue()
 
 
-def chunk_raster_path(chunk: Chunk) -> Path:
-    """Where a chunk's rasters are kept until its scenario is finalised (npz)."""
-    return scenario_folder(chunk.scenario_id) / f"chunk-{chunk.index:05d}.npz"
-
-
-def chunk_rasters_save(chunk: Chunk, rasters: Mapping[str, np.ndarray]) -> None:
-    """Store a chunk's rasters (``SimulationResult.rasters``) atomically."""
-    raster_path = chunk_raster_path(chunk)
-    raster_path.parent.mkdir(parents=True, exist_ok=True)
-    # a temporary name of this run alone: two runs of one chunk may write at the same time
-    tmp = raster_path.with_name(f"{raster_path.stem}.{uuid.uuid4().hex}.tmp.npz")
-    np.savez_compressed(tmp, **rasters)
-    tmp.replace(raster_path)  # atomic; a duplicate run writes identical content
+def rasters_unpack(data: bytes) -> dict[str, np.ndarray]:
+    """The dense rasters packed by :func:`rasters_pack`."""
+    out: dict[str, np.ndarray] = {}
+    with np.load(io.BytesIO(bytes(data)), allow_pickle=False) as packed:
+        names = sorted({key.rsplit(".", 1)[0] for key in packed.files})
+        for name in names:
+            dtype = np.dtype(packed[f"{name}.dtype"].tobytes().decode())
+            shape = tuple(int(v) for v in packed[f"{name}.shape"])
+            dense = np.zeros(int(np.prod(shape)), dtype=dtype)
+            dense[packed[f"{name}.index"]] = packed[f"{name}.value"]
+            out[name] = dense.reshape(shape)
+    return out
 
 
 def chunk_rasters_merged(chunks: Iterable[Chunk]) -> dict[str, np.ndarray]:
-    """The chunks' rasters merged: ``max_*`` arrays by maximum, the others summed."""
+    """The chunks' rasters merged (their ChunkOutput rows): ``max_*`` arrays by maximum, the
+    others summed, in chunk order (exact: the weights are dyadic, ADR 0010)."""
     merged: dict[str, np.ndarray] = {}
-    for chunk in chunks:
-        with np.load(chunk_raster_path(chunk)) as data:
-            for name in data.files:
-                array = data[name]
-                if name not in merged:
-                    merged[name] = array.copy()
-                elif name.startswith("max_"):
-                    np.maximum(merged[name], array, out=merged[name])
-                else:
-                    merged[name] += array
+    ids = [c.pk for c in chunks]
+    outputs = dict(ChunkOutput.objects.filter(chunk_id__in=ids).values_list("chunk_id", "rasters"))
+    missing = [i for i in ids if i not in outputs]
+    if missing:
+        raise RuntimeError(f"chunks {missing[:5]} have no stored outputs")
+    for chunk_id in ids:
+        for name, array in rasters_unpack(outputs[chunk_id]).items():
+            if name not in merged:
+                merged[name] = array.copy()
+            elif name.startswith("max_"):
+                np.maximum(merged[name], array, out=merged[name])
+            else:
+                merged[name] += array
     return merged
 
 
@@ -84,30 +115,53 @@ def dem_grid(site) -> tuple:
     """(CRS, affine transform) of the site's DEM, the grid of every raster of its scenarios."""
     import rasterio
 
-    with rasterio.open(site.dem.path) as dem:
+    with rasterio.open(local_copy(site.dem)) as dem:
         return dem.crs, dem.transform
+
+
+def scenario_raster_name(scenario_id: int, kind: str) -> str:
+    """The storage name of a scenario's raster."""
+    return f"scenarios/{int(scenario_id)}/{kind}.tif"
 
 
 def scenario_raster_write(scenario_id: int, kind: str, array: np.ndarray, grid: tuple) -> str:
     """Write one raster of a scenario as a float32 GeoTIFF (deflate) on ``grid`` (see
-    :func:`dem_grid`); returns its storage name (relative to ``MEDIA_ROOT``)."""
-    from simulator.io import write_geotiff
+    :func:`dem_grid`), with its unit in the metadata, into the default storage; returns its
+    storage name (an earlier file of that name is replaced)."""
+    import rasterio
 
     crs, transform = grid
-    folder = scenario_folder(scenario_id)
-    folder.mkdir(parents=True, exist_ok=True)
-    path = folder / f"{kind}.tif"
-    write_geotiff(path, array, transform, crs, nodata=None, dtype="float32")
-    return str(path.relative_to(settings.MEDIA_ROOT))
+    unit, description = RASTER_TAGS.get(kind, ("", kind))
+    tmp_dir = Path(settings.MEDIA_ROOT) / "tmp"
+    tmp_dir.mkdir(parents=True, exist_ok=True)
+    with tempfile.NamedTemporaryFile(dir=tmp_dir, suffix=".tif") as tmp:
+        with rasterio.open(
+            tmp.name,
+            "w",
+            driver="GTiff",
+            width=array.shape[1],
+            height=array.shape[0],
+            count=1,
+            dtype="float32",
+            crs=crs,
+            transform=transform,
+            nodata=None,
+            compress="deflate",
+        ) as dst:
+            dst.write(np.asarray(array, dtype=np.float32), 1)
+            dst.update_tags(unit=unit, quantity=kind, description=description)
+            dst.set_band_unit(1, unit)
+            dst.set_band_description(1, description)
+        name = scenario_raster_name(scenario_id, kind)
+        if default_storage.exists(name):
+            default_storage.delete(name)
+        with open(tmp.name, "rb") as handle:
+            return default_storage.save(name, File(handle))
 
 
-def trajectories_path(scenario_id: int) -> Path:
-    """Where a scenario's sample of trajectories is stored (JSON, site CRS, m)."""
-    return scenario_folder(scenario_id) / "trajectories.json"
-
-
-def trajectories_write(result, scenario: Scenario) -> None:
-    """Keep a thinned sample of ``result``'s trajectories for the map (see the constants)."""
+def trajectories_sample(result, scenario: Scenario) -> dict:
+    """A thinned sample of ``result``'s trajectories for the map (see the constants):
+    ``{"srid", "lines": [{"release", "fragment", "coords": [[x, y, z], ...] (m)}]}``."""
     lines = []
     ids = np.asarray(result.trajectory_ids).reshape(-1, 2)
     # every release's first fragments before any release's later ones
@@ -130,8 +184,4 @@ def trajectories_write(result, scenario: Scenario) -> None:
                 "coords": np.round(thinned[:, :3], 3).tolist(),
             }
         )
-    path = trajectories_path(scenario.pk)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f"trajectories.{uuid.uuid4().hex}.tmp")
-    tmp.write_text(json.dumps({"srid": scenario.site.srid, "lines": lines}))
-    tmp.replace(path)
+    return {"srid": scenario.site.srid, "lines": lines}

@@ -44,12 +44,20 @@ def django_errors(exc: DjangoValidationError) -> serializers.ValidationError:
         "properties": {
             "chunks_done": {"type": "integer"},
             "chunks_total": {"type": "integer"},
-            "fraction": {"type": "number"},
+            "releases_done": {"type": "integer"},
+            "releases_total": {"type": "integer"},
+            "fraction": {"type": "number", "description": "releases done / planned, 0..1"},
+            "eta_s": {
+                "type": "number",
+                "nullable": True,
+                "description": "s of wall time left at most (the stop rule may end sooner)",
+            },
         },
     }
 )
 class ProgressField(serializers.Field):
-    """{chunks_done, chunks_total, fraction (0..1)} of an analysis (annotated) or a scenario."""
+    """Progress of an analysis (annotated) or a scenario: chunks and releases done, the
+    fraction (0..1) and the time left (s)."""
 
     def __init__(self, **kwargs):
         kwargs["source"] = "*"
@@ -62,6 +70,10 @@ class ProgressField(serializers.Field):
 
 class AnalysisSerializer(serializers.ModelSerializer):
     progress = ProgressField()
+    queue = serializers.SerializerMethodField(
+        help_text="While it runs: {in_flight, waiting, behind}: its chunks in flight and "
+        "waiting, and the chunks of other analyses in flight ahead of its waiting ones."
+    )
 
     class Meta:
         model = Analysis
@@ -70,16 +82,26 @@ class AnalysisSerializer(serializers.ModelSerializer):
             "site",
             "status",
             "progress",
+            "queue",
+            "estimate",
             "created",
             "started",
             "finished",
+            "cancel_requested",
             "error",
             "mf_table",
             "vulnerability_version",
             "trigger",
+            "force_full",
             "reasons",
         ]
         read_only_fields = fields
+
+    @extend_schema_field(OpenApiTypes.OBJECT)
+    def get_queue(self, analysis):
+        if analysis.status not in (Analysis.Status.QUEUED, Analysis.Status.RUNNING):
+            return None
+        return analysis_selectors.queue_of(analysis)
 
 
 class AnalysisSummarySerializer(serializers.ModelSerializer):
@@ -234,10 +256,18 @@ class ScenarioSerializer(serializers.ModelSerializer):
             "n_releases",
             "seed",
             "chunk_size",
+            "tracking",
+            "harm_volume_m3",
+            "harm_energy_kj",
             "status",
             "chunks_done",
             "chunks_total",
+            "releases_done",
             "progress",
+            "cost_per_release_s",
+            "stop_rule",
+            "stop_reason",
+            "ci_half_width",
             "started",
             "finished",
             "elapsed_s",
@@ -264,4 +294,6 @@ class AnalysisStartedSerializer(serializers.Serializer):
     analysis_id = serializers.IntegerField()
     status = serializers.CharField()
     scenarios = serializers.IntegerField()
-    chunks = serializers.IntegerField()
+    reused = serializers.IntegerField(help_text="Scenarios whose results were re-used.")
+    chunks = serializers.IntegerField(help_text="Chunks of the first round.")
+    estimate = serializers.DictField(help_text="The cost estimate it started with.")

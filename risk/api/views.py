@@ -13,9 +13,9 @@ from rest_framework.exceptions import ValidationError
 from rest_framework.response import Response
 
 from risk.analyses import selectors as analysis_selectors
-from risk.analyses import services as analysis_services
-from risk.analyses.models import Scenario
+from risk.analyses.models import Analysis, Scenario
 from risk.api import serializers
+from risk.pipeline import control
 from risk.qra import selectors as qra_selectors
 from risk.sites import services as site_services
 from risk.sites.models import Fence, Site, SourceArea, TrailSection
@@ -44,6 +44,21 @@ def flag(request, name: str, default: bool) -> bool:
     if raw.lower() in _FALSE:
         return False
     raise ValidationError({name: f"{name} must be 0 or 1, got {raw!r}."})
+
+
+def body_flag(request, name: str, default: bool = False) -> bool:
+    """A boolean from the request body or, failing that, the query string."""
+    raw = request.data.get(name) if hasattr(request, "data") else None
+    if raw is None:
+        return flag(request, name, default)
+    if isinstance(raw, bool):
+        return raw
+    text = str(raw).lower()
+    if text in _TRUE:
+        return True
+    if text in _FALSE:
+        return False
+    raise ValidationError({name: f"{name} must be true or false, got {raw!r}."})
 
 
 def integer(request, name: str) -> int | None:
@@ -139,25 +154,70 @@ class SiteViewSet(viewsets.ReadOnlyModelViewSet):
 
     @extend_schema(
         summary="Start an analysis (admins): every volume class x fragmentation x fences",
-        request=None,
-        responses={202: serializers.AnalysisStartedSerializer},
+        description=(
+            "Estimates the cost first (a pilot of a few releases per scenario). Above the "
+            "confirmation ceiling it answers 409 with the estimate: send again with "
+            "confirm=true. Above the hard ceiling it answers 409 with refused=true. "
+            "Scenarios whose inputs did not change re-use their results unless "
+            "force_full=true."
+        ),
+        request={
+            "application/json": {
+                "type": "object",
+                "properties": {
+                    "confirm": {"type": "boolean"},
+                    "force_full": {"type": "boolean"},
+                },
+            }
+        },
+        responses={202: serializers.AnalysisStartedSerializer, 409: OpenApiTypes.OBJECT},
     )
     @action(detail=True, methods=["post"])
     def analyse(self, request, pk=None):
         site = self.get_object()
         try:
-            analysis = analysis_services.analysis_start(site=site, user=request.user)
+            analysis = control.analysis_start(
+                site=site,
+                user=request.user,
+                confirm=body_flag(request, "confirm"),
+                force_full=body_flag(request, "force_full"),
+            )
+        except control.EstimateNeedsConfirmation as exc:
+            body = {
+                "detail": exc.estimate.message,
+                "needs_confirmation": not exc.estimate.refused,
+                "refused": exc.estimate.refused,
+                "estimate": exc.estimate.to_dict(),
+            }
+            return Response(body, status=status.HTTP_409_CONFLICT)
         except DjangoValidationError as exc:
             raise serializers.django_errors(exc) from exc
-        scenarios = analysis.scenarios.count()
-        chunks = sum(s.chunks_total for s in analysis.scenarios.all())
+        scenarios = list(analysis.scenarios.all())
         body = {
             "analysis_id": analysis.pk,
             "status": analysis.status,
-            "scenarios": scenarios,
-            "chunks": chunks,
+            "scenarios": len(scenarios),
+            "reused": sum(1 for s in scenarios if s.reused_from_id),
+            "chunks": sum(s.chunks_total for s in scenarios),
+            "estimate": analysis.estimate,
         }
         return Response(body, status=status.HTTP_202_ACCEPTED)
+
+    @extend_schema(
+        summary="Estimate what an analysis would cost now (admins; runs a short pilot)",
+        request=None,
+        responses={200: OpenApiTypes.OBJECT},
+    )
+    @action(detail=True, methods=["post"])
+    def estimate(self, request, pk=None):
+        site = self.get_object()
+        try:
+            estimate = control.analysis_estimate(
+                site=site, force_full=body_flag(request, "force_full")
+            )
+        except DjangoValidationError as exc:
+            raise serializers.django_errors(exc) from exc
+        return Response(estimate.to_dict())
 
     @extend_schema(
         summary="QRA of every trail section in one configuration (table 5.4)",
@@ -296,12 +356,47 @@ class SourceAreaViewSet(_SiteFeatureViewSet):
 
 
 class AnalysisViewSet(viewsets.ReadOnlyModelViewSet):
-    """Analyses with their progress (chunks done / total)."""
+    """Analyses with their progress (releases and chunks done, time left, place in the
+    queue); admins cancel and resume them."""
 
     serializer_class = serializers.AnalysisSerializer
 
     def get_queryset(self):
         return analysis_selectors.analyses_with_progress().order_by("-created", "-id")
+
+    def _state(self, analysis: Analysis):
+        fresh = self.get_queryset().get(pk=analysis.pk)
+        return Response(serializers.AnalysisSerializer(fresh).data)
+
+    @extend_schema(
+        summary="Cancel a queued or running analysis (admins)",
+        description="Queued chunks are dropped, running ones discarded; the previous done "
+        "analysis stays the one shown. 400 when the analysis already finished.",
+        request=None,
+        responses={200: serializers.AnalysisSerializer},
+    )
+    @action(detail=True, methods=["post"])
+    def cancel(self, request, pk=None):
+        analysis = self.get_object()
+        try:
+            control.analysis_cancel(analysis=analysis, user=request.user)
+        except DjangoValidationError as exc:
+            raise serializers.django_errors(exc) from exc
+        return self._state(analysis)
+
+    @extend_schema(
+        summary="Resume a failed or stuck analysis (admins): its unfinished chunks again",
+        request=None,
+        responses={200: serializers.AnalysisSerializer},
+    )
+    @action(detail=True, methods=["post"])
+    def resume(self, request, pk=None):
+        analysis = self.get_object()
+        try:
+            control.analysis_resume(analysis=analysis)
+        except DjangoValidationError as exc:
+            raise serializers.django_errors(exc) from exc
+        return self._state(analysis)
 
 
 @extend_schema_view(list=extend_schema(parameters=[OpenApiParameter("analysis", OpenApiTypes.INT)]))
@@ -311,8 +406,10 @@ class ScenarioViewSet(mixins.ListModelMixin, mixins.RetrieveModelMixin, viewsets
     serializer_class = serializers.ScenarioSerializer
 
     def get_queryset(self):
-        queryset = Scenario.objects.select_related("volume_class").order_by(
-            "analysis", "volume_class__order", "fragmentation", "fences"
+        queryset = (
+            Scenario.objects.select_related("volume_class")
+            .defer("trajectories", "deposit_summary")
+            .order_by("analysis", "volume_class__order", "fragmentation", "fences")
         )
         analysis_id = integer(self.request, "analysis")
         if analysis_id is not None:

@@ -15,10 +15,17 @@ from django.db import transaction
 
 RUN_CHUNK = "risk.run_chunk"
 RERUN_STALE_SITES = "risk.rerun_stale_sites"
+PIPELINE_WATCHDOG = "risk.pipeline_watchdog"
 CALIBRATION_EVALUATE = "risk.calibration_evaluate"
 CALIBRATION_ADVANCE = "risk.calibration_advance"
 
-TASK_NAMES = (RUN_CHUNK, RERUN_STALE_SITES, CALIBRATION_EVALUATE, CALIBRATION_ADVANCE)
+TASK_NAMES = (
+    RUN_CHUNK,
+    RERUN_STALE_SITES,
+    PIPELINE_WATCHDOG,
+    CALIBRATION_EVALUATE,
+    CALIBRATION_ADVANCE,
+)
 
 
 def send(task_name: str, *args) -> None:

@@ -41,10 +41,8 @@ from django.core.exceptions import ValidationError
 from django.db import transaction
 
 from risk.analyses import services as analyses
-from risk.analyses.models import Scenario
-from risk.analyses.results import scenario_results_copy
 from risk.core.status import Status
-from risk.pipeline.chunks import analysis_finalize_if_complete
+from risk.pipeline.control import EstimateNeedsConfirmation, analysis_start
 from risk.qra.snapshots import risk_snapshots_write
 from risk.sites.models import Site
 
@@ -119,53 +117,35 @@ def site_rerun(*, site: Site, force: bool = False, user=None) -> RerunOutcome:
                 site_id=locked.pk, action="risk_only", analysis_id=latest.pk, snapshots=written
             )
 
-        analysis = analyses.analysis_request(site=locked, user=user, trigger="scheduled")
-        site.stale, site.stale_reasons = False, []
-        reused = 0
-        scenarios = list(analysis.scenarios.all())
-        for scenario in scenarios:
-            source = _reusable_scenario(scenario)
-            if source is not None:
-                scenario_results_copy(source=source, target=scenario)
-                reused += 1
-        sent = analyses.analysis_enqueue(analysis.id)
-        if sent == 0:
-            analysis_finalize_if_complete(analysis_id=analysis.id)
-        logger.info(
-            "site %s: analysis %s, %d scenarios reused, %d to simulate (%d chunks)",
-            locked.pk,
-            analysis.pk,
-            reused,
-            len(scenarios) - reused,
-            sent,
-        )
-        return RerunOutcome(
-            site_id=locked.pk,
-            action="analysis",
-            analysis_id=analysis.pk,
-            reused=reused,
-            simulated=len(scenarios) - reused,
-            chunks_sent=sent,
-        )
-
-
-def _reusable_scenario(scenario: Scenario) -> Scenario | None:
-    """The most recent done scenario of the site with the same configuration and inputs."""
-    if not scenario.input_fingerprint:
-        return None
-    return (
-        Scenario.objects.filter(
-            site_id=scenario.site_id,
-            volume_class_id=scenario.volume_class_id,
-            fragmentation=scenario.fragmentation,
-            fences=scenario.fences,
-            input_fingerprint=scenario.input_fingerprint,
-            status=Status.DONE,
-            chunks_total=scenario.chunks_total,
-        )
-        .exclude(analysis_id=scenario.analysis_id)
-        .order_by("-finished", "-id")
-        .first()
+    # outside the site lock: the pilot of the scenarios to simulate takes seconds; the
+    # start re-checks that the site is free under its own lock
+    try:
+        analysis = analysis_start(site=locked, user=user, trigger="scheduled", confirm=True)
+    except EstimateNeedsConfirmation as exc:
+        logger.warning("site %s not re-run: %s", locked.pk, exc.estimate.message)
+        return RerunOutcome(site_id=locked.pk, action="refused")
+    except analyses.AnalysisBusy:
+        # another tick (or an admin) started one between the check above and now
+        return RerunOutcome(site_id=locked.pk, action="busy")
+    site.stale, site.stale_reasons = False, []
+    scenarios = list(analysis.scenarios.all())
+    reused = sum(1 for s in scenarios if s.reused_from_id)
+    chunks = sum(s.chunks_total for s in scenarios)
+    logger.info(
+        "site %s: analysis %s, %d scenarios reused, %d to simulate (%d chunks in round 0)",
+        locked.pk,
+        analysis.pk,
+        reused,
+        len(scenarios) - reused,
+        chunks,
+    )
+    return RerunOutcome(
+        site_id=locked.pk,
+        action="analysis",
+        analysis_id=analysis.pk,
+        reused=reused,
+        simulated=len(scenarios) - reused,
+        chunks_sent=chunks,
     )
 
 
@@ -176,12 +156,15 @@ def stale_sites_rerun() -> dict[str, dict]:
     stale from its creation). Errors of one site are logged and do not stop the others.
     Returns ``{site id: outcome}`` (JSON-able).
     """
-    site_ids = list(
-        Site.objects.filter(stale=True, analyses__status=Status.DONE)
+    site_ids = [
+        site.pk
+        for site in Site.objects.filter(stale=True, analyses__status=Status.DONE)
         .distinct()
         .order_by("pk")
-        .values_list("pk", flat=True)
-    )
+        # a person cancelled the last analysis: a person starts the next one
+        if site.analyses.order_by("-created", "-id").values_list("status", flat=True).first()
+        != Status.CANCELLED
+    ]
     outcomes: dict[str, dict] = {}
     for site_id in site_ids:
         try:

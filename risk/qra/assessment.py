@@ -109,7 +109,13 @@ class QraInputs:
         queryset = (
             SectionReach.objects.filter(condition, scenario__analysis=self.analysis)
             .select_related("scenario")
-            .defer("scenario__parameters", "scenario__error")
+            .defer(
+                "scenario__parameters",
+                "scenario__error",
+                "scenario__trajectories",
+                "scenario__deposit_summary",
+                "scenario__stop_rule",
+            )
         )
         if len(self.sections) < 50:
             queryset = queryset.filter(section__in=[s.pk for s in self.sections])

@@ -27,6 +27,7 @@ __all__ = [
     "expected_fatalities",
     "fn_curve",
     "section_risk",
+    "vulnerability_of",
 ]
 
 # tolerance on sum_f P_f <= 1 (probabilities computed from counts may round up)
@@ -37,7 +38,7 @@ Vulnerability: TypeAlias = (
 )
 
 
-def _vulnerability_of(vulnerability: Vulnerability, fragments: int) -> float:
+def vulnerability_of(vulnerability: Vulnerability, fragments: int) -> float:
     """V for ``fragments`` fragments: a constant, a callable, or a step mapping.
 
     A mapping ``{f_min: V}`` is read as a step function (as ``Vulnerability.fragments_min`` in
@@ -183,7 +184,7 @@ def class_risk_from_exposures(
         e = float(exposure_of[f])
         if not (math.isfinite(e) and 0.0 <= e <= 1.0):
             raise ValueError(f"class {label!r}: P_{f}(T/X) = {e!r} is not a probability")
-        terms.append((f, p, e, _vulnerability_of(vulnerability, f)))
+        terms.append((f, p, e, vulnerability_of(vulnerability, f)))
     return _class_risk(label, frequency, terms, vulnerability)
 
 
@@ -200,7 +201,7 @@ def _class_risk(
         mean_vulnerability = math.fsum(p * v for _, p, _, v in terms) / reach
     else:
         mean_exposure = 0.0
-        mean_vulnerability = _vulnerability_of(vulnerability, 1)
+        mean_vulnerability = vulnerability_of(vulnerability, 1)
     return ClassRisk(
         label=label,
         annual_frequency=frequency,
@@ -231,7 +232,7 @@ def _reaching_terms(
             section.person_width_m,
             section.walking_speed_kmh,
         )
-        terms.append((f, p, e, _vulnerability_of(volume_class.vulnerability, f)))
+        terms.append((f, p, e, vulnerability_of(volume_class.vulnerability, f)))
     return terms
 
 

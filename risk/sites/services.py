@@ -23,6 +23,7 @@ from django.utils.text import slugify
 
 from risk.core import validators
 from risk.core.services import validated_save
+from risk.core.stored import StoredName, local_copy
 from risk.sites import rasters
 from risk.sites.models import (
     Fence,
@@ -86,10 +87,10 @@ def site_create(
     try:
         slug_value = _unique_slug(name, slug)
         stored_dem = _store(source, "dems", slug_value)
-        meta = rasters.read_dem_metadata(default_storage.path(stored_dem))
+        meta = rasters.read_dem_metadata(local_copy(StoredName(stored_dem)))
         if landcover_path is not None:
             stored_landcover = _store(Path(landcover_path), "landcover", slug_value)
-            rasters.read_landcover_metadata(default_storage.path(stored_landcover), meta)
+            rasters.read_landcover_metadata(local_copy(StoredName(stored_landcover)), meta)
         with transaction.atomic():
             site = Site(
                 name=name,
@@ -129,9 +130,9 @@ def site_landcover_set(*, site: Site, landcover_path: str | Path | None) -> Site
     try:
         if landcover_path is not None:
             rasters.raster_file(landcover_path, "landcover")
-            meta = rasters.read_dem_metadata(site.dem.path)
+            meta = rasters.read_dem_metadata(local_copy(site.dem))
             stored = _store(Path(landcover_path), "landcover", site.slug)
-            rasters.read_landcover_metadata(default_storage.path(stored), meta)
+            rasters.read_landcover_metadata(local_copy(StoredName(stored)), meta)
         with transaction.atomic():
             site.landcover = stored
             site.full_clean()

@@ -13,7 +13,15 @@ here (or in the environment's module), none has a default elsewhere.
 from pathlib import Path
 
 from .content_security import content_security_policy
-from .env import database_from_url, env_bool, env_int, env_list, env_str
+from .env import (
+    database_from_url,
+    env_bool,
+    env_float,
+    env_int,
+    env_list,
+    env_str,
+    storage_backend,
+)
 from .gis import gis_libraries
 
 BASE_DIR = Path(__file__).resolve().parent.parent.parent
@@ -105,10 +113,17 @@ STATIC_URL = "/static/"
 STATIC_ROOT = Path(env_str("STATIC_ROOT", str(BASE_DIR / "var" / "static")))
 MEDIA_URL = "/media/"
 MEDIA_ROOT = Path(env_str("MEDIA_ROOT", str(BASE_DIR / "var" / "media")))
+#: Where stored files (DEMs, land covers, the scenarios' GeoTIFFs) live: "filesystem" (under
+#: MEDIA_ROOT; every process must share that disk), "database" (PostgreSQL rows: web servers and
+#: workers on several hosts share them, risk.core.storage) or "s3" (django-storages with the
+#: AWS_* variables, e.g. a MinIO service; docs/deployment.md).
+ROCKRISK_STORAGE = env_str("ROCKRISK_STORAGE", "filesystem")
 STORAGES = {
-    "default": {"BACKEND": "django.core.files.storage.FileSystemStorage"},
+    "default": storage_backend(ROCKRISK_STORAGE),
     "staticfiles": {"BACKEND": "whitenoise.storage.CompressedStaticFilesStorage"},
 }
+#: A worker's local copies of stored DEMs and land covers, by checksum (rasterio reads files).
+ROCKRISK_CACHE_DIR = Path(env_str("ROCKRISK_CACHE_DIR", str(BASE_DIR / "var" / "cache")))
 # Django's upload settings do not cap a file's size; the checks of the files read from the
 # server (risk.core.files) use these explicitly.
 #: DEM and land-cover GeoTIFFs (bytes; the admin refuses a larger upload unread).
@@ -166,11 +181,15 @@ CELERY_WORKER_PREFETCH_MULTIPLIER = 1
 CELERY_TASK_SERIALIZER = "json"
 CELERY_RESULT_SERIALIZER = "json"
 CELERY_ACCEPT_CONTENT = ["json"]
-CELERY_TASK_TIME_LIMIT = env_int("CELERY_TASK_TIME_LIMIT", 30 * 60)  # s, hard
-CELERY_TASK_SOFT_TIME_LIMIT = env_int("CELERY_TASK_SOFT_TIME_LIMIT", 25 * 60)  # s
-# Redis re-delivers an unacknowledged task after this; it must exceed the hard time limit.
+# Chunks are sized to ROCKRISK_CHUNK_SECONDS of compute (below), far below these limits
+# (docs/adr/0012-faults-and-recovery.md).
+CELERY_TASK_TIME_LIMIT = env_int("CELERY_TASK_TIME_LIMIT", 15 * 60)  # s, hard
+CELERY_TASK_SOFT_TIME_LIMIT = env_int("CELERY_TASK_SOFT_TIME_LIMIT", 12 * 60)  # s
+# Redis re-delivers an unacknowledged task after this; it must exceed the hard time limit
+# and the longest retry countdown. A dead worker's chunk comes back sooner through the
+# watchdog (its heartbeat stops), not through this.
 CELERY_BROKER_TRANSPORT_OPTIONS = {
-    "visibility_timeout": env_int("CELERY_VISIBILITY_TIMEOUT", 60 * 60),
+    "visibility_timeout": env_int("CELERY_VISIBILITY_TIMEOUT", 20 * 60),
 }
 CELERY_RESULT_EXPIRES = 24 * 3600
 CELERY_BROKER_CONNECTION_RETRY_ON_STARTUP = True
@@ -178,14 +197,44 @@ CELERY_BEAT_SCHEDULER = "django_celery_beat.schedulers:DatabaseScheduler"
 # Synced into django_celery_beat's PeriodicTask table when the (one) beat starts; the interval
 # can then be changed in the admin. Ticks that wait longer than the interval expire unrun.
 _RERUN_INTERVAL_S = env_int("ROCKRISK_RERUN_INTERVAL_S", 10 * 60)
+#: The watchdog's period (s): it re-sends chunks whose worker went silent or whose message was
+#: lost, fails analyses past their bounded attempts and dispatches (risk.pipeline.watchdog).
+ROCKRISK_WATCHDOG_INTERVAL_S = env_int("ROCKRISK_WATCHDOG_INTERVAL_S", 30)
 CELERY_BEAT_SCHEDULE = {
     "rerun-stale-sites": {
         "task": "risk.rerun_stale_sites",
         "schedule": float(_RERUN_INTERVAL_S),
         "options": {"expires": max(1, _RERUN_INTERVAL_S - 30)},
     },
+    "pipeline-watchdog": {
+        "task": "risk.pipeline_watchdog",
+        "schedule": float(ROCKRISK_WATCHDOG_INTERVAL_S),
+        "options": {"expires": max(1, ROCKRISK_WATCHDOG_INTERVAL_S)},
+    },
 }
 CELERY_TIMEZONE = TIME_ZONE
+
+# --- The analysis pipeline (risk.analyses, risk.pipeline; ADR 0011, ADR 0012) -------------
+#: Compute seconds a chunk aims at (its releases are chosen from the estimated cost).
+ROCKRISK_CHUNK_SECONDS = env_float("ROCKRISK_CHUNK_SECONDS", 30.0)
+#: Chunks handed to the broker at once, over all analyses (fair scheduling: round robin).
+ROCKRISK_MAX_CHUNKS_IN_FLIGHT = env_int("ROCKRISK_MAX_CHUNKS_IN_FLIGHT", 8)
+#: Times a chunk may start (a killed worker or a failure counts) before it fails its analysis.
+ROCKRISK_CHUNK_MAX_ATTEMPTS = env_int("ROCKRISK_CHUNK_MAX_ATTEMPTS", 3)
+#: A running chunk writes a heartbeat this often (s); one silent for ROCKRISK_STALE_AFTER_S is
+#: taken as lost (its worker died) and sent again.
+ROCKRISK_HEARTBEAT_S = env_int("ROCKRISK_HEARTBEAT_S", 15)
+ROCKRISK_STALE_AFTER_S = env_int("ROCKRISK_STALE_AFTER_S", 90)
+#: A chunk sent and not started after this (s) is sent again (a lost message: Redis restarted).
+ROCKRISK_RESEND_AFTER_S = env_int("ROCKRISK_RESEND_AFTER_S", 10 * 60)
+#: Releases per scenario of the cost pilot (run before an analysis starts).
+ROCKRISK_PILOT_RELEASES = env_int("ROCKRISK_PILOT_RELEASES", 2)
+#: Workers the estimate's wall time assumes.
+ROCKRISK_ESTIMATE_WORKERS = env_int("ROCKRISK_ESTIMATE_WORKERS", 2)
+#: An analysis estimated above this wall time (s) needs a confirmation to start ...
+ROCKRISK_ESTIMATE_CONFIRM_S = env_int("ROCKRISK_ESTIMATE_CONFIRM_S", 3600)
+#: ... and above this it is refused (s): reduce releases or classes, or raise the ceiling.
+ROCKRISK_ESTIMATE_MAX_S = env_int("ROCKRISK_ESTIMATE_MAX_S", 7 * 24 * 3600)
 
 # --- Logging -------------------------------------------------------------------------------
 LOGGING = {

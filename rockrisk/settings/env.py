@@ -40,6 +40,35 @@ def env_int(name: str, default: int) -> int:
         raise ImproperlyConfigured(f"{name}={raw!r} is not an integer") from exc
 
 
+def env_float(name: str, default: float) -> float:
+    """Return ``name`` read as a float."""
+    raw = os.environ.get(name)
+    if raw is None or raw == "":
+        return default
+    try:
+        return float(raw)
+    except ValueError as exc:
+        raise ImproperlyConfigured(f"{name}={raw!r} is not a number") from exc
+
+
+#: ROCKRISK_STORAGE -> the default storage backend (docs/deployment.md).
+STORAGE_BACKENDS = {
+    "filesystem": {"BACKEND": "django.core.files.storage.FileSystemStorage"},
+    "database": {"BACKEND": "risk.core.storage.DatabaseStorage"},
+    "s3": {"BACKEND": "storages.backends.s3.S3Storage"},
+}
+
+
+def storage_backend(kind: str) -> dict:
+    """The STORAGES["default"] entry for ROCKRISK_STORAGE=``kind``."""
+    try:
+        return dict(STORAGE_BACKENDS[kind])
+    except KeyError:
+        raise ImproperlyConfigured(
+            f"ROCKRISK_STORAGE={kind!r}: use one of {', '.join(STORAGE_BACKENDS)}"
+        ) from None
+
+
 def env_list(name: str, default: list[str]) -> list[str]:
     """Return ``name`` read as a comma-separated list."""
     raw = os.environ.get(name)

@@ -9,14 +9,15 @@ import os
 os.environ.setdefault("CELERY_BROKER_URL", "redis://127.0.0.1:6379/15")
 
 from .base import *  # noqa: E402, F403
-from .env import env_str  # noqa: E402
+from .env import env_int, env_str, storage_backend  # noqa: E402
 
 CELERY_BROKER_URL = env_str("CELERY_BROKER_URL", "redis://127.0.0.1:6379/15")
 CELERY_RESULT_BACKEND = env_str("CELERY_RESULT_BACKEND", CELERY_BROKER_URL)
 PASSWORD_HASHERS = ["django.contrib.auth.hashers.MD5PasswordHasher"]
-MEDIA_ROOT = BASE_DIR / "var" / "test-media"  # noqa: F405
+# a worker process of a test may get a media folder of its own (the multi-host test)
+MEDIA_ROOT = Path(env_str("MEDIA_ROOT", str(BASE_DIR / "var" / "test-media")))  # noqa: F405
 STORAGES = {
-    "default": {"BACKEND": "django.core.files.storage.FileSystemStorage"},
+    "default": storage_backend(ROCKRISK_STORAGE),  # noqa: F405
     "staticfiles": {"BACKEND": "django.contrib.staticfiles.storage.StaticFilesStorage"},
 }
 STATIC_ROOT.mkdir(parents=True, exist_ok=True)  # noqa: F405 - whitenoise wants it to exist
@@ -25,3 +26,8 @@ STATIC_ROOT.mkdir(parents=True, exist_ok=True)  # noqa: F405 - whitenoise wants 
 CELERY_BROKER_TRANSPORT_OPTIONS = {"visibility_timeout": 20}
 CELERY_TASK_TIME_LIMIT = 15
 CELERY_TASK_SOFT_TIME_LIMIT = 12
+# Fast recovery for the fault tests (the defaults are minutes).
+ROCKRISK_HEARTBEAT_S = env_int("ROCKRISK_HEARTBEAT_S", 1)
+ROCKRISK_STALE_AFTER_S = env_int("ROCKRISK_STALE_AFTER_S", 6)
+ROCKRISK_RESEND_AFTER_S = env_int("ROCKRISK_RESEND_AFTER_S", 15)
+ROCKRISK_CHUNK_SECONDS = 2.0

@@ -152,6 +152,7 @@ def build_analysed_site(
     from risk import models
     from risk.analyses import reach
     from risk.analyses import services as analysis_services
+    from risk.pipeline import planning
     from risk.sites import services
 
     dem_path = write_geotiff(work_dir / "input" / "dem.tif", dem_array())
@@ -199,6 +200,8 @@ def build_analysed_site(
         services.vulnerability_set(volume_class=vc, value=v)
 
     analysis = analysis_services.analysis_request(site=site)
+    for scenario in analysis.scenarios.all():
+        planning.round_chunks_create(scenario)  # round 0, as the pipeline plans it
     now = timezone.now()
     models.Analysis.objects.filter(pk=analysis.pk).update(status=Status.RUNNING, started=now)
     rng = np.random.default_rng(7)
@@ -282,11 +285,13 @@ def build_analysed_site(
                 max_value=float(array.max()),
             )
         write_trajectories(scenario, k)
-        models.Chunk.objects.filter(scenario=scenario).update(
-            status=Status.DONE, finished=now
-        )
+        models.Chunk.objects.filter(scenario=scenario).update(status=Status.DONE, finished=now)
         models.Scenario.objects.filter(pk=scenario.pk).update(
-            status=Status.DONE, chunks_done=len(chunks), started=now, finished=now
+            status=Status.DONE,
+            chunks_done=len(chunks),
+            releases_done=scenario.releases_planned,
+            started=now,
+            finished=now,
         )
     models.Analysis.objects.filter(pk=analysis.pk).update(
         status=Status.DONE, finished=timezone.now()
@@ -300,16 +305,12 @@ def write_trajectories(scenario, klass: int) -> list[list[tuple[float, float, fl
     from the source down the slope, ``TRAJECTORY_BASE + klass`` of them."""
     import json
 
-    from risk.analyses.storage import trajectories_path
-
     lines = []
     for i in range(TRAJECTORY_BASE + klass):
         x = 120.0 + 35.0 * i + 5.0 * klass
         drift = 10.0 if scenario.fences else 25.0
         vertices = [(x, 270.0), (x + drift / 2, 180.0), (x + drift, 60.0 + 10.0 * klass)]
         lines.append([(*offset_point(px, py), 1000.0 + 0.6 * py) for px, py in vertices])
-    path = trajectories_path(scenario.pk)
-    path.parent.mkdir(parents=True, exist_ok=True)
     payload = {
         "srid": SRID,
         "lines": [
@@ -317,7 +318,11 @@ def write_trajectories(scenario, klass: int) -> list[list[tuple[float, float, fl
             for i, line in enumerate(lines)
         ],
     }
-    path.write_text(json.dumps(payload))
+    from risk import models
+
+    models.Scenario.objects.filter(pk=scenario.pk).update(
+        trajectories=json.loads(json.dumps(payload))
+    )
     return lines
 
 

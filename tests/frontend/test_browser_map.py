@@ -270,19 +270,78 @@ def test_admin_starts_an_analysis_and_sees_its_progress(
 
     page, log = new_page()
     open_map(page, live_server, analysed.site, username="admin")
+    page.get_by_label("Full re-run").check()  # the site did not change: simulate anyway
     page.get_by_role("button", name="Start analysis").click()
     page.wait_for_selector("#analysis[data-status=running]")
     progress = page.locator("#analysis-progress")
     assert progress.is_visible()
+    assert "Started: estimated" in page.locator("#analysis-estimate").inner_text()
     analysis = models.Analysis.objects.filter(site=analysed.site).order_by("-id").first()
-    assert analysis.pk != analysed.analysis.pk
+    assert analysis.pk != analysed.analysis.pk and analysis.force_full
     assert page.locator("#analysis").get_attribute("data-analysis-id") == str(analysis.pk)
-    chunks = list(models.Chunk.objects.filter(scenario__analysis=analysis).order_by("id"))
-    assert sorted(broker_queue.args("risk.run_chunk")) == [c.pk for c in chunks]
-    # half the chunks done: the poll shows it
-    models.Chunk.objects.filter(pk__in=[c.pk for c in chunks[: len(chunks) // 2]]).update(
-        status=Status.DONE
+    sent = sorted(broker_queue.args("risk.run_chunk"))
+    assert sent and sent == sorted(
+        models.Chunk.objects.filter(scenario__analysis=analysis, status=Status.SENT).values_list(
+            "id", flat=True
+        )
     )
+    # half of every scenario's releases done: the poll shows it
+    for scenario in models.Scenario.objects.filter(analysis=analysis):
+        models.Scenario.objects.filter(pk=scenario.pk).update(
+            releases_done=scenario.n_releases // 2
+        )
     page.wait_for_function("() => document.getElementById('analysis-progress').value === 50")
     assert any(url.endswith(f"/api/analyses/{analysis.pk}/") for url in log.requests)
     screenshot(page, "analysis-progress")
+    # the admin cancels it: the map keeps the previous results
+    page.get_by_role("button", name="Cancel analysis").click()
+    page.wait_for_selector("#analysis[data-status=cancelled]")
+    assert "previous results" in page.locator("#analysis-estimate").inner_text()
+    analysis.refresh_from_db()
+    assert analysis.status == Status.CANCELLED
+    assert not models.Chunk.objects.filter(
+        scenario__analysis=analysis, status__in=[Status.QUEUED, Status.SENT]
+    ).exists()
+    assert models.Analysis.objects.filter(site=analysed.site).latest_done() == analysed.analysis
+
+
+def test_start_without_a_change_reuses_every_scenario_at_once(
+    new_page, live_server, analysed, broker_queue
+):
+    """Issue 14, defect 3: the site did not change since its analysis (an MF change, say): the
+    manual start re-uses every scenario (no chunk sent) and is done at once."""
+    from risk import models
+
+    page, _ = new_page()
+    open_map(page, live_server, analysed.site, username="admin")
+    page.get_by_role("button", name="Start analysis").click()
+    old = analysed.analysis.pk
+    page.wait_for_function(
+        "(old) => { const a = document.getElementById('analysis');"
+        " return a.dataset.analysisId !== String(old) && a.dataset.status === 'done'; }",
+        arg=old,
+    )
+    analysis = models.Analysis.objects.filter(site=analysed.site).order_by("-id").first()
+    assert analysis.pk != analysed.analysis.pk
+    scenarios = list(analysis.scenarios.all())
+    assert scenarios and all(s.reused_from_id for s in scenarios)
+    assert broker_queue.args("risk.run_chunk") == []
+
+
+def test_an_analysis_over_the_ceiling_asks_for_a_confirmation(
+    new_page, live_server, analysed, broker_queue, settings
+):
+    from risk import models
+
+    settings.ROCKRISK_ESTIMATE_CONFIRM_S = 0  # every estimate is above it
+    page, _ = new_page()
+    open_map(page, live_server, analysed.site, username="admin")
+    page.get_by_label("Full re-run").check()
+    page.get_by_role("button", name="Start analysis").click()
+    page.wait_for_selector("#analysis[data-status=needs-confirmation]")
+    assert "confirm to start" in page.locator("#analysis-estimate").inner_text()
+    assert models.Analysis.objects.filter(site=analysed.site).count() == 1  # nothing started
+    page.get_by_role("button", name="Start anyway").click()
+    page.wait_for_selector("#analysis[data-status=running]")
+    assert models.Analysis.objects.filter(site=analysed.site).count() == 2
+    assert broker_queue.args("risk.run_chunk")

@@ -15,11 +15,13 @@ from risk.analyses import services as analysis_services
 from risk.core.status import Status
 from risk.models import (
     Chunk,
+    ChunkOutput,
     Deposit,
     Scenario,
     SectionChunkResult,
     SectionReach,
 )
+from risk.pipeline import control, planning
 from tests.pipeline.scene import build_site
 
 pytestmark = [pytest.mark.celery_worker, pytest.mark.django_db(transaction=True)]
@@ -31,13 +33,19 @@ def media(settings):
     return settings.MEDIA_ROOT
 
 
-def wait_done(analysis, timeout: float = 240.0):
+def wait_done(analysis, timeout: float = 240.0, watchdog: bool = False):
+    """Wait until the analysis finishes; ``watchdog``: run the watchdog's sweep every second,
+    as celery beat does (every ROCKRISK_WATCHDOG_INTERVAL_S) in a deployment."""
+    from risk.pipeline import watchdog as pipeline_watchdog
+
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         analysis.refresh_from_db()
-        if analysis.status in (Status.DONE, Status.FAILED):
+        if analysis.status in (Status.DONE, Status.FAILED, Status.CANCELLED):
             break
-        time.sleep(0.3)
+        if watchdog:
+            pipeline_watchdog.sweep()
+        time.sleep(0.3 if not watchdog else 1.0)
     assert analysis.status == Status.DONE, f"analysis {analysis.status}: {analysis.error}"
     return analysis
 
@@ -52,23 +60,39 @@ def snapshot(analysis) -> dict:
             for r in SectionReach.objects.filter(scenario=scenario).select_related("section")
         }
         deposits = sorted(
-            (d.release, round(d.geom.x, 9), round(d.geom.y, 9), d.volume_m3, d.generation)
+            (
+                d.release,
+                round(d.geom.x, 9),
+                round(d.geom.y, 9),
+                d.volume_m3,
+                d.generation,
+                d.weight,
+            )
             for d in Deposit.objects.filter(scenario=scenario)
         )
         rasters = {}
         for raster in scenario.rasters.all():
-            import rasterio
+            from rasterio.io import MemoryFile
 
-            with rasterio.open(raster.file.path) as src:
-                rasters[raster.kind] = src.read(1).tobytes()
-        out[key] = {"reaches": reaches, "deposits": deposits, "rasters": rasters}
+            with raster.file.open("rb") as handle, MemoryFile(handle.read()) as memory:
+                with memory.open() as src:
+                    rasters[raster.kind] = src.read(1).tobytes()
+        out[key] = {
+            "reaches": reaches,
+            "deposits": deposits,
+            "rasters": rasters,
+            "summary": scenario.deposit_summary,
+            "releases": scenario.releases_done,
+            "stop": scenario.stop_reason,
+            "trajectories": scenario.trajectories,
+        }
     return out
 
 
-def run_analysis(site, n_workers_started: list | None = None):
-    analysis = analysis_services.analysis_request(site=site)
-    analysis_services.analysis_enqueue(analysis.id)
-    return analysis
+def run_analysis(site, force_full: bool = False):
+    """Start an analysis of ``site`` as an admin would (estimate, plan, dispatch);
+    ``force_full``: simulate again what an earlier analysis already did."""
+    return control.analysis_start(site=site, confirm=True, force_full=force_full)
 
 
 def test_small_site_end_to_end_matches_the_simulator_run_directly(start_worker, media, tmp_path):
@@ -81,7 +105,18 @@ def test_small_site_end_to_end_matches_the_simulator_run_directly(start_worker, 
 
     scenarios = Scenario.objects.filter(analysis=analysis)
     assert scenarios.count() == 2 * 2 * 2
-    assert all(s.chunks_done == s.chunks_total == 6 for s in scenarios)
+    for s in scenarios:
+        # every release (48, fewer than the stop rule's first round), in chunks of whole
+        # batches of 8; the statistics kept per batch, in release order
+        assert s.chunks_done == s.chunks_total >= 1 and s.releases_done == s.n_releases == 48
+        assert s.stop_reason == "all 48 releases" and s.tracking == "bounded"
+        chunks = list(s.chunks.order_by("release_start"))
+        assert sum(c.n_releases for c in chunks) == 48
+        assert all(c.n_releases % 8 == 0 for c in chunks)
+        assert not ChunkOutput.objects.filter(chunk__scenario=s).exists()  # bounded storage
+        assert s.deposit_summary["count"] > 0
+        for r in s.reaches.all():
+            assert [b["n"] for b in r.chunk_reach] == [8] * 6
     assert selectors.analysis_progress(analysis)["fraction"] == 1.0
 
     # one scenario recomputed here, in this process, in one call: same P_f(X/D) and W_f
@@ -98,9 +133,10 @@ def test_small_site_end_to_end_matches_the_simulator_run_directly(start_worker, 
         release_start=0,
         n_releases=scenario.n_releases,
     )
+    harmful = reach.harmful(direct.crossings, harm_volume_m3=scenario.harm_volume_m3)
     reached_any = False
     for index, section in enumerate(sections):
-        counts, widths = reach.section_reach_counts(direct.crossings, index, 0, scenario.n_releases)
+        counts, widths = reach.section_reach_counts(harmful, index, 0, scenario.n_releases)
         distribution, mean_width = reach.reach_distribution(counts, widths)
         stored = SectionReach.objects.get(scenario=scenario, section=section)
         assert reach.int_keys(stored.distribution) == pytest.approx(distribution, abs=1e-15)
@@ -111,8 +147,10 @@ def test_small_site_end_to_end_matches_the_simulator_run_directly(start_worker, 
     import rasterio
 
     raster = scenario.rasters.get(kind="max_energy_kj")
-    with rasterio.open(raster.file.path) as src:
-        stored_energy = src.read(1)
+    with raster.file.open("rb") as handle, rasterio.MemoryFile(handle.read()) as memory:
+        with memory.open() as src:
+            stored_energy = src.read(1)
+            assert src.tags()["unit"] == "kJ" and src.crs.to_epsg() == 2056
     np.testing.assert_allclose(
         stored_energy, (direct.rasters["max_energy"] * 1e-3).astype("float32")
     )
@@ -129,7 +167,9 @@ def test_a_chunk_delivered_twice_counts_once(start_worker, media, tmp_path):
 
     site = build_site(tmp_path)
     analysis = analysis_services.analysis_request(site=site)
-    chunk = Chunk.objects.filter(scenario__analysis=analysis).order_by("id").first()
+    scenario = analysis.scenarios.order_by("id").first()
+    planning.round_chunks_create(scenario)
+    chunk = Chunk.objects.filter(scenario=scenario).order_by("id").first()
     start_worker(concurrency=2)
     first, second = run_chunk.delay(chunk.id), run_chunk.delay(chunk.id)
     outcomes = sorted([first.get(timeout=60), second.get(timeout=60)])
@@ -154,9 +194,10 @@ def test_one_and_two_workers_give_identical_results(start_worker, media, tmp_pat
     one.stop()
     start_worker()
     start_worker()
-    a2 = wait_done(run_analysis(site))
+    a2 = wait_done(run_analysis(site, force_full=True))
     workers = set(Chunk.objects.filter(scenario__analysis=a2).values_list("worker", flat=True))
     assert len(workers) >= 1
+    # the same results, whatever the workers and however the chunks were sized (by timing)
     assert snapshot(a2) == first
 
 
@@ -167,7 +208,7 @@ def test_a_worker_killed_mid_analysis_resumes_to_identical_results(start_worker,
     reference_worker.stop()
 
     victim = start_worker()
-    analysis = run_analysis(site)
+    analysis = run_analysis(site, force_full=True)
     total = Chunk.objects.filter(scenario__analysis=analysis).count()
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline:
@@ -178,9 +219,10 @@ def test_a_worker_killed_mid_analysis_resumes_to_identical_results(start_worker,
     victim.kill()  # SIGKILL, mid-analysis
     done_at_kill = Chunk.objects.filter(scenario__analysis=analysis, status=Status.DONE).count()
     assert 0 < done_at_kill < total, "the kill must land mid-analysis"
-    # a new worker picks up the queue and, after the visibility timeout, the lost chunk
+    # a new worker picks up the queue; the watchdog sends again what the dead one held (its
+    # heartbeat stopped: ROCKRISK_STALE_AFTER_S, 6 s in the tests)
     start_worker()
-    wait_done(analysis, timeout=300)
+    wait_done(analysis, timeout=300, watchdog=True)
     assert snapshot(analysis) == reference
     attempts = Chunk.objects.filter(scenario__analysis=analysis).values_list("attempts", flat=True)
     assert max(attempts) >= 1

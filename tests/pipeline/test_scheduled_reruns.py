@@ -60,20 +60,21 @@ def test_a_stale_site_is_rerun_by_the_periodic_task_simulating_only_what_changed
 
     scenarios = list(Scenario.objects.filter(analysis=second).select_related("reused_from"))
     assert len(scenarios) == 8 and all(s.status == Status.DONE for s in scenarios)
-    assert outcome["chunks_sent"] == 4 * 6
+    fenced_chunks = Chunk.objects.filter(scenario__analysis=second, scenario__fences=True)
+    assert outcome["chunks_sent"] == fenced_chunks.count() >= 4
     for scenario in scenarios:
         chunks = list(scenario.chunks.all())
-        assert len(chunks) == 6 and all(c.status == Status.DONE for c in chunks)
+        assert scenario.releases_done == 48
         if scenario.fences:  # re-simulated by the worker
             assert scenario.reused_from is None
+            assert chunks and all(c.status == Status.DONE for c in chunks)
             assert all(c.attempts >= 1 and c.worker for c in chunks)
         else:  # reused: no chunk ran
             assert scenario.reused_from.analysis_id == first.pk
-            assert all(c.attempts == 0 and not c.worker for c in chunks)
-    assert (
-        analysis_selectors.analyses_with_progress(Analysis.objects.filter(pk=second.pk)).get().chunks_done
-        == 48
-    )
+            assert chunks == []
+    progress = analysis_selectors.analysis_progress(second)
+    assert progress["chunks_done"] == fenced_chunks.count()
+    assert progress["releases_done"] == 8 * 48 and progress["fraction"] == 1.0
 
     after = snapshot(second)
     for key, results in before.items():

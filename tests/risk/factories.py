@@ -334,3 +334,14 @@ def chunk_ids(analysis_id: int) -> list[int]:
     return sorted(
         Chunk.objects.filter(scenario__analysis_id=analysis_id).values_list("id", flat=True)
     )
+
+
+def sent_chunk_ids(analysis_id: int) -> list[int]:
+    """The ids of the chunks of an analysis that the dispatcher handed to the broker, sorted."""
+    from risk.models import Chunk
+
+    return sorted(
+        Chunk.objects.filter(scenario__analysis_id=analysis_id, status=Status.SENT).values_list(
+            "id", flat=True
+        )
+    )

@@ -1009,16 +1009,26 @@ function progressFraction(progress) {
 
 let pollTimer = null;
 
+function formatDuration(seconds) {
+  if (seconds === null || seconds === undefined || !Number.isFinite(seconds)) return "";
+  if (seconds < 90) return `${Math.round(seconds)} s`;
+  if (seconds < 90 * 60) return `${Math.round(seconds / 60)} min`;
+  if (seconds < 48 * 3600) return `${(seconds / 3600).toFixed(1)} h`;
+  return `${(seconds / 86400).toFixed(1)} days`;
+}
+
 function showAnalysis(analysis) {
   const status = $("analysis-status");
   const bar = $("analysis-progress");
   const button = $("start-analysis");
+  const cancel = $("cancel-analysis");
   const container = $("analysis");
   if (!analysis) {
     status.textContent = "Not analysed yet";
     container.dataset.status = "none";
     bar.hidden = true;
     if (button) button.disabled = false;
+    if (cancel) cancel.hidden = true;
     return;
   }
   container.dataset.status = analysis.status;
@@ -1029,7 +1039,12 @@ function showAnalysis(analysis) {
   if (running) {
     const percent = fraction === null ? 0 : Math.round(fraction * 100);
     bar.value = percent;
-    status.textContent = `Analysis ${analysis.status}: ${percent} %`;
+    const parts = [`Analysis ${analysis.status}: ${percent} %`];
+    const eta = analysis.progress && analysis.progress.eta_s;
+    if (eta) parts.push(`about ${formatDuration(eta)} left at most`);
+    const queue = analysis.queue;
+    if (queue && queue.behind) parts.push(`queued behind ${queue.behind} chunks of other analyses`);
+    status.textContent = parts.join("; ");
   } else if (analysis.status === "done") {
     const when = analysis.finished ? new Date(analysis.finished).toLocaleString() : "";
     status.textContent = `Analysed ${when}`;
@@ -1037,6 +1052,7 @@ function showAnalysis(analysis) {
     status.textContent = `Last analysis ${analysis.status}${analysis.error ? `: ${analysis.error}` : ""}`;
   }
   if (button) button.disabled = running;
+  if (cancel) cancel.hidden = !running;
 }
 
 function pollAnalysis(id) {
@@ -1068,17 +1084,67 @@ function pollAnalysis(id) {
   tick();
 }
 
+function analysisOptions() {
+  return { force_full: Boolean($("force-full") && $("force-full").checked) };
+}
+
+// Start: the estimate first (a short pilot on the server), shown before anything starts; a
+// confirmation above the ceiling, nothing at all above the hard limit.
 async function startAnalysis() {
   const button = $("start-analysis");
+  const confirmButton = $("confirm-analysis");
+  const estimate = $("analysis-estimate");
   button.disabled = true;
+  confirmButton.hidden = true;
+  $("analysis-status").textContent = "Estimating the cost…";
   try {
-    const response = await postJSON(config.api.analyse);
-    const id = response.id ?? response.analysis_id ?? (response.analysis && response.analysis.id);
-    showAnalysis({ id, status: response.status || "queued", progress: 0 });
-    pollAnalysis(id);
+    const cost = await postJSON(config.api.estimate, analysisOptions());
+    estimate.textContent = cost.message || "";
+    if (cost.refused || cost.needs_confirmation) {
+      $("analysis").dataset.status = cost.refused ? "refused" : "needs-confirmation";
+      $("analysis-status").textContent = cost.refused ? "Not started: too large" : "Needs your confirmation";
+      confirmButton.hidden = Boolean(cost.refused);
+      button.disabled = false;
+      return;
+    }
+    await launchAnalysis();
   } catch (error) {
     $("analysis-status").textContent = `Could not start: ${describeError(error)}`;
     button.disabled = false;
+  }
+}
+
+async function launchAnalysis() {
+  const button = $("start-analysis");
+  $("confirm-analysis").hidden = true;
+  button.disabled = true;
+  $("analysis-status").textContent = "Starting…";
+  try {
+    const body = await postJSON(config.api.analyse, { ...analysisOptions(), confirm: true });
+    $("analysis-estimate").textContent =
+      body.estimate && body.estimate.message ? `Started: ${body.estimate.message}` : "";
+    showAnalysis({ id: body.analysis_id, status: body.status || "running", progress: 0 });
+    pollAnalysis(body.analysis_id); // done at once when every scenario was re-used: reloads the layers
+  } catch (error) {
+    $("analysis-status").textContent = `Could not start: ${describeError(error)}`;
+    button.disabled = false;
+  }
+}
+
+async function cancelAnalysis() {
+  const id = $("analysis").dataset.analysisId;
+  if (!id) return;
+  const cancel = $("cancel-analysis");
+  cancel.disabled = true;
+  try {
+    const analysis = await postJSON(config.api.cancel.replace("{id}", id));
+    clearTimeout(pollTimer);
+    showAnalysis(analysis);
+    $("analysis-estimate").textContent = "Cancelled: the map keeps showing the previous results.";
+  } catch (error) {
+    $("analysis-status").textContent = `Could not cancel: ${describeError(error)}`;
+  } finally {
+    cancel.disabled = false;
   }
 }
 
@@ -1153,6 +1219,8 @@ function bindControls() {
     updatePanel();
   });
   $("start-analysis")?.addEventListener("click", startAnalysis);
+  $("confirm-analysis")?.addEventListener("click", launchAnalysis);
+  $("cancel-analysis")?.addEventListener("click", cancelAnalysis);
   const toggle = $("toggle-controls");
   const narrow = window.matchMedia("(max-width: 820px)");
   const setControls = (open) => {

@@ -4,6 +4,7 @@ the "Analyse site" action, and plain-text geometry widgets (no web map)."""
 from __future__ import annotations
 
 import pytest
+from django.conf import settings
 from django.core.files.uploadedfile import SimpleUploadedFile
 
 from risk.analyses import services as analysis_services
@@ -241,10 +242,15 @@ def test_analyse_site_action_requests_and_enqueues(
             {"action": "analyse_site", "_selected_action": [str(site_with_classes.pk)]},
             follow=True,
         )
-    assert "analysis" in response.content.decode() and "requested" in response.content.decode()
+    text = response.content.decode()
+    assert "analysis" in text and "started" in text and "estimated" in text
     analysis = site_with_classes.analyses.get()
     assert analysis.scenarios.count() == 24
-    assert sorted(broker_queue.args("risk.run_chunk")) == f.chunk_ids(analysis.pk)
+    assert analysis.estimate["scenarios"] and analysis.estimate["compute_s"] > 0
+    # round 0 of every scenario planned; the dispatcher sent what the in-flight limit allows
+    sent = sorted(broker_queue.args("risk.run_chunk"))
+    assert sent == f.sent_chunk_ids(analysis.pk)
+    assert len(sent) == min(settings.ROCKRISK_MAX_CHUNKS_IN_FLIGHT, len(f.chunk_ids(analysis.pk)))
     # a second request while it runs is refused with a message, not an error page
     response = admin_client.post(
         "/admin/risk/site/",
@@ -258,7 +264,9 @@ def test_analyses_are_read_only_with_progress(admin_client, site_with_classes):
     f.SourceAreaFactory(site=site_with_classes)
     analysis = analysis_services.analysis_request(site=site_with_classes)
     listing = admin_client.get("/admin/risk/analysis/").content.decode()
-    assert "<progress" in listing and "0 / 72 chunks" in listing
+    # 24 scenarios x the factory site's releases, none done yet
+    total = sum(s.n_releases for s in analysis.scenarios.all())
+    assert "<progress" in listing and f"0 / {total} releases" in listing
     page = admin_client.get(f"/admin/risk/analysis/{analysis.pk}/change/")
     assert page.status_code == 200
     assert 'name="status"' not in page.content.decode()  # nothing editable

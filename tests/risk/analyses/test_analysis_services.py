@@ -13,6 +13,7 @@ from risk.models import (
     Chunk,
     Scenario,
 )
+from risk.pipeline import control, planning
 from risk.sites import services
 from tests.risk import factories as f
 
@@ -31,7 +32,9 @@ def _classes(*bounds):
     ]
 
 
-def test_analysis_request_builds_the_scenario_matrix_with_chunks(site_with_classes, admin_user):
+def test_analysis_request_builds_the_scenario_matrix_and_round_0_its_chunks(
+    site_with_classes, admin_user
+):
     site = site_with_classes
     site.parameters = {"n_releases": 25, "chunk_size": 10, "dt": 0.005}
     site.save()
@@ -44,10 +47,17 @@ def test_analysis_request_builds_the_scenario_matrix_with_chunks(site_with_class
     assert len(combos) == 24
     for scenario in scenarios:
         assert scenario.n_releases == 25 and scenario.chunk_size == 10
-        assert scenario.chunks_total == 3 and scenario.status == Status.QUEUED
+        assert scenario.status == Status.QUEUED
         assert scenario.parameters == {"dt": 0.005}  # matrix keys are not simulator params
+        assert scenario.tracking == "bounded" and scenario.harm_volume_m3 == 1e-3
+        assert scenario.stop_rule["enabled"] and scenario.stop_rule["min_releases"] == 1000
+        # no chunks until the pipeline plans round 0: here all 25 releases (fewer than
+        # min_releases), in batches of 10 while the cost is unknown
+        assert scenario.chunks_total == 0 and not scenario.chunks.exists()
+        assert planning.round_chunks_create(scenario) == 3
         chunks = list(scenario.chunks.order_by("index"))
         assert [(c.release_start, c.n_releases) for c in chunks] == [(0, 10), (10, 10), (20, 5)]
+        assert scenario.releases_planned == 25 and planning.round_chunks_create(scenario) == 0
     seeds = {}
     for s in scenarios:
         seeds.setdefault(s.volume_class_id, set()).add(s.seed)
@@ -72,7 +82,14 @@ def test_seeds_are_deterministic_and_defaults_apply(site_with_classes):
         analysis_services.DEFAULT_N_RELEASES,
         analysis_services.DEFAULT_CHUNK_SIZE,
     )
-    assert Chunk.objects.filter(scenario=scenario).count() == 10
+    # round 0 is the stop rule's min_releases (1000): 10 batches of 100 at an unknown cost,
+    # chunks of 6 batches at 3 ms per release (ROCKRISK_CHUNK_SECONDS = 2 s in the tests)
+    assert planning.round_chunks_create(scenario) == 10
+    other = second.scenarios.exclude(pk=scenario.pk).first()
+    other.cost_per_release_s = 0.003
+    assert planning.round_chunks_create(other) == 2
+    sizes = Chunk.objects.filter(scenario=other).order_by("index").values_list("n_releases")
+    assert [n for (n,) in sizes] == [600, 400]
 
 
 def test_analysis_request_refuses_incomplete_or_busy_sites(site):
@@ -93,6 +110,8 @@ def test_analysis_start_hands_the_analysis_to_the_pipeline(
 ):
     f.SourceAreaFactory(site=site_with_classes)
     with django_capture_on_commit_callbacks(execute=True):
-        analysis = analysis_services.analysis_start(site=site_with_classes)
-    assert sorted(broker_queue.args("risk.run_chunk")) == f.chunk_ids(analysis.pk)
+        analysis = control.analysis_start(site=site_with_classes)
+    sent = sorted(broker_queue.args("risk.run_chunk"))
+    assert sent == f.sent_chunk_ids(analysis.pk) and len(sent) == 8  # the in-flight limit
     assert analysis.status == Status.RUNNING and analysis.started is not None
+    assert analysis.estimate["compute_s"] > 0 and len(analysis.estimate["scenarios"]) == 24

@@ -43,7 +43,14 @@ def test_site_list_shows_the_last_analysis_and_its_progress(
                 "id": analysis.pk,
                 "status": "done",
                 "finished": body[0]["last_analysis"]["finished"],
-                "progress": {"chunks_done": 0, "chunks_total": 0, "fraction": 0.0},
+                "progress": {
+                    "chunks_done": 0,
+                    "chunks_total": 0,
+                    "releases_done": 0,
+                    "releases_total": 0,
+                    "fraction": 1.0,  # done
+                    "eta_s": None,
+                },
             },
         }
     ]
@@ -160,13 +167,22 @@ def test_analyse_starts_an_analysis_and_enqueues_it(
     assert response.status_code == 202, response.content
     body = response.json()
     assert body["status"] == "running"  # the answer agrees with the next poll
-    assert sorted(broker_queue.args("risk.run_chunk")) == f.chunk_ids(body["analysis_id"])
-    assert body["scenarios"] == 24 and body["chunks"] == 24 * 3
+    assert sorted(broker_queue.args("risk.run_chunk")) == f.sent_chunk_ids(body["analysis_id"])
+    # round 0 of each scenario: the factory site's 30 releases, in chunks of whole batches
+    # sized by the pilot's cost (here one chunk each: the scenarios are cheap)
+    assert body["scenarios"] == 24 and body["chunks"] >= 24 and body["reused"] == 0
+    assert body["estimate"]["compute_s"] > 0 and "estimated" in body["estimate"]["message"]
     progress = admin_client.get(f"/api/analyses/{body['analysis_id']}/").json()
     assert progress["status"] == "running"  # handed to the workers
-    assert progress["progress"] == {"chunks_done": 0, "chunks_total": 72, "fraction": 0.0}
+    chunks = body["chunks"]
+    assert progress["progress"]["chunks_total"] == chunks
+    assert progress["progress"]["chunks_done"] == 0
+    assert progress["progress"]["releases_total"] == 24 * 30
+    assert progress["progress"]["fraction"] == 0.0 and progress["progress"]["eta_s"] > 0
+    assert progress["queue"] == {"in_flight": 8, "waiting": chunks - 8, "behind": 0}
     scenarios = admin_client.get(f"/api/sites/{site_with_classes.pk}/scenarios/").json()
-    assert len(scenarios) == 24 and scenarios[0]["progress"]["chunks_total"] == 3
+    assert len(scenarios) == 24 and scenarios[0]["tracking"] == "bounded"
+    assert sum(s["progress"]["chunks_total"] for s in scenarios) == chunks
     again = admin_client.post(f"/api/sites/{site_with_classes.pk}/analyse/")
     assert again.status_code == 400 and "still running" in again.content.decode()
     listed = admin_client.get(f"/api/scenarios/?analysis={body['analysis_id']}").json()

@@ -31,6 +31,10 @@ def world(site):
     }
 
 
+#: Actions that only take POST (they start, estimate, cancel or resume work).
+POST_ONLY = ("/analyse/", "/estimate/", "/cancel/", "/resume/")
+
+
 def api_urls(world) -> list[str]:
     """Every route of the API router (list, detail and extra actions), filled with real ids."""
     urls = []
@@ -88,12 +92,13 @@ def test_engineers_read_everything_but_write_nothing(
     world, engineer_client, broker_queue, django_capture_on_commit_callbacks
 ):
     for url in api_urls(world):
-        if url.endswith("/analyse/"):
+        if url.endswith(POST_ONLY):
             continue
         assert engineer_client.get(url).status_code == 200, url
     site = world["site"]
     with django_capture_on_commit_callbacks(execute=True):
-        assert engineer_client.post(f"/api/sites/{site}/analyse/").status_code == 403
+        for url in [u for u in api_urls(world) if u.endswith(POST_ONLY)]:
+            assert engineer_client.post(url).status_code == 403, url
     assert broker_queue.tasks() == []
     feature = {
         "type": "Feature",
@@ -118,7 +123,7 @@ def test_admins_write_and_start_analyses(
         response = admin_client.post(f"/api/sites/{world['site']}/analyse/")
     assert response.status_code == 202
     sent = broker_queue.args("risk.run_chunk")
-    assert sent and sorted(sent) == f.chunk_ids(response.json()["analysis_id"])
+    assert sent and sorted(sent) == f.sent_chunk_ids(response.json()["analysis_id"])
     patch = admin_client.patch(
         f"/api/fences/{world['fence']}/",
         {"properties": {"height_m": 5}},

@@ -63,7 +63,8 @@ def test_every_model_keeps_its_table_and_app_label():
 
     from risk import models
 
-    assert len(models.__all__) == 23
+    # 23 before the pipeline at scale (ChunkOutput, StoredFile: ADR 0012)
+    assert len(models.__all__) == 25
     for name in models.__all__:
         model = getattr(models, name)
         assert apps.get_model("risk", name) is model

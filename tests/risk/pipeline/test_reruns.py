@@ -285,14 +285,17 @@ def test_a_rerun_reuses_the_unchanged_scenarios_and_sends_only_the_changed_chunk
     assert (outcome.reused, outcome.simulated) == (4, 4)
     analysis = Analysis.objects.get(pk=outcome.analysis_id)
     assert analysis.trigger == "scheduled" and analysis.status == Status.RUNNING
-    per_scenario = built.parameters["n_releases"] // built.parameters["chunk_size"]
-    assert outcome.chunks_sent == 4 * per_scenario
+    n_releases = built.parameters["n_releases"]
     for scenario in analysis.scenarios.all():
-        chunks = list(scenario.chunks.all())
-        assert len(chunks) == per_scenario
+        chunks = list(scenario.chunks.order_by("release_start"))
         if scenario.fences:
+            # simulated: round 0 covers every release (fewer than the stop rule's first
+            # round), in whole batches sized by the pilot's cost
             assert scenario.reused_from is None and scenario.status == Status.QUEUED
-            assert all(c.status == Status.QUEUED for c in chunks)
+            assert chunks and chunks[0].release_start == 0
+            assert sum(c.n_releases for c in chunks) == n_releases
+            assert all(c.n_releases % built.parameters["chunk_size"] == 0 for c in chunks[:-1])
+            assert scenario.cost_per_release_s > 0  # the pilot's
         else:
             source = first.scenarios.get(
                 volume_class=scenario.volume_class,
@@ -301,11 +304,13 @@ def test_a_rerun_reuses_the_unchanged_scenarios_and_sends_only_the_changed_chunk
             )
             assert scenario.reused_from == source
             assert scenario.input_fingerprint == source.input_fingerprint
-            assert scenario.status == Status.DONE and scenario.chunks_done == per_scenario
-            assert all(c.status == Status.DONE and c.attempts == 0 and not c.worker for c in chunks)
-    # what was sent after commit: exactly the chunks of the fenced scenarios
-    expected = Chunk.objects.filter(scenario__analysis=analysis, scenario__fences=True)
-    assert sorted(sent()) == sorted(expected.values_list("id", flat=True))
+            assert scenario.status == Status.DONE and chunks == []  # nothing to run
+    # what was sent after commit: chunks of the fenced scenarios only, the in-flight limit
+    fenced = Chunk.objects.filter(scenario__analysis=analysis, scenario__fences=True)
+    assert outcome.chunks_sent == fenced.count()
+    published = sorted(sent())
+    assert published and published == f.sent_chunk_ids(analysis.pk)
+    assert set(published) <= set(fenced.values_list("id", flat=True))
     assert not Site.objects.get(pk=built.pk).stale
 
 

@@ -6,7 +6,9 @@ import pytest
 
 from risk.analyses import selectors as analysis_selectors
 from risk.analyses import services as analysis_services
+from risk.analyses.models import Scenario
 from risk.core.status import Status
+from risk.pipeline import planning
 from risk.qra import assessment, selectors, uncertainty
 from risk.sites import services
 from tests.risk import factories as f
@@ -104,12 +106,17 @@ def test_site_list_and_progress(site):
         classes=[{"label": "a", "lower_m3": 0, "upper_m3": None, "representative_volumes": [1]}],
     )
     analysis = analysis_services.analysis_request(site=site)
+    for scenario in analysis.scenarios.all():
+        planning.round_chunks_create(scenario)  # as the pipeline does: round 0
     chunk = analysis.scenarios.first().chunks.first()
     chunk.status = Status.DONE
     chunk.save()
+    Scenario.objects.filter(pk=chunk.scenario_id).update(releases_done=chunk.n_releases)
     (listed,) = analysis_selectors.site_list()
     progress = analysis_selectors.progress_of(listed.last_analysis)
     assert progress["chunks_total"] == 4 * 3 and progress["chunks_done"] == 1
+    assert progress["releases_total"] == 4 * 30 and progress["releases_done"] == 10
+    assert progress["fraction"] == pytest.approx(10 / 120)
 
 
 def _distribution(counts: dict, width_sum: dict) -> tuple[dict[int, float], dict[int, float], int]:
@@ -138,9 +145,7 @@ def test_vectorised_chunk_risks_equal_the_engine_class_risk_chunk_by_chunk(site)
         )
         n, risks = assessment.chunk_class_risks(reach, class_input, section)
         for k, entry in enumerate(reach.chunk_reach):
-            distribution, widths, releases = _distribution(
-                entry["counts"], entry["width_sum"]
-            )
+            distribution, widths, releases = _distribution(entry["counts"], entry["width_sum"])
             expected = qra.class_risk(
                 qra.ClassInput(
                     label="x",

@@ -1,0 +1,89 @@
+"""The rounds of a scenario and the parameters of its stop rule (ADR 0011).
+
+Pure, no Django. A scenario simulates its first ``min_releases`` releases, then doubles the
+releases done after every round until the stop rule's verdict (``risk.qra.convergence``) says
+its risk is known well enough, or ``n_releases`` are done. Rounds are fixed sets of releases,
+the same whatever the workers, so where a scenario stops does not depend on them.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass
+from typing import Any
+
+__all__ = ["DEFAULT_STOP_RULE", "StopRule", "next_round_releases"]
+
+
+@dataclass(frozen=True)
+class StopRule:
+    """The parameters of the stop rule (site parameter ``stop_rule``, a dict of these).
+
+    Attributes
+    ----------
+    enabled : bool
+        False: every scenario runs all its releases.
+    relative : float
+        Target half-width of the CI relative to the risk, > 0 (0.1 = +-10 %).
+    absolute : float
+        Risk below which a section's uncertainty does not matter, per year, >= 0.
+    min_releases : int
+        Releases of the first round, >= 1 (rounds then double).
+    level : float
+        Coverage of the intervals, 0 < level < 1.
+    resamples : int
+        Bootstrap resamples, >= 10.
+    """
+
+    enabled: bool = True
+    relative: float = 0.1
+    absolute: float = 1e-7
+    min_releases: int = 1000
+    level: float = 0.95
+    resamples: int = 400
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.enabled, bool):
+            raise ValueError(f"stop_rule.enabled must be true or false, got {self.enabled!r}")
+        if not (math.isfinite(self.relative) and self.relative > 0):
+            raise ValueError(f"stop_rule.relative must be > 0, got {self.relative!r}")
+        if not (math.isfinite(self.absolute) and self.absolute >= 0):
+            raise ValueError(f"stop_rule.absolute must be >= 0 /yr, got {self.absolute!r}")
+        if isinstance(self.min_releases, bool) or int(self.min_releases) != self.min_releases:
+            raise ValueError(
+                f"stop_rule.min_releases must be an integer, got {self.min_releases!r}"
+            )
+        if self.min_releases < 1:
+            raise ValueError(f"stop_rule.min_releases must be >= 1, got {self.min_releases}")
+        if not (0.0 < self.level < 1.0):
+            raise ValueError(f"stop_rule.level must be between 0 and 1, got {self.level!r}")
+        if int(self.resamples) != self.resamples or self.resamples < 10:
+            raise ValueError(
+                f"stop_rule.resamples must be an integer >= 10, got {self.resamples!r}"
+            )
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any] | None) -> StopRule:
+        """The rule of a ``stop_rule`` dict (unknown keys refused, naming them)."""
+        data = dict(data or {})
+        known = {f for f in cls.__dataclass_fields__}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"stop_rule has unknown key(s) {unknown}; known: {sorted(known)}")
+        return cls(**data)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+DEFAULT_STOP_RULE = StopRule()
+
+
+def next_round_releases(done: int, n_releases: int, rule: StopRule) -> int:
+    """The releases the next round ends at: the first ``min_releases``, then double."""
+    if not rule.enabled:
+        return n_releases
+    if done <= 0:
+        return min(n_releases, rule.min_releases)
+    return min(n_releases, 2 * done)

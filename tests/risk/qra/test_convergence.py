@@ -1,0 +1,120 @@
+"""The stop rule (ADR 0011): rounds, the verdict per section, the parameters refused."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from risk.analyses.rounds import StopRule, next_round_releases
+from risk.qra.convergence import stop_verdict
+from risk.qra.exposure import ExposedSection
+
+SECTION = ExposedSection(visitors_per_day=1400.0, name="trail")
+
+
+def _batches(p_reach: float, n_batches: int, n: int = 100, width: float = 2.0, seed: int = 0):
+    """Batches of ``n`` releases where each release reaches with probability ``p_reach``
+    (one fragment, width ``width`` m)."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n_batches):
+        hits = int(rng.binomial(n, p_reach))
+        out.append(
+            {"n": n, "counts": {"0": n - hits, "1": hits}, "width_sum": {"0": 0.0, "1": hits * width}}
+        )
+    return out
+
+
+def _verdict(batches, rule=StopRule(), frequency=0.5, n_releases=100_000):
+    return stop_verdict(
+        rule=rule,
+        releases=sum(b["n"] for b in batches),
+        n_releases=n_releases,
+        sections=[("trail", SECTION, batches)],
+        annual_frequency=frequency,
+        vulnerability=1.0,
+        block_diameter_m=1.2,
+    )
+
+
+def test_rounds_start_at_min_releases_then_double():
+    rule = StopRule(min_releases=1000)
+    assert next_round_releases(0, 20_000, rule) == 1000
+    assert next_round_releases(1000, 20_000, rule) == 2000
+    assert next_round_releases(16_000, 20_000, rule) == 20_000
+    assert next_round_releases(0, 500, rule) == 500
+    assert next_round_releases(0, 20_000, StopRule(enabled=False)) == 20_000
+
+
+def test_a_section_reached_often_converges_and_a_rare_one_does_not():
+    often = _verdict(_batches(0.3, 40))  # 4,000 releases, ~1,200 reaching
+    assert often.stop and "converged" in often.reason
+    (section,) = often.sections
+    assert section.converged and section.relative_half_width < 0.1
+    rare = _verdict(_batches(0.002, 10))  # 1,000 releases, ~2 reaching
+    assert not rare.stop and "trail" in rare.reason
+    assert rare.sections[0].relative_half_width > 0.1
+
+
+def test_more_releases_tighten_the_interval():
+    small = _verdict(_batches(0.01, 10, seed=3)).sections[0]
+    large = _verdict(_batches(0.01, 160, seed=3)).sections[0]
+    assert large.relative_half_width < small.relative_half_width / 2
+
+
+def test_a_negligible_risk_stops_on_the_absolute_floor():
+    # rare, but the class is so infrequent that its risk cannot matter
+    verdict = _verdict(_batches(0.002, 10), frequency=1e-9)
+    assert verdict.stop
+
+
+def test_never_reached_stops_only_when_the_rule_of_three_bound_is_negligible():
+    never = [{"n": 100, "counts": {"0": 100}, "width_sum": {"0": 0.0}}] * 10
+    frequent = _verdict(never, frequency=16.0)  # 16 events/yr: 3/1000 could still kill
+    assert not frequent.stop and "never reached" in frequent.sections[0].why
+    rare = _verdict(never, frequency=1e-6)
+    assert rare.stop and rare.sections[0].high < 1e-7
+    unknown = _verdict(never, frequency=None)  # no magnitude-frequency row: no floor
+    assert not unknown.stop
+
+
+def test_no_stop_before_the_first_round_nor_without_sections_and_always_at_the_end():
+    batches = _batches(0.3, 5)  # 500 releases < min_releases
+    assert not _verdict(batches).stop
+    no_sections = stop_verdict(
+        rule=StopRule(),
+        releases=4000,
+        n_releases=20_000,
+        sections=[],
+        annual_frequency=0.5,
+        vulnerability=1.0,
+        block_diameter_m=1.0,
+    )
+    assert not no_sections.stop and "no trail section" in no_sections.reason
+    end = _verdict(_batches(0.002, 10), n_releases=1000)
+    assert end.stop and end.reason == "all 1000 releases"
+    off = _verdict(_batches(0.3, 40), rule=StopRule(enabled=False))
+    assert not off.stop
+
+
+def test_the_verdict_is_deterministic():
+    batches = _batches(0.05, 20, seed=11)
+    assert _verdict(batches) == _verdict(batches)
+
+
+@pytest.mark.parametrize(
+    "bad, message",
+    [
+        ({"relative": 0}, "relative"),
+        ({"absolute": -1}, "absolute"),
+        ({"min_releases": 0}, "min_releases"),
+        ({"min_releases": 2.5}, "min_releases"),
+        ({"level": 1.5}, "level"),
+        ({"resamples": 3}, "resamples"),
+        ({"enabled": "yes"}, "enabled"),
+        ({"tolerance": 0.1}, "unknown key"),
+    ],
+)
+def test_bad_stop_rules_are_refused_naming_the_key(bad, message):
+    with pytest.raises(ValueError, match=message):
+        StopRule.from_dict(bad)
