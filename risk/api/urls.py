@@ -3,8 +3,10 @@
 from rest_framework.routers import DefaultRouter
 
 from . import views
+from .authentication import ApiRootView
 
 router = DefaultRouter()
+router.APIRootView = ApiRootView
 router.register("sites", views.SiteViewSet, basename="site")
 router.register("sections", views.TrailSectionViewSet, basename="section")
 router.register("fences", views.FenceViewSet, basename="fence")

@@ -16,6 +16,7 @@ from risk.analyses import selectors as analysis_selectors
 from risk.analyses import services as analysis_services
 from risk.analyses.models import Scenario
 from risk.api import serializers
+from risk.api.authentication import ChallengeMixin
 from risk.qra import selectors as qra_selectors
 from risk.sites import services as site_services
 from risk.sites.models import Fence, Site, SourceArea, TrailSection
@@ -64,7 +65,7 @@ def feature_collection(serializer_class, queryset):
     list=extend_schema(summary="Sites, each with its last analysis and its progress"),
     retrieve=extend_schema(summary="A site, with bounds_wgs84 [[s, w], [n, e]]"),
 )
-class SiteViewSet(viewsets.ReadOnlyModelViewSet):
+class SiteViewSet(ChallengeMixin, viewsets.ReadOnlyModelViewSet):
     """Sites. Created from a DEM by admins (the admin or ``manage.py site_import``)."""
 
     queryset = Site.objects.all()
@@ -224,7 +225,7 @@ class SiteViewSet(viewsets.ReadOnlyModelViewSet):
         )
 
 
-class _SiteFeatureViewSet(viewsets.ModelViewSet):
+class _SiteFeatureViewSet(ChallengeMixin, viewsets.ModelViewSet):
     """Features of sites as GeoJSON; ``?site=id`` filters; writes (admins) via the services."""
 
     filter_site = True
@@ -252,14 +253,32 @@ class TrailSectionViewSet(_SiteFeatureViewSet):
     serializer_class = serializers.TrailSectionSerializer
 
     @extend_schema(
-        summary="QRA of one section in all four configurations, with the fences' "
-        "risk reduction and F-N curves",
+        summary="QRA of one section in the four configurations (or those of "
+        "?fragmentation=&fences=), with the fences' risk reduction and F-N curves",
+        parameters=[
+            OpenApiParameter(
+                "fragmentation",
+                OpenApiTypes.BOOL,
+                description="1 or 0: only the fragmental or unfragmented configurations "
+                "(omitted: both)",
+            ),
+            OpenApiParameter(
+                "fences",
+                OpenApiTypes.BOOL,
+                description="1 or 0: only the configurations with or without the fences "
+                "(omitted: both)",
+            ),
+        ],
         responses=OpenApiTypes.OBJECT,
     )
     @action(detail=True)
     def qra(self, request, pk=None):
+        fragmentation = flag(request, "fragmentation", None)  # omitted: both settings
+        fences = flag(request, "fences", None)
         section = get_object_or_404(TrailSection.objects.select_related("site"), pk=pk)
-        return Response(qra_selectors.section_qra(section=section))
+        return Response(
+            qra_selectors.section_qra(section=section, fragmentation=fragmentation, fences=fences)
+        )
 
     @extend_schema(
         summary="The section's stored risk over time (before / after each re-run), each with "
@@ -295,7 +314,7 @@ class SourceAreaViewSet(_SiteFeatureViewSet):
     serializer_class = serializers.SourceAreaSerializer
 
 
-class AnalysisViewSet(viewsets.ReadOnlyModelViewSet):
+class AnalysisViewSet(ChallengeMixin, viewsets.ReadOnlyModelViewSet):
     """Analyses with their progress (chunks done / total)."""
 
     serializer_class = serializers.AnalysisSerializer
@@ -305,7 +324,9 @@ class AnalysisViewSet(viewsets.ReadOnlyModelViewSet):
 
 
 @extend_schema_view(list=extend_schema(parameters=[OpenApiParameter("analysis", OpenApiTypes.INT)]))
-class ScenarioViewSet(mixins.ListModelMixin, mixins.RetrieveModelMixin, viewsets.GenericViewSet):
+class ScenarioViewSet(
+    ChallengeMixin, mixins.ListModelMixin, mixins.RetrieveModelMixin, viewsets.GenericViewSet
+):
     """Scenarios with their progress; ``?analysis=id`` filters."""
 
     serializer_class = serializers.ScenarioSerializer

@@ -75,9 +75,18 @@ def vulnerability_function(rows: list[Vulnerability]):
 class QraInputs:
     """Everything the QRA of a site needs, read in a fixed number of queries."""
 
-    def __init__(self, site: Site, sections: list[TrailSection] | None = None):
+    def __init__(
+        self,
+        site: Site,
+        sections: list[TrailSection] | None = None,
+        analysis: Analysis | None = None,
+    ):
+        """``analysis``: a done analysis of ``site`` whose reaches are used (default: the
+        latest done one, the analysis the map and the API show)."""
         self.site = site
-        self.analysis: Analysis | None = site.analyses.latest_done()
+        self.analysis: Analysis | None = (
+            analysis if analysis is not None else site.analyses.latest_done()
+        )
         self.sections = (
             sections if sections is not None else list(site.trail_sections.order_by("name", "id"))
         )
@@ -202,9 +211,16 @@ class CiBatch:
 
 
 def section_entry(
-    inputs: QraInputs, section, fragmentation: bool, fences: bool, batch: CiBatch | None = None
+    inputs: QraInputs,
+    section,
+    fragmentation: bool,
+    fences: bool,
+    batch: CiBatch | None = None,
+    series_out: list[tuple[np.ndarray, np.ndarray]] | None = None,
 ) -> dict[str, Any]:
-    """One section's breakdown; with ``batch``, its chunk series are queued for the CIs."""
+    """One section's breakdown; with ``batch``, its chunk series are queued for the CIs and,
+    with ``series_out``, the section's own series (releases, risk per chunk) is appended to
+    it (the site total's interval sums them)."""
     rows = inputs.class_inputs(section, fragmentation, fences)
     result = engine.section_risk([ci for _, ci, _ in rows], section)
     classes = []
@@ -245,10 +261,24 @@ def section_entry(
     if batch is not None and section_series:
         # the classes' chunks share their release indices (same chunking, common seeds): the
         # section's risk of chunk k is the sum of its classes' risks of chunk k
-        length = min(len(r) for _, r in section_series)
-        n = np.max([n[:length] for n, _ in section_series], axis=0)
-        batch.add(entry, n, np.sum([r[:length] for _, r in section_series], axis=0))
+        series = _summed_series(section_series)
+        batch.add(entry, *series)
+        if series_out is not None:
+            series_out.append(series)
     return entry
+
+
+def _summed_series(
+    series: list[tuple[np.ndarray, np.ndarray]],
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per chunk k: the largest release count and the sum of the risks of chunk k.
+
+    The classes (and the sections) of one configuration share their chunking and common
+    seeds, so the risk of a sum (a section over its classes, the site over its sections) in
+    chunk k is the sum of the parts' risks in chunk k."""
+    length = min(len(r) for _, r in series)
+    n = np.max([n[:length] for n, _ in series], axis=0)
+    return n, np.sum([r[:length] for _, r in series], axis=0)
 
 
 def qra_header(inputs: QraInputs) -> dict[str, Any]:
@@ -291,23 +321,41 @@ def _versions(inputs: QraInputs) -> dict[str, Any]:
     }
 
 
-def site_assessment(*, site: Site, fragmentation: bool, fences: bool, with_ci: bool = True) -> dict:
+def site_assessment(
+    *,
+    site: Site,
+    fragmentation: bool,
+    fences: bool,
+    with_ci: bool = True,
+    analysis: Analysis | None = None,
+) -> dict:
     """The QRA of every trail section of ``site`` in one configuration (thesis table 5.4).
 
-    ``total_risk`` is the sum of the sections' risks: the annual probability of loss of life of
-    a visitor who walks every section (per year). Query count: constant (7).
+    ``total_risk`` is the sum of the sections' risks (per year), with its 95 % interval
+    ``ci_low``/``ci_high`` (the bootstrap of the chunks' site totals; None without chunk
+    series or with ``with_ci=False``). ``analysis``: a done analysis of the site (default:
+    the latest). Query count: constant (7).
     """
-    inputs = QraInputs(site)
+    inputs = QraInputs(site, analysis=analysis)
     inputs.load_reaches([(fragmentation, fences)])
     batch = CiBatch() if with_ci else None
+    site_series: list[tuple[np.ndarray, np.ndarray]] = []
     sections = [
-        section_entry(inputs, section, fragmentation, fences, batch) for section in inputs.sections
+        section_entry(inputs, section, fragmentation, fences, batch, site_series)
+        for section in inputs.sections
     ]
+    total: dict[str, Any] = {
+        "total_risk": math.fsum(s["total_risk"] for s in sections),
+        "ci_low": None,
+        "ci_high": None,
+    }
     if batch is not None:
+        if site_series:
+            batch.add(total, *_summed_series(site_series))
         batch.run()
     return {
         **qra_header(inputs),
         "configuration": {"fragmentation": fragmentation, "fences": fences},
-        "total_risk": math.fsum(s["total_risk"] for s in sections),
+        **total,
         "sections": sections,
     }

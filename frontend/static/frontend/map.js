@@ -406,6 +406,13 @@ async function recolour() {
     const total = $("site-total");
     total.dataset.risk = String(current.total_risk);
     total.textContent = formatRisk(current.total_risk);
+    const totalCi = $("site-total-ci");
+    totalCi.dataset.ciLow = current.ci_low ?? "";
+    totalCi.dataset.ciHigh = current.ci_high ?? "";
+    totalCi.textContent =
+      current.ci_low === null || current.ci_low === undefined
+        ? ""
+        : ` (95 % CI ${formatRisk(current.ci_low, 1)} – ${formatRisk(current.ci_high, 1)})`;
     document.body.dataset.config = configKey(state.fragmentation, state.fences);
     document.body.dataset.mode = state.mode;
     updatePanel();
