@@ -3,6 +3,8 @@ the "Analyse site" action, and plain-text geometry widgets (no web map)."""
 
 from __future__ import annotations
 
+import html
+
 import pytest
 from django.core.files.uploadedfile import SimpleUploadedFile
 
@@ -191,27 +193,125 @@ def test_site_inline_volume_classes_must_be_contiguous(admin_client, site):
     assert VolumeClass.objects.filter(site=site).count() == 2
 
 
+def _mf_data(site, values: dict, note: str = "n") -> dict:
+    """The add form's POST: the site, a note and N_i per class ({VolumeClass: text})."""
+    return {"site": site.pk, "note": note, **{f"class_{vc.pk}": v for vc, v in values.items()}}
+
+
 def test_mf_table_admin_refuses_negative_frequencies_and_versions_itself(
     admin_client, site_with_classes
 ):
     site = site_with_classes
-    vc = site.volume_classes.first()
-    rows = [{"volume_class": str(vc.pk), "annual_frequency": "-1"}]
-    data = {"site": site.pk, "note": "n", **_inline("rows", rows)}
+    classes = list(site.volume_classes.order_by("order"))
+    data = _mf_data(site, {vc: "1" for vc in classes})
+    data[f"class_{classes[0].pk}"] = "-1"
     response = admin_client.post("/admin/risk/magnitudefrequencytable/add/", data)
     assert "greater than or equal to 0" in _errors(response)
     assert not MagnitudeFrequencyTable.objects.exists()
-    data["rows-0-annual_frequency"] = "45.1"
+    data[f"class_{classes[0].pk}"] = "45.1"
     assert admin_client.post("/admin/risk/magnitudefrequencytable/add/", data).status_code == 302
     assert admin_client.post("/admin/risk/magnitudefrequencytable/add/", data).status_code == 302
     tables = list(MagnitudeFrequencyTable.objects.order_by("version"))
     assert [t.version for t in tables] == [1, 2] and not any(t.is_active for t in tables)
+    assert {r.volume_class_id: r.annual_frequency for r in tables[0].rows.all()} == {
+        vc.pk: (45.1 if i == 0 else 1.0) for i, vc in enumerate(classes)
+    }
     response = admin_client.post(
         "/admin/risk/magnitudefrequencytable/",
         {"action": "activate", "_selected_action": [str(tables[1].pk)]},
     )
     assert response.status_code == 302
     assert MagnitudeFrequencyTable.objects.get(is_active=True) == tables[1]
+
+
+@pytest.fixture
+def two_sites_same_labels(site_with_classes):
+    """The demo's case: a second site whose volume classes have the same labels."""
+    other = f.SiteFactory(name="Other hang")
+    from risk.sites import services
+
+    services.volume_classes_replace(
+        site=other,
+        classes=[
+            {
+                "label": vc.label,
+                "lower_m3": vc.lower_m3,
+                "upper_m3": vc.upper_m3,
+                "representative_volumes": vc.representative_volumes,
+            }
+            for vc in site_with_classes.volume_classes.order_by("order")
+        ],
+    )
+    return site_with_classes, other
+
+
+def test_mf_table_admin_offers_only_the_sites_own_classes(admin_client, two_sites_same_labels):
+    """Defect 2: the class list offered both sites' classes under identical labels, and a row
+    of the other site's class was saved into the table."""
+    site, other = two_sites_same_labels
+    page = admin_client.get(f"/admin/risk/magnitudefrequencytable/add/?site={site.pk}")
+    text = page.content.decode()
+    for vc in site.volume_classes.all():
+        assert f'name="class_{vc.pk}"' in text
+    for vc in other.volume_classes.all():
+        assert f'name="class_{vc.pk}"' not in text
+    # a posted value for the other site's class is not a field of the form: ignored
+    data = _mf_data(site, {vc: "0.5" for vc in site.volume_classes.all()})
+    data.update({f"class_{vc.pk}": "9" for vc in other.volume_classes.all()})
+    assert admin_client.post("/admin/risk/magnitudefrequencytable/add/", data).status_code == 302
+    table = MagnitudeFrequencyTable.objects.get()
+    assert table.site == site
+    assert {r.volume_class.site_id for r in table.rows.select_related("volume_class")} == {site.pk}
+    assert table.rows.count() == site.volume_classes.count()
+
+
+def test_mf_table_admin_requires_every_class(admin_client, site_with_classes):
+    """Defect 2: a table with 2 of the site's classes was saved without a word."""
+    site = site_with_classes
+    classes = list(site.volume_classes.order_by("order"))
+    assert len(classes) >= 3
+    data = _mf_data(site, {vc: "1.5" for vc in classes[:2]})
+    response = admin_client.post("/admin/risk/magnitudefrequencytable/add/", data)
+    text = _errors(response)
+    assert text.count("This field is required") == len(classes) - 2
+    assert not MagnitudeFrequencyTable.objects.exists()
+    # the site chosen without its classes yet: the form asks for them
+    response = admin_client.post("/admin/risk/magnitudefrequencytable/add/", {"site": site.pk})
+    assert "Now enter the annual frequency of each volume class" in _errors(response)
+    assert not MagnitudeFrequencyTable.objects.exists()
+
+
+def test_mf_table_admin_warns_about_zeros(admin_client, site_with_classes):
+    """Defect 2: a table of zeros was saved without a word; 0 stays allowed ("never")."""
+    site = site_with_classes
+    classes = list(site.volume_classes.order_by("order"))
+    data = _mf_data(site, {vc: "0" for vc in classes})
+    response = admin_client.post("/admin/risk/magnitudefrequencytable/add/", data, follow=True)
+    text = response.content.decode()
+    assert "Every annual frequency of this table is 0" in text
+    data = _mf_data(site, {vc: ("0" if vc == classes[-1] else "2") for vc in classes})
+    response = admin_client.post("/admin/risk/magnitudefrequencytable/add/", data, follow=True)
+    text = response.content.decode()
+    assert f"N_i = 0 for volume class(es) {html.escape(classes[-1].label)}" in text
+    assert MagnitudeFrequencyTable.objects.count() == 2
+
+
+def test_mf_table_admin_shows_a_saved_version_read_only(admin_client, site_with_classes):
+    site = site_with_classes
+    classes = list(site.volume_classes.order_by("order"))
+    admin_client.post(
+        "/admin/risk/magnitudefrequencytable/add/", _mf_data(site, {vc: "3" for vc in classes})
+    )
+    table = MagnitudeFrequencyTable.objects.get()
+    page = admin_client.get(f"/admin/risk/magnitudefrequencytable/{table.pk}/change/")
+    text = page.content.decode()
+    assert page.status_code == 200 and 'name="rows-0-annual_frequency"' not in text
+    # the add link of a site starts from its active table
+    from risk.sites import services
+
+    services.mf_table_activate(table=table)
+    page = admin_client.get(f"/admin/risk/magnitudefrequencytable/add/?site={site.pk}")
+    assert f'name="class_{classes[0].pk}" value="3.0"' in page.content.decode()
 
 
 def test_vulnerability_admin_refuses_values_outside_0_1(admin_client, site_with_classes):
