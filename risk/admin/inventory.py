@@ -11,11 +11,12 @@ from django import forms
 from django.conf import settings
 from django.contrib import admin, messages
 from django.core.exceptions import ValidationError
-from django.http import Http404, HttpResponseRedirect
+from django.http import Http404, HttpResponse, HttpResponseRedirect
 from django.template.response import TemplateResponse
 from django.urls import path as url_path
 from django.urls import reverse
 from django.utils.safestring import mark_safe
+from django.utils.text import slugify
 
 from risk.admin.base import GeometryTextAdmin, ReadOnlyAdmin
 from risk.core import validators
@@ -29,7 +30,7 @@ from risk.inventory.models import (
     InventoryEvent,
     MagnitudeFrequencyFit,
 )
-from risk.inventory.parsing import SUFFIXES
+from risk.inventory.parsing import COLUMNS, SUFFIXES, template_csv
 from risk.inventory.preview import inventory_preview
 from risk.sites.selectors import active_table_frequencies
 
@@ -167,6 +168,11 @@ class InventoryAdmin(admin.ModelAdmin):
                 name="risk_inventory_upload",
             ),
             url_path(
+                "<path:object_id>/upload/template-<slug:kind>.csv",
+                view(self.template_view),
+                name="risk_inventory_template",
+            ),
+            url_path(
                 "<path:object_id>/upload/<str:token>/",
                 view(self.preview_view),
                 name="risk_inventory_preview",
@@ -179,6 +185,33 @@ class InventoryAdmin(admin.ModelAdmin):
         if inventory is None or not self.has_change_permission(request, inventory):
             raise Http404("No such inventory.")
         return inventory
+
+    def template_view(self, request, object_id, kind):
+        """``<id>/upload/template-<kind>.csv``: the columns of ``kind`` and one example row
+        inside the inventory's site (its CRS, its own source, fence and event names)."""
+        inventory = self._inventory(request, object_id)
+        if kind not in COLUMNS:
+            raise Http404(f"No template for {kind!r}.")
+        site = inventory.site
+        centre = site.extent.point_on_surface
+        source = site.source_areas.order_by("name").first()
+        fence = site.fences.order_by("name").first()
+        event = inventory.events.order_by("id").first()
+        text = template_csv(
+            kind,
+            srid=site.srid,
+            x=centre.x,
+            y=centre.y,
+            names={
+                "source": source.name if source else "",
+                "fence": fence.name if fence else "",
+                "event": event.label if event else "",
+            },
+        )
+        response = HttpResponse(text, content_type="text/csv; charset=utf-8")
+        filename = f"{slugify(site.slug or site.name) or 'site'}-inventory-{kind}-template.csv"
+        response["Content-Disposition"] = f'attachment; filename="{filename}"'
+        return response
 
     def upload_view(self, request, object_id):
         inventory = self._inventory(request, object_id)
@@ -212,6 +245,17 @@ class InventoryAdmin(admin.ModelAdmin):
             "original": inventory,
             "title": f"Upload into {inventory}",
             "form": form,
+            "columns": [
+                {
+                    "kind": kind,
+                    "label": label,
+                    "columns": COLUMNS[kind],
+                    "template": reverse(
+                        "admin:risk_inventory_template", args=[inventory.pk, kind]
+                    ),
+                }
+                for kind, label in form.fields["kind"].choices
+            ],
         }
         return TemplateResponse(request, "admin/risk/inventory/upload.html", context)
 

@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import csv
 import datetime as dt
+import io
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -95,6 +96,83 @@ REQUIRED: dict[str, tuple[tuple[str, ...], ...]] = {
     "fragments": (),  # checked per row (volume or area or polygon; event column or event=)
     "fences": (("fence",), ("observation_start",), ("observation_end",), ("blocks",)),
 }
+
+
+@dataclass(frozen=True)
+class Column:
+    """One column of an inventory file, as the upload form lists it."""
+
+    name: str
+    required: str  # "yes", "no" or the condition under which it is required
+    meaning: str
+    example: str = ""
+
+
+#: The columns of each kind, for the upload form and the template CSVs (the same rules as
+#: ALIASES, REQUIRED and the module docstring; tests/risk/inventory checks they agree).
+COLUMNS: dict[str, tuple[Column, ...]] = {
+    "events": (
+        Column("label", "no", "Name of the event (also: name, id, event).", "2017 rockfall"),
+        Column("date", "yes, or date_start", "Date YYYY-MM-DD or a year YYYY.", "2017-02-12"),
+        Column("date_start", "instead of date", "First possible date (YYYY-MM-DD or YYYY)."),
+        Column("date_end", "no", "Last possible date, >= date_start."),
+        Column("volume_m3", "yes", "Volume of the event (m3, > 0; also: volume).", "12.5"),
+        Column("volume_unit", "no", "m3 (default), dm3, l or cm3: the unit of the volumes.", "m3"),
+        Column("source", "no", "Name of one of the site's source areas."),
+        Column("ibsd", "no", "In-situ block sizes: a JSON list or ';'-separated volumes."),
+        Column("notes", "no", "Free text."),
+        Column("x, y", "no", "Detachment point in the CRS of the crs column (m)."),
+        Column("crs", "with x, y", "EPSG code of x, y, e.g. EPSG:2056."),
+    ),
+    "fragments": (
+        Column("event", "yes, unless chosen in the form", "Label of an event of the inventory."),
+        Column("volume_m3", "yes, or area_m2", "Volume of the fragment (m3; also: volume).", "0.8"),
+        Column("area_m2", "instead of volume_m3", "Area (m2), converted by the area-volume law."),
+        Column("volume_unit", "no", "m3 (default), dm3, l or cm3.", "m3"),
+        Column("label", "no", "Name of the fragment."),
+        Column("x, y", "yes", "Position of the fragment in the CRS of the crs column (m)."),
+        Column("crs", "yes", "EPSG code of x, y, e.g. EPSG:2056."),
+    ),
+    "fences": (
+        Column("fence", "yes", "Name of one of the site's fences."),
+        Column("observation_start", "yes", "Start of the count (YYYY-MM-DD or YYYY).", "2002"),
+        Column("observation_end", "yes", "End of the count.", "2017"),
+        Column("blocks", "yes", "Blocks intercepted in that period (integer >= 0).", "209"),
+        Column("volume_class", "no", "Label of one of the site's volume classes."),
+        Column("volume_min_m3", "no", "Smallest volume counted (m3)."),
+        Column("volume_max_m3", "no", "Largest volume counted (m3)."),
+        Column("volume_unit", "no", "m3 (default), dm3, l or cm3."),
+        Column("notes", "no", "Free text."),
+    ),
+}
+
+
+def template_csv(kind: str, *, srid: int, x: float, y: float, names: Mapping[str, str]) -> str:
+    """A CSV an administrator fills in: the columns of ``kind`` and one example row.
+
+    ``x``, ``y`` (m, EPSG ``srid``) place the example inside the site; ``names`` gives the
+    example's ``source``, ``fence``, ``volume_class`` and ``event`` (names of the site's own
+    features, so the example row previews without an error)."""
+    if kind not in COLUMNS:
+        raise ValueError(f"unknown kind {kind!r}: one of {', '.join(KINDS)}")
+    examples = {
+        "x": f"{x:.1f}",
+        "y": f"{y:.1f}",
+        "crs": f"EPSG:{srid}",
+        **{c.name: c.example for c in COLUMNS[kind] if c.example},
+        **{k: v for k, v in names.items() if v},
+    }
+    header = [part for c in COLUMNS[kind] for part in c.name.split(", ")]
+    if kind == "events":
+        header.remove("date_start")  # date or date_start, not both: the example uses date
+        header.remove("date_end")
+    if kind == "fragments":
+        header.remove("area_m2")  # volume_m3 or area_m2: the example uses the volume
+    out = io.StringIO()
+    writer = csv.writer(out, lineterminator="\n")
+    writer.writerow(header)
+    writer.writerow([examples.get(column, "") for column in header])
+    return out.getvalue()
 
 
 class RowError(Exception):

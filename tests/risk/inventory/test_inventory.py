@@ -625,3 +625,54 @@ def test_admin_accept_action_on_the_fit_list(admin_client, site_with_classes):
         == fit
     )
     assert admin_client.get("/admin/risk/magnitudefrequencyfit/").status_code == 200
+
+
+# --------------------------------------------------------------------------------------------
+# Issue 14, defect 7: the upload form lists the columns and offers template CSVs
+# --------------------------------------------------------------------------------------------
+
+
+def test_upload_form_lists_the_columns_and_not_the_source_code(admin_client, inventory):
+    from risk.inventory.parsing import ALIASES, COLUMNS
+
+    page = admin_client.get(f"/admin/risk/inventory/{inventory.pk}/upload/").content.decode()
+    assert "risk/inventory.py" not in page and ".py" not in page
+    for kind, columns in COLUMNS.items():
+        assert f'data-kind="{kind}"' in page
+        assert f"/admin/risk/inventory/{inventory.pk}/upload/template-{kind}.csv" in page
+        for column in columns:
+            assert f"<code>{column.name}</code>" in page
+        # every field the parser knows is listed
+        listed = {part for c in columns for part in c.name.split(", ")}
+        assert set(ALIASES[kind]) <= listed, kind
+
+
+@pytest.mark.parametrize("kind", ["events", "fragments", "fences"])
+def test_template_csvs_preview_without_errors(admin_client, site, inventory, kind, tmp_path):
+    from risk.inventory.preview import inventory_preview
+
+    f.SourceAreaFactory(site=site, name="Cliff A")
+    f.FenceFactory(site=site, name="Fence 1")
+    if kind == "fragments":
+        InventoryEvent.objects.create(
+            inventory=inventory,
+            label="big one",
+            date_start=inventory.observation_start,
+            date_end=inventory.observation_start,
+            volume_m3=10.0,
+        )
+    response = admin_client.get(f"/admin/risk/inventory/{inventory.pk}/upload/template-{kind}.csv")
+    assert response.status_code == 200
+    assert response["Content-Type"].startswith("text/csv")
+    disposition = response["Content-Disposition"]
+    assert disposition.startswith("attachment;") and f"inventory-{kind}-template.csv" in disposition
+    text = response.content.decode()
+    assert len(text.splitlines()) == 2
+    assert (f"EPSG:{site.srid}" in text) == (kind != "fences")  # a fence count has no point
+    path = tmp_path / f"template-{kind}.csv"
+    path.write_text(text)
+    preview = inventory_preview(site=site, inventory=inventory, path=path, kind=kind)
+    assert preview.errors == [] and len(preview.rows) == 1
+    assert admin_client.get(
+        f"/admin/risk/inventory/{inventory.pk}/upload/template-nonsense.csv"
+    ).status_code == 404
