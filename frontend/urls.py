@@ -9,6 +9,7 @@ app_name = "frontend"
 urlpatterns = [
     path("", views.site_list, name="site-list"),
     path("sites/<int:site_id>/", views.site_map, name="site-map"),
+    path("analyses/<int:analysis_id>/report/", views.analysis_report, name="analysis-report"),
     path("maps/sites/<int:site_id>/hillshade.png", maps.hillshade_png, name="hillshade-png"),
     path("maps/sites/<int:site_id>/hillshade.json", maps.hillshade_json, name="hillshade-json"),
     path("maps/sites/<int:site_id>/rasters.json", maps.site_rasters_json, name="site-rasters"),

@@ -6,6 +6,7 @@ from django.shortcuts import get_object_or_404, render
 from django.urls import reverse
 from django.views.decorators.http import require_safe
 
+from risk.analyses.models import Analysis
 from risk.sites.models import Site
 
 
@@ -53,6 +54,9 @@ def site_map(request, site_id: int):
             "analyse": f"{api}analyse/",
             "analysis": "/api/analyses/{id}/",
             "section_qra": "/api/sections/{id}/qra/",
+            "exports": f"{api}exports/",
+            "section_qra_table": f"{api}qra-table.csv?section={{id}}",
+            "section_fn_curves": f"{api}fn-curves.csv?section={{id}}",
         },
         "maps": {
             "hillshade": reverse("frontend:hillshade-json", args=[site.pk]),
@@ -65,3 +69,21 @@ def site_map(request, site_id: int):
     if tile_url:  # only then: the page makes no request to another host by default
         config["tile_url"] = tile_url
     return render(request, "frontend/site_map.html", {"site": site, "page_config": config})
+
+
+@require_safe
+@login_required
+def analysis_report(request, analysis_id: int):
+    """The report of a done analysis as a print-friendly page (its PDF: the API's
+    ``/api/analyses/<id>/report.pdf``). 404 for an analysis that is not done."""
+    from django.http import Http404, HttpResponse
+
+    from risk.exports import report
+
+    analysis = get_object_or_404(Analysis.objects.select_related("site"), pk=analysis_id)
+    if analysis.status != Analysis.Status.DONE:
+        raise Http404(f"Analysis {analysis.pk} is {analysis.status}: no report yet.")
+    page = report.analysis_report_html(
+        analysis=analysis, pdf_url=f"/api/analyses/{analysis.pk}/report.pdf"
+    )
+    return HttpResponse(page.content, content_type=page.media_type)

@@ -54,6 +54,9 @@ step "PostGIS for PostgreSQL $PG_MAJOR, GDAL, GEOS, PROJ"
 GDAL_PKG=$(apt-cache show libgdal32 >/dev/null 2>&1 && echo libgdal32 || echo libgdal-dev)
 apt_install "postgresql-$PG_MAJOR-postgis-3" gdal-bin "$GDAL_PKG" libgeos-c1v5 binutils
 
+step "Pango, HarfBuzz and fonts (WeasyPrint renders the analysis report's PDF)"
+apt_install libpango-1.0-0 libpangoft2-1.0-0 libharfbuzz-subset0 fonts-dejavu-core
+
 step "Redis server"
 command -v redis-server >/dev/null || apt_install redis-server
 

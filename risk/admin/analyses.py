@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from django.contrib import admin
 from django.db.models import Count, Q
+from django.urls import reverse
+from django.utils.html import format_html
 
 from risk.admin.base import ReadOnlyAdmin, progress_bar
 from risk.analyses.models import Analysis, Chunk, Scenario
@@ -63,8 +65,20 @@ class AnalysisAdmin(ReadOnlyAdmin):
         "started",
         "finished",
         "error",
+        "report",
     ]
     fields = readonly_fields
+
+    @admin.display(description="report")
+    def report(self, obj):
+        if obj.status != Status.DONE:
+            return "when the analysis is done"
+        return format_html(
+            '<a href="{}" id="analysis-report-html">Report (print-friendly page)</a> · '
+            '<a href="{}" id="analysis-report-pdf">PDF</a>',
+            reverse("frontend:analysis-report", args=[obj.pk]),
+            f"/api/analyses/{obj.pk}/report.pdf",
+        )
 
     def get_queryset(self, request):
         return (

@@ -4,6 +4,7 @@ and serialize. Permissions: ``EngineerReadAdminWrite`` (settings' default)."""
 from __future__ import annotations
 
 from django.core.exceptions import ValidationError as DjangoValidationError
+from django.http import Http404
 from django.shortcuts import get_object_or_404
 from drf_spectacular.types import OpenApiTypes
 from drf_spectacular.utils import OpenApiParameter, extend_schema, extend_schema_view
@@ -14,9 +15,15 @@ from rest_framework.response import Response
 
 from risk.analyses import selectors as analysis_selectors
 from risk.analyses import services as analysis_services
-from risk.analyses.models import Scenario
-from risk.api import serializers
+from risk.analyses.models import Analysis, Scenario
+from risk.api import renderers, serializers
 from risk.api.authentication import ChallengeMixin
+from risk.exports import names as export_names
+from risk.exports import rasters as export_rasters
+from risk.exports import report as export_report
+from risk.exports import selectors as export_selectors
+from risk.exports import tables as export_tables
+from risk.exports import vectors as export_vectors
 from risk.qra import selectors as qra_selectors
 from risk.sites import services as site_services
 from risk.sites.models import Fence, Site, SourceArea, TrailSection
@@ -61,11 +68,55 @@ def feature_collection(serializer_class, queryset):
     return Response(serializer_class(queryset, many=True).data)
 
 
+def file_response(content: bytes, filename: str) -> Response:
+    """A download: the bytes, passed through the action's file renderer, as an attachment."""
+    return Response(content, headers={"Content-Disposition": export_names.attachment(filename)})
+
+
+def table_file(request, site, stem: str, table: dict) -> Response:
+    if request.accepted_renderer.format == "xlsx":
+        content = export_tables.xlsx_bytes(
+            [(stem, table["columns"], table["rows"])], about=table["about"]
+        )
+    else:
+        content = export_tables.csv_bytes(table["columns"], table["rows"])
+    return file_response(
+        content, export_names.export_filename(site, stem, request.accepted_renderer.format)
+    )
+
+
+def vector_file(request, site, stem: str, layer: dict) -> Response:
+    fmt = request.accepted_renderer.format
+    content = export_vectors.vector_bytes(
+        fmt,
+        layer=stem.replace("-", "_"),
+        geometries_wkb=layer["geometries_wkb"],
+        geometry_type=layer["geometry_type"],
+        epsg=layer["epsg"],
+        fields=layer["fields"],
+        metadata=layer["metadata"],
+    )
+    return file_response(content, export_names.export_filename(site, stem, fmt))
+
+
+SECTION_PARAMETER = OpenApiParameter(
+    "section", OpenApiTypes.INT, description="Only this trail section (its id)"
+)
+
+
+def file_schema(summary: str, media_types: list[str], parameters=()):
+    return extend_schema(
+        summary=summary,
+        parameters=list(parameters),
+        responses={(200, media): OpenApiTypes.BINARY for media in media_types},
+    )
+
+
 @extend_schema_view(
     list=extend_schema(summary="Sites, each with its last analysis and its progress"),
     retrieve=extend_schema(summary="A site, with bounds_wgs84 [[s, w], [n, e]]"),
 )
-class SiteViewSet(ChallengeMixin, viewsets.ReadOnlyModelViewSet):
+class SiteViewSet(ChallengeMixin, renderers.FileErrorsAsJson, viewsets.ReadOnlyModelViewSet):
     """Sites. Created from a DEM by admins (the admin or ``manage.py site_import``)."""
 
     queryset = Site.objects.all()
@@ -225,6 +276,74 @@ class SiteViewSet(ChallengeMixin, viewsets.ReadOnlyModelViewSet):
         )
 
 
+    # --- exports (issue 14): files of the latest done analysis ----------------------------
+    @extend_schema(
+        summary="Every file the site offers (tables, vector layers, scenario rasters, report)",
+        responses=OpenApiTypes.OBJECT,
+    )
+    @action(detail=True)
+    def exports(self, request, pk=None):
+        return Response(export_selectors.export_index(site=self.get_object()))
+
+    @file_schema(
+        "QRA table (thesis table 5.4) per section, configuration and volume class: "
+        "qra-table.csv or qra-table.xlsx",
+        [renderers.CsvRenderer.media_type, renderers.XlsxRenderer.media_type],
+        [SECTION_PARAMETER],
+    )
+    @action(
+        detail=True,
+        url_path="qra-table",
+        renderer_classes=[renderers.CsvRenderer, renderers.XlsxRenderer],
+    )
+    def qra_table(self, request, pk=None, format=None):
+        site = self.get_object()
+        table = export_selectors.qra_table(site=site, section_id=integer(request, "section"))
+        return table_file(request, site, "qra-table", table)
+
+    @file_schema(
+        "F-N curves of the sections in the four configurations: fn-curves.csv",
+        [renderers.CsvRenderer.media_type],
+        [SECTION_PARAMETER],
+    )
+    @action(detail=True, url_path="fn-curves", renderer_classes=[renderers.CsvRenderer])
+    def fn_curves(self, request, pk=None, format=None):
+        site = self.get_object()
+        table = export_selectors.fn_table(site=site, section_id=integer(request, "section"))
+        return table_file(request, site, "fn-curves", table)
+
+    @file_schema(
+        "Trail sections with their risk per configuration: section-risk.gpkg (site CRS) "
+        "or section-risk.geojson (EPSG:4326)",
+        [renderers.GeoPackageRenderer.media_type, renderers.GeoJsonFileRenderer.media_type],
+    )
+    @action(
+        detail=True,
+        url_path="section-risk",
+        renderer_classes=[renderers.GeoPackageRenderer, renderers.GeoJsonFileRenderer],
+    )
+    def section_risk(self, request, pk=None, format=None):
+        site = self.get_object()
+        epsg = 4326 if request.accepted_renderer.format == "geojson" else site.srid
+        layer = export_selectors.sections_with_risk(site=site, epsg=epsg)
+        return vector_file(request, site, "section-risk", layer)
+
+    @file_schema(
+        "Deposit points of every scenario (site CRS): deposit-points.gpkg",
+        [renderers.GeoPackageRenderer.media_type],
+    )
+    @action(
+        detail=True,
+        url_path="deposit-points",
+        renderer_classes=[renderers.GeoPackageRenderer],
+    )
+    def deposit_points(self, request, pk=None, format=None):
+        site = self.get_object()
+        return vector_file(
+            request, site, "deposit-points", export_selectors.deposit_points(site=site)
+        )
+
+
 class _SiteFeatureViewSet(ChallengeMixin, viewsets.ModelViewSet):
     """Features of sites as GeoJSON; ``?site=id`` filters; writes (admins) via the services."""
 
@@ -314,7 +433,7 @@ class SourceAreaViewSet(_SiteFeatureViewSet):
     serializer_class = serializers.SourceAreaSerializer
 
 
-class AnalysisViewSet(ChallengeMixin, viewsets.ReadOnlyModelViewSet):
+class AnalysisViewSet(ChallengeMixin, renderers.FileErrorsAsJson, viewsets.ReadOnlyModelViewSet):
     """Analyses with their progress (chunks done / total)."""
 
     serializer_class = serializers.AnalysisSerializer
@@ -322,14 +441,59 @@ class AnalysisViewSet(ChallengeMixin, viewsets.ReadOnlyModelViewSet):
     def get_queryset(self):
         return analysis_selectors.analyses_with_progress().order_by("-created", "-id")
 
+    @file_schema("The report of a done analysis (PDF): report.pdf", ["application/pdf"])
+    @action(detail=True, renderer_classes=[renderers.PdfRenderer])
+    def report(self, request, pk=None, format=None):
+        analysis = get_object_or_404(Analysis.objects.select_related("site"), pk=pk)
+        try:
+            report = export_report.analysis_report_pdf(analysis=analysis)
+        except DjangoValidationError as exc:
+            raise serializers.django_errors(exc) from exc
+        return file_response(report.content, report.filename)
+
 
 @extend_schema_view(list=extend_schema(parameters=[OpenApiParameter("analysis", OpenApiTypes.INT)]))
 class ScenarioViewSet(
-    ChallengeMixin, mixins.ListModelMixin, mixins.RetrieveModelMixin, viewsets.GenericViewSet
+    ChallengeMixin,
+    renderers.FileErrorsAsJson,
+    mixins.ListModelMixin,
+    mixins.RetrieveModelMixin,
+    viewsets.GenericViewSet,
 ):
     """Scenarios with their progress; ``?analysis=id`` filters."""
 
     serializer_class = serializers.ScenarioSerializer
+
+    @file_schema(
+        "A scenario raster as a GeoTIFF (site CRS, nodata, unit in its metadata): "
+        "rasters/<kind>.tif",
+        [renderers.GeoTiffRenderer.media_type],
+    )
+    @action(
+        detail=True,
+        url_path=r"rasters/(?P<kind>[a-z_]+)",
+        renderer_classes=[renderers.GeoTiffRenderer],
+    )
+    def raster(self, request, pk=None, kind=None, format=None):
+        raster = export_selectors.scenario_raster(scenario_id=int(pk), kind=kind)
+        if raster is None:
+            raise Http404(f"Scenario {pk} has no {kind!r} raster.")
+        scenario = raster.scenario
+        site = scenario.site
+        # through the storage API (FieldFile.open), never a local path
+        with raster.file.open("rb") as source, site.dem.open("rb") as dem:
+            content = export_rasters.geotiff_bytes(
+                source,
+                unit=export_selectors.RASTER_EXPORT_UNITS.get(raster.kind, ""),
+                description=raster.get_kind_display(),
+                tags=export_selectors.raster_tags(raster),
+                dem=dem,
+            )
+        configuration = export_selectors.CONFIGURATION_NAMES[
+            (scenario.fragmentation, scenario.fences)
+        ]
+        stem = f"scenario-{scenario.pk}-{scenario.volume_class.label}-{configuration}-{kind}"
+        return file_response(content, export_names.export_filename(site, stem, "tif"))
 
     def get_queryset(self):
         queryset = Scenario.objects.select_related("volume_class").order_by(

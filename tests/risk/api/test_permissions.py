@@ -17,10 +17,20 @@ pytestmark = pytest.mark.django_db
 
 @pytest.fixture
 def world(site):
+    from risk.models import ScenarioRaster
+
     sections = f.thesis_site(site)
     f.SourceAreaFactory(site=site)
     fence = f.FenceFactory(site=site)
     analysis = f.done_analysis(site, sections)
+    # a raster on the DEM's grid for the raster download (the DEM itself will do)
+    ScenarioRaster.objects.create(
+        scenario=analysis.scenarios.first(),
+        kind="max_energy_kj",
+        file=site.dem.name,
+        min_value=0.0,
+        max_value=1.0,
+    )
     return {
         "site": site.pk,
         "section": sections[0].pk,
@@ -40,6 +50,8 @@ def api_urls(world) -> list[str]:
             continue
         name = pattern.name
         kwargs = {"pk": world[name.split("-")[0]]} if "<pk>" in text or "(?P<pk>" in text else {}
+        if "(?P<kind>" in text:
+            kwargs["kind"] = "max_energy_kj"
         urls.append(reverse(name, kwargs=kwargs))
     return sorted(set(urls))
 

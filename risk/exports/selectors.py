@@ -1,0 +1,558 @@
+"""What each export holds, read through the QRA and analyses selectors (issue 14).
+
+Every export describes the site's latest done analysis, as the map and the API do; the
+geometries are read in the site's SRID (the GeoPackages) or transformed to EPSG:4326 by
+PostGIS (the GeoJSON). Query counts do not grow with the number of sections.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from django.contrib.gis.db.models.functions import AsWKB, Length, Transform
+from django.utils import timezone
+
+from risk.analyses import selectors as analysis_selectors
+from risk.analyses.models import RasterKind, ScenarioRaster
+from risk.exports import tables
+from risk.qra import selectors as qra_selectors
+from risk.qra.assessment import CONFIGURATIONS
+from risk.sites.models import Site
+
+__all__ = [
+    "CONFIGURATION_NAMES",
+    "DEPOSIT_STATUS_NAMES",
+    "RASTER_EXPORT_UNITS",
+    "deposit_points",
+    "export_index",
+    "fn_table",
+    "qra_table",
+    "scenario_raster",
+    "sections_with_risk",
+]
+
+#: (fragmentation, fences) -> the name used in column names and labels.
+CONFIGURATION_NAMES = {
+    (False, False): "unfrag_natural",
+    (True, False): "frag_natural",
+    (False, True): "unfrag_fences",
+    (True, True): "frag_fences",
+}
+CONFIGURATION_LABELS = {
+    (False, False): "Unfragmented, without fences",
+    (True, False): "Fragmental, without fences",
+    (False, True): "Unfragmented, with fences",
+    (True, True): "Fragmental, with fences",
+}
+#: Deposit.status codes, as simulator.result.STATUS_NAMES (not imported here: a web process
+#: does not load the simulator; tests/risk/exports checks that they agree).
+DEPOSIT_STATUS_NAMES = {0: "stopped", 1: "stopped_by_fence", 2: "exited", 3: "limit"}
+#: The unit written into each exported raster (UDUNITS-style; "1" = dimensionless).
+RASTER_EXPORT_UNITS = {
+    RasterKind.PASSAGES: "count",
+    RasterKind.REACH_PROBABILITY: "1",
+    RasterKind.MAX_ENERGY_KJ: "kJ",
+    RasterKind.MAX_HEIGHT_M: "m",
+    RasterKind.DEPOSIT_COUNT: "count",
+    RasterKind.DEPOSIT_VOLUME: "m3",
+}
+
+
+def _about(site: Site, qra: dict) -> list[tuple[str, Any]]:
+    versions = qra["versions"]
+    return [
+        ("site", site.name),
+        ("site id", site.pk),
+        ("CRS of the site", f"EPSG:{site.srid}"),
+        ("analysis", versions["analysis_id"]),
+        ("analysis finished", qra["analysis_finished"]),
+        ("magnitude-frequency table version", versions["mf_table_version"]),
+        ("vulnerability version (sha256)", versions["vulnerability_version"]),
+        ("results out of date (site stale)", qra["stale"]),
+        ("risk unit", qra["unit"]),
+        ("written", timezone.now().isoformat(timespec="seconds")),
+    ]
+
+
+def _assessments(site: Site, with_ci: bool = True) -> list[dict]:
+    return [
+        qra_selectors.site_qra(site=site, fragmentation=fr, fences=fe, with_ci=with_ci)
+        for fr, fe in CONFIGURATIONS
+    ]
+
+
+def qra_table(*, site: Site, section_id: int | None = None) -> dict[str, Any]:
+    """The QRA table of the site (or of one section) in the four configurations:
+    ``{"rows": [...], "about": [(key, value)], "columns": QRA_COLUMNS}``."""
+    assessments = _assessments(site)
+    if section_id is not None:
+        for qra in assessments:
+            qra["sections"] = [s for s in qra["sections"] if s["section_id"] == section_id]
+    classes = {
+        vc.pk: {"lower_m3": vc.lower_m3, "upper_m3": vc.upper_m3}
+        for vc in site.volume_classes.all()
+    }
+    return {
+        "columns": tables.QRA_COLUMNS,
+        "rows": tables.qra_rows(assessments, classes),
+        "about": _about(site, assessments[0]),
+    }
+
+
+def fn_table(*, site: Site, section_id: int | None = None) -> dict[str, Any]:
+    """The F-N curves of the site's sections (or of one) in the four configurations."""
+    sections = None
+    if section_id is not None:
+        sections = list(site.trail_sections.filter(pk=section_id))
+    curves = qra_selectors.site_fn_curves(site=site, sections=sections)
+    return {
+        "columns": tables.FN_COLUMNS,
+        "rows": tables.fn_rows(curves["curves"]),
+        "about": _about(site, curves),
+    }
+
+
+def sections_with_risk(*, site: Site, epsg: int) -> dict[str, Any]:
+    """The trail sections with their risk per configuration, as the columns of a vector
+    file: ``{"geometries_wkb", "fields", "metadata", "epsg"}``; geometries in ``epsg``."""
+    assessments = _assessments(site)
+    sections = list(
+        site.trail_sections.order_by("name", "id").annotate(
+            wkb=AsWKB(Transform("geom", epsg)) if epsg != site.srid else AsWKB("geom"),
+            length=Length("geom"),
+        )
+    )
+    by_config = {
+        (q["configuration"]["fragmentation"], q["configuration"]["fences"]): {
+            s["section_id"]: s for s in q["sections"]
+        }
+        for q in assessments
+    }
+    fields: dict[str, list] = {
+        "section_id": [s.pk for s in sections],
+        "name": [s.name for s in sections],
+        "length_m": [s.length.m for s in sections],
+        "visitors_per_day": [s.visitors_per_day for s in sections],
+        "person_width_m": [s.person_width_m for s in sections],
+        "walking_speed_kmh": [s.walking_speed_kmh for s in sections],
+    }
+    meaning = {
+        "section_id": "id of the trail section",
+        "name": "name of the trail section",
+        "length_m": "length in the site CRS (m)",
+        "visitors_per_day": "visitor flow f_p (persons/day)",
+        "person_width_m": "width of a person l_p (m)",
+        "walking_speed_kmh": "walking speed v_p (km/h)",
+    }
+    for key, name in CONFIGURATION_NAMES.items():
+        entries = by_config[key]
+        label = CONFIGURATION_LABELS[key].lower()
+        for column, source, text in (
+            ("risk", "total_risk", "annual probability of loss of life (1/yr)"),
+            ("ci95_low", "ci_low", "95 % interval, low end (1/yr)"),
+            ("ci95_high", "ci_high", "95 % interval, high end (1/yr)"),
+        ):
+            field = f"{column}_{name}_per_yr"
+            fields[field] = [entries.get(s.pk, {}).get(source) for s in sections]
+            meaning[field] = f"{label}: {text}"
+    for fragmentation, name in ((False, "unfrag"), (True, "frag")):
+        field = f"fence_reduction_{name}_rel"
+        without = by_config[(fragmentation, False)]
+        with_ = by_config[(fragmentation, True)]
+        values = []
+        for s in sections:
+            before = without.get(s.pk, {}).get("total_risk")
+            after = with_.get(s.pk, {}).get("total_risk")
+            values.append((before - after) / before if before and after is not None else None)
+        fields[field] = values
+        meaning[field] = (
+            f"{'fragmental' if fragmentation else 'unfragmented'}: risk reduction bought by "
+            "the fences, (without - with) / without (0..1; negative: the fences add risk)"
+        )
+    header = assessments[0]
+    metadata = {
+        "description": f"Trail sections of {site.name} with their QRA (RockRisk)",
+        "analysis_id": str(header["versions"]["analysis_id"]),
+        "mf_table_version": str(header["versions"]["mf_table_version"]),
+        "vulnerability_version": str(header["versions"]["vulnerability_version"]),
+        "crs": f"EPSG:{epsg}",
+        **{f"column_{k}": v for k, v in meaning.items()},
+    }
+    return {
+        "geometries_wkb": [bytes(s.wkb) for s in sections],
+        "geometry_type": "LineString",
+        "fields": fields,
+        "metadata": metadata,
+        "epsg": epsg,
+    }
+
+
+def deposit_points(*, site: Site) -> dict[str, Any]:
+    """Every stored deposit point of the latest done analysis (the sample the pipeline keeps),
+    all configurations and classes, in the site's SRID, as vector-file columns."""
+    # TODO(issue 14): add each point's ``weight`` (real fragments it stands for) once
+    # Deposit has the field (bounded tracking, ADR 0010).
+    names = (
+        "id",
+        "scenario_id",
+        "scenario__volume_class__label",
+        "scenario__fragmentation",
+        "scenario__fences",
+        "volume_m3",
+        "runout_m",
+        "generation",
+        "status",
+        "release",
+    )
+    columns: dict[str, list] = {name: [] for name in names}
+    geometries: list[bytes] = []
+    for fragmentation, fences in CONFIGURATIONS:
+        rows = (
+            analysis_selectors.deposits(
+                site=site, fragmentation=fragmentation, fences=fences, limit=None
+            )
+            .annotate(wkb=AsWKB("geom"))
+            .values_list("wkb", *names)
+        )
+        for wkb, *values in rows.iterator(chunk_size=5000):
+            geometries.append(bytes(wkb))
+            for name, value in zip(names, values, strict=True):
+                columns[name].append(value)
+    fields = {
+        "deposit_id": columns["id"],
+        "scenario_id": columns["scenario_id"],
+        "volume_class": columns["scenario__volume_class__label"],
+        "fragmentation": [int(v) for v in columns["scenario__fragmentation"]],
+        "fences": [int(v) for v in columns["scenario__fences"]],
+        "volume_m3": columns["volume_m3"],
+        "runout_m": columns["runout_m"],
+        "generation": columns["generation"],
+        "status": columns["status"],
+        "status_name": [DEPOSIT_STATUS_NAMES.get(v, str(v)) for v in columns["status"]],
+        "release": columns["release"],
+    }
+    metadata = {
+        "description": f"Deposit points of {site.name}, latest done analysis (RockRisk)",
+        "crs": f"EPSG:{site.srid}",
+        "column_volume_m3": "volume of the block or fragment (m3)",
+        "column_runout_m": "horizontal distance from the release point (m)",
+        "column_generation": "0 for a released block, +1 per breakage",
+        "column_status": "simulator status code: "
+        + ", ".join(f"{k} {v}" for k, v in DEPOSIT_STATUS_NAMES.items()),
+        "column_fragmentation": "1: fragmental scenario, 0: unfragmented",
+        "column_fences": "1: fences in place, 0: natural state",
+        "column_release": "global release index of the scenario",
+    }
+    return {
+        "geometries_wkb": geometries,
+        "geometry_type": "Point",
+        "fields": fields,
+        "metadata": metadata,
+        "epsg": site.srid,
+    }
+
+
+def scenario_raster(*, scenario_id: int, kind: str) -> ScenarioRaster | None:
+    """A stored scenario raster with its scenario, class, analysis and site (one query)."""
+    return (
+        ScenarioRaster.objects.select_related(
+            "scenario__site", "scenario__volume_class", "scenario__analysis"
+        )
+        .filter(scenario_id=scenario_id, kind=kind)
+        .first()
+    )
+
+
+def raster_tags(raster: ScenarioRaster) -> dict[str, Any]:
+    scenario = raster.scenario
+    return {
+        "SITE": scenario.site.name,
+        "KIND": raster.kind,
+        "DESCRIPTION": raster.get_kind_display(),
+        "ANALYSIS_ID": scenario.analysis_id,
+        "SCENARIO_ID": scenario.pk,
+        "VOLUME_CLASS": scenario.volume_class.label,
+        "FRAGMENTATION": int(scenario.fragmentation),
+        "FENCES": int(scenario.fences),
+        "N_RELEASES": scenario.n_releases,
+        "INPUT_FINGERPRINT": scenario.input_fingerprint,
+        "SOFTWARE": "RockRisk",
+    }
+
+
+def export_index(*, site: Site) -> dict[str, Any]:
+    """Every file the site offers (the latest done analysis): the map's download menu."""
+    analysis = analysis_selectors.latest_done_analysis(site=site)
+    api = f"/api/sites/{site.pk}"
+    files = [
+        {
+            "name": "qra-table",
+            "format": "csv",
+            "url": f"{api}/qra-table.csv",
+            "label": "QRA table per section and configuration (CSV)",
+        },
+        {
+            "name": "qra-table",
+            "format": "xlsx",
+            "url": f"{api}/qra-table.xlsx",
+            "label": "QRA table per section and configuration (XLSX)",
+        },
+        {
+            "name": "section-risk",
+            "format": "gpkg",
+            "url": f"{api}/section-risk.gpkg",
+            "label": f"Sections with their risk (GeoPackage, EPSG:{site.srid})",
+        },
+        {
+            "name": "section-risk",
+            "format": "geojson",
+            "url": f"{api}/section-risk.geojson",
+            "label": "Sections with their risk (GeoJSON, EPSG:4326)",
+        },
+        {
+            "name": "deposit-points",
+            "format": "gpkg",
+            "url": f"{api}/deposit-points.gpkg",
+            "label": f"Deposit points (GeoPackage, EPSG:{site.srid})",
+        },
+        {
+            "name": "fn-curves",
+            "format": "csv",
+            "url": f"{api}/fn-curves.csv",
+            "label": "F-N curves of every section (CSV)",
+        },
+    ]
+    rasters = []
+    if analysis is not None:
+        scenarios = analysis_selectors.scenarios_of(site=site, analysis=analysis)
+        for scenario in scenarios.prefetch_related("rasters"):
+            for raster in sorted(scenario.rasters.all(), key=lambda r: r.kind):
+                rasters.append(
+                    {
+                        "scenario_id": scenario.pk,
+                        "volume_class": scenario.volume_class_id,
+                        "volume_class_label": scenario.volume_class.label,
+                        "fragmentation": scenario.fragmentation,
+                        "fences": scenario.fences,
+                        "kind": raster.kind,
+                        "label": raster.get_kind_display(),
+                        "unit": RASTER_EXPORT_UNITS.get(raster.kind, ""),
+                        "url": f"/api/scenarios/{scenario.pk}/rasters/{raster.kind}.tif",
+                    }
+                )
+    return {
+        "site_id": site.pk,
+        "analysis_id": analysis.pk if analysis else None,
+        "report": {
+            "html": f"/analyses/{analysis.pk}/report/" if analysis else None,
+            "pdf": f"/api/analyses/{analysis.pk}/report.pdf" if analysis else None,
+        },
+        "files": files if analysis else [],
+        "rasters": rasters,
+    }
+
+
+# --------------------------------------------------------------------------------------------
+# The report of an analysis
+# --------------------------------------------------------------------------------------------
+#: The longest side (px) of the DEM and raster grids read for the report's maps.
+REPORT_GRID_PX = 700
+
+
+def _read_grid(field_file, shape: tuple[int, int] | None = None):
+    """(array with NaN at nodata, (rows, cols) read) of a stored one-band GeoTIFF, read
+    through the storage API and decimated to at most REPORT_GRID_PX on its longest side."""
+    import numpy as np
+    import rasterio
+    from rasterio.enums import Resampling
+
+    with field_file.open("rb") as handle, rasterio.open(handle) as src:
+        if shape is None:
+            scale = max(src.width, src.height) / REPORT_GRID_PX
+            shape = (
+                max(2, round(src.height / max(scale, 1))),
+                max(2, round(src.width / max(scale, 1))),
+            )
+        # average: the DEM's shading and the maps' values (the largest of a block would be
+        # better for the rasters, but GDAL reads decimate only by average or sampling)
+        data = src.read(1, out_shape=shape, masked=True, resampling=Resampling.average)
+        return np.ma.filled(data.astype("float64"), np.nan), shape
+
+
+def _lines(geom) -> list[list[tuple[float, float]]]:
+    if geom.geom_type == "Polygon":
+        return [list(geom.exterior_ring.coords)]
+    if geom.geom_type == "MultiPolygon":
+        return [list(p.exterior_ring.coords) for p in geom]
+    if geom.geom_type == "Point":
+        x, y = geom.coords
+        r = 3.0
+        return [[(x - r, y - r), (x + r, y - r), (x + r, y + r), (x - r, y + r), (x - r, y - r)]]
+    return [list(geom.coords)]
+
+
+def analysis_report(*, analysis) -> dict[str, Any]:
+    """Everything the report of a done ``analysis`` shows (``risk.exports.report``
+    renders it): the site, the inputs with their versions, the QRA of the four
+    configurations (thesis table 5.4), the fences' risk reduction, the F-N curves, the
+    scenarios (their fingerprints and simulator mode), the calibration state, and the grids
+    of the maps (hillshade, reach probability and energy envelopes over the classes).
+
+    The QRA uses the analysis's simulations with the magnitude-frequency table and the
+    vulnerabilities in force now, as the map does (``versions`` says which)."""
+    import numpy as np
+
+    from risk.calibration.models import CalibrationRun
+    from risk.inventory.models import Inventory, MagnitudeFrequencyFit
+
+    site = analysis.site
+    assessments = {
+        (fr, fe): qra_selectors.site_qra(site=site, fragmentation=fr, fences=fe, analysis=analysis)
+        for fr, fe in CONFIGURATIONS
+    }
+    header = assessments[(False, False)]
+    reductions = {
+        fr: qra_selectors.fence_reduction(site=site, fragmentation=fr, analysis=analysis)
+        for fr in (False, True)
+    }
+    fn = qra_selectors.site_fn_curves(site=site, analysis=analysis)
+    classes = list(site.volume_classes.order_by("order"))
+    active = site.mf_tables.filter(is_active=True).first()
+    frequencies = (
+        {r.volume_class_id: r.annual_frequency for r in active.rows.all()} if active else {}
+    )
+    scenarios = list(
+        analysis_selectors.scenarios_of(site=site, analysis=analysis).prefetch_related("rasters")
+    )
+    parameters = scenarios[0].parameters if scenarios else {}
+    scenario_rows = [
+        {
+            "id": s.pk,
+            "volume_class": s.volume_class.label,
+            "configuration": CONFIGURATION_LABELS[(s.fragmentation, s.fences)],
+            "n_releases": s.n_releases,
+            "chunks": s.chunks_total,
+            "seed": s.seed,
+            "status": s.status,
+            "elapsed_s": s.elapsed_s,
+            # TODO(issue 14): Scenario.tracking once the field exists; until then the
+            # parameters' key, else the simulator's default (ADR 0010).
+            "tracking": (s.parameters or {}).get("tracking") or "bounded (default)",
+            "input_fingerprint": s.input_fingerprint,
+            "reused_from": s.reused_from_id,
+        }
+        for s in scenarios
+    ]
+    # the grids of the maps: the DEM's hillshade, and per configuration the envelope (cell
+    # maximum) over the volume classes of the reach probability and of the energy
+    elevation, shape = _read_grid(site.dem)
+    xmin, ymin, xmax, ymax = site.extent.extent
+    cell = max((xmax - xmin) / shape[1], (ymax - ymin) / shape[0])
+    envelopes: dict[str, dict[tuple[bool, bool], Any]] = {
+        RasterKind.REACH_PROBABILITY: {},
+        RasterKind.MAX_ENERGY_KJ: {},
+    }
+    raster_names = []
+    for s in scenarios:
+        for raster in s.rasters.all():
+            if raster.kind not in envelopes:
+                continue
+            grid, _ = _read_grid(raster.file, shape)
+            raster_names.append(raster.file.name)
+            key = (s.fragmentation, s.fences)
+            held = envelopes[raster.kind].get(key)
+            envelopes[raster.kind][key] = grid if held is None else np.fmax(held, grid)
+    calibration = CalibrationRun.objects.filter(site=site).order_by("-created", "-id").first()
+    inventories = [
+        {
+            "name": i.name,
+            "period": f"{i.observation_start} .. {i.observation_end}",
+            "events": i.events.count(),
+            "accepted": i.accepted_at,
+        }
+        for i in Inventory.objects.filter(site=site, accepted=True).order_by("name")
+    ]
+    fits = [
+        {
+            "id": fit.pk,
+            "b": fit.b,
+            "b_standard_error": fit.b_standard_error,
+            "n_events": fit.n_events,
+            "accepted_table": fit.accepted_table.version if fit.accepted_table else None,
+        }
+        for fit in MagnitudeFrequencyFit.objects.filter(site=site)
+        .select_related("accepted_table")
+        .order_by("-created")[:5]
+    ]
+    return {
+        "site": {
+            "id": site.pk,
+            "name": site.name,
+            "slug": site.slug,
+            "srid": site.srid,
+            "cell_size": site.cell_size,
+            "width": site.width,
+            "height": site.height,
+            "extent": [xmin, ymin, xmax, ymax],
+            "is_synthetic": site.is_synthetic,
+            "stale": site.stale,
+            "stale_reasons": site.stale_reasons[-5:],
+        },
+        "analysis": {
+            "id": analysis.pk,
+            "status": analysis.status,
+            "trigger": analysis.trigger,
+            "created": analysis.created,
+            "finished": analysis.finished,
+            "requested_by": str(analysis.requested_by) if analysis.requested_by else "",
+            "mf_table_requested": analysis.mf_table.version if analysis.mf_table else None,
+            "vulnerability_requested": analysis.vulnerability_version,
+            "is_latest": analysis.pk
+            == (latest.pk if (latest := site.analyses.latest_done()) else None),
+        },
+        "versions": header["versions"] | {"unit": header["unit"]},
+        "classes": [
+            {
+                "id": vc.pk,
+                "label": vc.label,
+                "lower_m3": vc.lower_m3,
+                "upper_m3": vc.upper_m3,
+                "representative_volumes": vc.representative_volumes,
+                "annual_frequency": frequencies.get(vc.pk),
+            }
+            for vc in classes
+        ],
+        "mf_table": {"version": active.version, "note": active.note} if active else None,
+        "inventories": inventories,
+        "fits": fits,
+        "parameters": parameters,
+        "site_parameters": site.parameters,
+        "assessments": assessments,
+        "reductions": reductions,
+        "fn_curves": fn["curves"],
+        "scenarios": scenario_rows,
+        "calibration": (
+            {
+                "name": calibration.name,
+                "status": calibration.status,
+                "n_evaluations": calibration.n_evaluations,
+                "best_objective": calibration.best_objective,
+                "best_epsilons": calibration.best_epsilons,
+                "best_parameters": calibration.best_parameters,
+                "finished": calibration.finished,
+            }
+            if calibration
+            else None
+        ),
+        "geometry": {
+            "sections": {s.pk: list(s.geom.coords) for s in site.trail_sections.all()},
+            "fences": [list(f.geom.coords) for f in site.fences.all()],
+            "sources": [line for s in site.source_areas.all() for line in _lines(s.geom)],
+        },
+        "grids": {
+            "elevation": elevation,
+            "cell_size": cell,
+            "envelopes": envelopes,
+            "raster_names": sorted(raster_names),
+        },
+    }

@@ -1,0 +1,210 @@
+"""The QRA table and the F-N data as rows, and their CSV and XLSX files (pure, no Django).
+
+One row per section x configuration x volume class, plus a section total per configuration
+and a site total per configuration: the numbers of thesis table 5.4 (N_i, V, P(X:D), P(T:X),
+risk) with their 95 % intervals. Column names carry their units; the XLSX adds a sheet that
+describes every column and the versions the numbers came from.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+__all__ = [
+    "FN_COLUMNS",
+    "QRA_COLUMNS",
+    "TableColumn",
+    "csv_bytes",
+    "fn_rows",
+    "qra_rows",
+    "xlsx_bytes",
+]
+
+
+@dataclass(frozen=True)
+class TableColumn:
+    """A column: its machine name (units in it), a short header and what it means."""
+
+    name: str
+    header: str
+    meaning: str
+
+
+QRA_COLUMNS: tuple[TableColumn, ...] = (
+    TableColumn("row", "row", "'class', 'section total' or 'site total'"),
+    TableColumn("section_id", "section id", "Id of the trail section (empty for the site)"),
+    TableColumn("section", "section", "Name of the trail section"),
+    TableColumn("fragmentation", "fragmentation", "1: fragmental rockfalls, 0: unfragmented"),
+    TableColumn("fences", "fences", "1: with the fences in place, 0: natural state"),
+    TableColumn("volume_class", "class", "Volume class label (m3)"),
+    TableColumn("class_lower_m3", "lower (m3)", "Lower bound of the class (m3)"),
+    TableColumn("class_upper_m3", "upper (m3)", "Upper bound of the class (m3); empty = open"),
+    TableColumn("n_i_events_per_yr", "N_i (/yr)", "Annual frequency of events of the class"),
+    TableColumn("v", "V", "Vulnerability: probability of death of a person hit (0..1)"),
+    TableColumn("p_x_d", "P(X:D)", "Probability that an event reaches the section (0..1)"),
+    TableColumn("p_t_x", "P(T:X)", "Probability that a person is in the affected strip (0..1)"),
+    TableColumn("risk_per_yr", "risk (/yr)", "Annual probability of loss of life"),
+    TableColumn("ci95_low_per_yr", "95 % CI low (/yr)", "Bootstrap over the chunks, low end"),
+    TableColumn("ci95_high_per_yr", "95 % CI high (/yr)", "Bootstrap over the chunks, high end"),
+    TableColumn("n_releases", "releases", "Simulated releases behind P(X:D)"),
+    TableColumn("expected_fatalities_per_yr", "E[fatalities] (/yr)", "Expected deaths per year"),
+)
+
+FN_COLUMNS: tuple[TableColumn, ...] = (
+    TableColumn("section_id", "section id", "Id of the trail section"),
+    TableColumn("section", "section", "Name of the trail section"),
+    TableColumn("fragmentation", "fragmentation", "1: fragmental rockfalls, 0: unfragmented"),
+    TableColumn("fences", "fences", "1: with the fences in place, 0: natural state"),
+    TableColumn("n_fatalities", "N", "Number of fatalities N (persons)"),
+    TableColumn(
+        "f_events_per_yr", "F(>= N) (/yr)", "Annual frequency of events with N or more deaths"
+    ),
+)
+
+
+def _flag(value: bool) -> int:
+    return 1 if value else 0
+
+
+def qra_rows(
+    assessments: Iterable[Mapping[str, Any]], classes: Mapping[int, Mapping[str, Any]]
+) -> list[dict[str, Any]]:
+    """The rows of :data:`QRA_COLUMNS` from site QRA responses (one per configuration,
+    ``risk.qra.selectors.site_qra``); ``classes`` maps a volume class id to its
+    ``lower_m3`` / ``upper_m3`` (m3)."""
+    rows: list[dict[str, Any]] = []
+    for qra in assessments:
+        config = qra["configuration"]
+        flags = {
+            "fragmentation": _flag(config["fragmentation"]),
+            "fences": _flag(config["fences"]),
+        }
+        for section in qra["sections"]:
+            where = {"section_id": section["section_id"], "section": section["name"]}
+            for item in section["classes"]:
+                bounds = classes.get(item["volume_class"], {})
+                rows.append(
+                    {
+                        "row": "class",
+                        **where,
+                        **flags,
+                        "volume_class": item["label"],
+                        "class_lower_m3": bounds.get("lower_m3"),
+                        "class_upper_m3": bounds.get("upper_m3"),
+                        "n_i_events_per_yr": item["annual_frequency"],
+                        "v": item["vulnerability"],
+                        "p_x_d": item["reach_probability"],
+                        "p_t_x": item["exposure"],
+                        "risk_per_yr": item["risk"],
+                        "ci95_low_per_yr": item["ci_low"],
+                        "ci95_high_per_yr": item["ci_high"],
+                        "n_releases": item["n_releases"],
+                    }
+                )
+            rows.append(
+                {
+                    "row": "section total",
+                    **where,
+                    **flags,
+                    "volume_class": "all",
+                    "risk_per_yr": section["total_risk"],
+                    "ci95_low_per_yr": section["ci_low"],
+                    "ci95_high_per_yr": section["ci_high"],
+                    "expected_fatalities_per_yr": section["expected_fatalities"],
+                }
+            )
+        if "total_risk" in qra and len(qra["sections"]) > 1:
+            rows.append(
+                {
+                    "row": "site total",
+                    "section": "all sections (sum)",
+                    **flags,
+                    "volume_class": "all",
+                    "risk_per_yr": qra["total_risk"],
+                    "ci95_low_per_yr": qra.get("ci_low"),
+                    "ci95_high_per_yr": qra.get("ci_high"),
+                }
+            )
+    return rows
+
+
+def fn_rows(curves: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """The rows of :data:`FN_COLUMNS` from ``risk.qra.selectors.site_fn_curves``'s curves."""
+    rows = []
+    for curve in curves:
+        config = curve["configuration"]
+        for point in curve["fn_curve"]:
+            rows.append(
+                {
+                    "section_id": curve["section_id"],
+                    "section": curve["name"],
+                    "fragmentation": _flag(config["fragmentation"]),
+                    "fences": _flag(config["fences"]),
+                    "n_fatalities": point["fatalities"],
+                    "f_events_per_yr": point["annual_frequency"],
+                }
+            )
+    return rows
+
+
+def _cell(value: Any) -> Any:
+    return "" if value is None else value
+
+
+def csv_bytes(columns: Sequence[TableColumn], rows: Iterable[Mapping[str, Any]]) -> bytes:
+    """UTF-8 CSV (comma, a header of the machine names; numbers in full precision)."""
+    out = io.StringIO()
+    writer = csv.writer(out, lineterminator="\n")
+    writer.writerow([c.name for c in columns])
+    for row in rows:
+        writer.writerow([_cell(row.get(c.name)) for c in columns])
+    return out.getvalue().encode("utf-8")
+
+
+def xlsx_bytes(
+    sheets: Sequence[tuple[str, Sequence[TableColumn], Iterable[Mapping[str, Any]]]],
+    about: Sequence[tuple[str, Any]] = (),
+) -> bytes:
+    """An XLSX workbook (openpyxl): one sheet per ``(title, columns, rows)``, each with its
+    header frozen and filterable, then an "About" sheet: ``about`` (key, value) pairs and the
+    meaning of every column."""
+    from openpyxl import Workbook
+    from openpyxl.styles import Font
+
+    workbook = Workbook()
+    workbook.remove(workbook.active)
+    bold = Font(bold=True)
+    for title, columns, rows in sheets:
+        sheet = workbook.create_sheet(title[:31])
+        sheet.append([c.name for c in columns])
+        for cell in sheet[1]:
+            cell.font = bold
+        for row in rows:
+            sheet.append([row.get(c.name) for c in columns])
+        sheet.freeze_panes = "A2"
+        sheet.auto_filter.ref = sheet.dimensions
+        for index, column in enumerate(columns, start=1):
+            letter = sheet.cell(row=1, column=index).column_letter
+            sheet.column_dimensions[letter].width = max(10, min(28, len(column.name) + 2))
+    info = workbook.create_sheet("About")
+    for key, value in about:
+        info.append([key, "" if value is None else str(value)])
+    info.append([])
+    info.append(["column", "header", "meaning"])
+    for cell in info[info.max_row]:
+        cell.font = bold
+    seen = set()
+    for _title, columns, _rows in sheets:
+        for c in columns:
+            if c.name not in seen:
+                seen.add(c.name)
+                info.append([c.name, c.header, c.meaning])
+    info.column_dimensions["A"].width = 30
+    info.column_dimensions["C"].width = 70
+    out = io.BytesIO()
+    workbook.save(out)
+    return out.getvalue()

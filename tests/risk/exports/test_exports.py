@@ -1,0 +1,309 @@
+"""The exports of issue 14 read back with the libraries a GIS and a spreadsheet use: CSV,
+XLSX (openpyxl), GeoPackage and GeoJSON (pyogrio), GeoTIFF (rasterio), against the API's
+numbers; and the safe file names."""
+
+from __future__ import annotations
+
+import csv
+import io
+
+import numpy as np
+import pytest
+
+from tests.frontend.conftest import CLASSES, SRID, build_analysed_site
+
+pytestmark = pytest.mark.django_db
+
+
+@pytest.fixture
+def analysed(media_root, tmp_path):
+    return build_analysed_site(tmp_path)
+
+
+@pytest.fixture
+def client(engineer_client):
+    return engineer_client
+
+
+def _download(client, url: str, media_type: str):
+    response = client.get(url)
+    assert response.status_code == 200, (url, response.content[:300])
+    assert response["Content-Type"].startswith(media_type), response["Content-Type"]
+    disposition = response["Content-Disposition"]
+    assert disposition.startswith('attachment; filename="testhang-'), disposition
+    return response.content, disposition.split('filename="', 1)[1].rstrip('"')
+
+
+def _qra(client, site, fragmentation, fences):
+    return client.get(
+        f"/api/sites/{site.pk}/qra/?fragmentation={int(fragmentation)}&fences={int(fences)}"
+    ).json()
+
+
+def test_qra_table_csv_has_every_section_configuration_and_class(client, analysed):
+    site = analysed.site
+    content, name = _download(client, f"/api/sites/{site.pk}/qra-table.csv", "text/csv")
+    assert name == "testhang-qra-table.csv"
+    rows = list(csv.DictReader(io.StringIO(content.decode())))
+    n_sections = len(analysed.sections)
+    assert len(rows) == 4 * (n_sections * len(CLASSES) + n_sections + 1)
+    assert {"n_i_events_per_yr", "v", "p_x_d", "p_t_x", "risk_per_yr"} <= set(rows[0])
+    for fragmentation in (False, True):
+        for fences in (False, True):
+            qra = _qra(client, site, fragmentation, fences)
+            mine = [
+                r
+                for r in rows
+                if r["fragmentation"] == str(int(fragmentation)) and r["fences"] == str(int(fences))
+            ]
+            site_total = next(r for r in mine if r["row"] == "site total")
+            assert float(site_total["risk_per_yr"]) == pytest.approx(qra["total_risk"], rel=1e-12)
+            assert float(site_total["ci95_low_per_yr"]) == pytest.approx(qra["ci_low"])
+            for section in qra["sections"]:
+                total = next(
+                    r
+                    for r in mine
+                    if r["row"] == "section total" and r["section_id"] == str(section["section_id"])
+                )
+                assert float(total["risk_per_yr"]) == pytest.approx(
+                    section["total_risk"], rel=1e-12
+                )
+                for item in section["classes"]:
+                    row = next(
+                        r
+                        for r in mine
+                        if r["row"] == "class"
+                        and r["section_id"] == str(section["section_id"])
+                        and r["volume_class"] == item["label"]
+                    )
+                    assert float(row["p_x_d"]) == pytest.approx(item["reach_probability"])
+                    assert float(row["p_t_x"]) == pytest.approx(item["exposure"])
+                    assert float(row["risk_per_yr"]) == pytest.approx(item["risk"], rel=1e-12)
+                    assert float(row["n_i_events_per_yr"]) == item["annual_frequency"]
+
+
+def test_qra_table_of_one_section_and_the_xlsx(client, analysed):
+    from openpyxl import load_workbook
+
+    site, section = analysed.site, analysed.sections[0]
+    content, _ = _download(
+        client, f"/api/sites/{site.pk}/qra-table.csv?section={section.pk}", "text/csv"
+    )
+    rows = list(csv.DictReader(io.StringIO(content.decode())))
+    assert {r["section_id"] for r in rows} == {str(section.pk)}
+    assert len(rows) == 4 * (len(CLASSES) + 1)
+    content, name = _download(
+        client,
+        f"/api/sites/{site.pk}/qra-table.xlsx",
+        "application/vnd.openxmlformats-officedocument.spreadsheetml.sheet",
+    )
+    assert name.endswith(".xlsx")
+    workbook = load_workbook(io.BytesIO(content))
+    assert workbook.sheetnames == ["qra-table", "About"]
+    sheet = workbook["qra-table"]
+    header = [c.value for c in sheet[1]]
+    assert header[:3] == ["row", "section_id", "section"] and "risk_per_yr" in header
+    csv_all = list(
+        csv.DictReader(
+            io.StringIO(client.get(f"/api/sites/{site.pk}/qra-table.csv").content.decode())
+        )
+    )
+    assert sheet.max_row - 1 == len(csv_all)
+    risk = header.index("risk_per_yr")
+    assert [r[risk].value for r in sheet.iter_rows(min_row=2)] == pytest.approx(
+        [float(r["risk_per_yr"]) for r in csv_all]
+    )
+    about = {r[0].value: r[1].value for r in workbook["About"].iter_rows() if r[0].value}
+    assert about["CRS of the site"] == f"EPSG:{SRID}"
+    assert about["analysis"] == str(analysed.analysis.pk)
+    assert "Annual probability of loss of life" in {
+        r[2].value for r in workbook["About"].iter_rows()
+    }
+
+
+@pytest.mark.parametrize(("fmt", "epsg"), [("gpkg", SRID), ("geojson", 4326)])
+def test_sections_with_their_risk_open_with_their_crs(client, analysed, tmp_path, fmt, epsg):
+    import pyogrio
+    from pyogrio.raw import read
+
+    site = analysed.site
+    media = "application/geopackage+sqlite3" if fmt == "gpkg" else "application/geo+json"
+    content, name = _download(client, f"/api/sites/{site.pk}/section-risk.{fmt}", media)
+    path = tmp_path / name
+    path.write_bytes(content)
+    info = pyogrio.read_info(path)
+    assert info["crs"] == f"EPSG:{epsg}"
+    assert info["features"] == len(analysed.sections)
+    assert info["geometry_type"] == "LineString"
+    meta, _fids, geometries, values = read(path)
+    fields = dict(zip(meta["fields"], values, strict=True))
+    by_id = dict(zip(fields["section_id"], range(len(geometries)), strict=True))
+    for fragmentation, fences, key in (
+        (False, False, "unfrag_natural"),
+        (True, False, "frag_natural"),
+        (False, True, "unfrag_fences"),
+        (True, True, "frag_fences"),
+    ):
+        for section in _qra(client, site, fragmentation, fences)["sections"]:
+            i = by_id[section["section_id"]]
+            assert fields[f"risk_{key}_per_yr"][i] == pytest.approx(section["total_risk"])
+            assert fields[f"ci95_high_{key}_per_yr"][i] == pytest.approx(section["ci_high"])
+    lengths = {s.pk: s.geom.length for s in analysed.sections}
+    for section_id, i in by_id.items():
+        assert fields["length_m"][i] == pytest.approx(lengths[section_id])
+    if fmt == "gpkg":
+        assert "column_risk_frag_fences_per_yr" in info["layer_metadata"]
+        first = analysed.sections[0]
+        x0, y0 = first.geom.coords[0]
+        from django.contrib.gis.geos import GEOSGeometry
+
+        line = GEOSGeometry(memoryview(geometries[by_id[first.pk]]))
+        assert line.coords[0] == pytest.approx((x0, y0))
+    else:
+        lon, lat = _first_lonlat(content)
+        assert 7.0 < lon < 8.0 and 46.5 < lat < 47.5  # EPSG:2056 near Bern, lon/lat order
+
+
+def _first_lonlat(content: bytes):
+    import json
+
+    feature = json.loads(content)["features"][0]
+    return feature["geometry"]["coordinates"][0]
+
+
+def test_deposit_points_geopackage(client, analysed, tmp_path):
+    import pyogrio
+    from pyogrio.raw import read
+
+    from risk.models import Deposit
+
+    site = analysed.site
+    content, name = _download(
+        client, f"/api/sites/{site.pk}/deposit-points.gpkg", "application/geopackage+sqlite3"
+    )
+    path = tmp_path / name
+    path.write_bytes(content)
+    info = pyogrio.read_info(path)
+    assert info["crs"] == f"EPSG:{SRID}" and info["geometry_type"] == "Point"
+    assert info["features"] == Deposit.objects.filter(scenario__analysis=analysed.analysis).count()
+    meta, _fids, _geoms, values = read(path)
+    fields = dict(zip(meta["fields"], values, strict=True))
+    stored = {d.pk: d for d in Deposit.objects.all()}
+    for deposit_id, volume, runout in zip(
+        fields["deposit_id"][:50], fields["volume_m3"][:50], fields["runout_m"][:50], strict=True
+    ):
+        assert volume == pytest.approx(stored[deposit_id].volume_m3)
+        assert runout == pytest.approx(stored[deposit_id].runout_m)
+    assert set(fields["status_name"]) == {"stopped"}
+    assert "column_volume_m3" in info["layer_metadata"]
+
+
+def test_deposit_status_names_agree_with_the_simulator():
+    from risk.exports.selectors import DEPOSIT_STATUS_NAMES
+    from simulator import STATUS_NAMES
+
+    assert DEPOSIT_STATUS_NAMES == STATUS_NAMES
+
+
+def test_fn_curves_csv_against_the_section_api(client, analysed):
+    site, section = analysed.site, analysed.sections[0]
+    content, _ = _download(client, f"/api/sites/{site.pk}/fn-curves.csv", "text/csv")
+    rows = list(csv.DictReader(io.StringIO(content.decode())))
+    assert {r["section_id"] for r in rows} == {str(s.pk) for s in analysed.sections}
+    api = client.get(f"/api/sections/{section.pk}/qra/").json()
+    for entry in api["configurations"]:
+        config = entry["configuration"]
+        mine = [
+            r
+            for r in rows
+            if r["section_id"] == str(section.pk)
+            and r["fragmentation"] == str(int(config["fragmentation"]))
+            and r["fences"] == str(int(config["fences"]))
+        ]
+        assert [int(r["n_fatalities"]) for r in mine] == [
+            p["fatalities"] for p in entry["fn_curve"]
+        ]
+        assert [float(r["f_events_per_yr"]) for r in mine] == pytest.approx(
+            [p["annual_frequency"] for p in entry["fn_curve"]]
+        )
+
+
+def test_every_scenario_raster_is_a_geotiff_with_crs_nodata_and_unit(client, analysed):
+    import rasterio
+    from rasterio.io import MemoryFile
+
+    from risk.exports.rasters import NODATA
+
+    index = client.get(f"/api/sites/{analysed.site.pk}/exports/").json()
+    assert len(index["rasters"]) == len(analysed.scenarios) * 3
+    units = {"max_energy_kj": "kJ", "passages": "count", "reach_probability": "1"}
+    for entry in index["rasters"]:
+        content, name = _download(client, entry["url"], "image/tiff")
+        assert name.endswith(f"-{entry['kind'].replace('_', '-')}.tif") or name.endswith(".tif")
+        from risk.models import ScenarioRaster
+
+        stored = ScenarioRaster.objects.get(scenario_id=entry["scenario_id"], kind=entry["kind"])
+        with MemoryFile(content) as memory, memory.open() as src:
+            assert src.crs.to_epsg() == SRID
+            assert src.nodata == NODATA
+            assert src.units == (units[entry["kind"]],)
+            assert src.tags(1)["UNIT"] == units[entry["kind"]]
+            assert src.tags()["SCENARIO_ID"] == str(entry["scenario_id"])
+            exported = src.read(1)
+            with rasterio.open(stored.file.path) as original:
+                values = original.read(1)
+                assert src.transform == original.transform
+            valid = exported != NODATA
+            assert valid.all()  # the synthetic DEM has no nodata
+            np.testing.assert_array_equal(exported[valid], values[valid])
+
+
+def test_a_raster_over_dem_nodata_is_nodata(client, media_root, tmp_path):
+    """Cells where the DEM has no elevation are nodata in the export."""
+    import rasterio
+    from rasterio.io import MemoryFile
+
+    from risk.exports.rasters import NODATA, geotiff_bytes
+    from tests.frontend.conftest import dem_array, write_geotiff
+
+    dem = dem_array()
+    dem[:10, :10] = -9999.0
+    dem_path = write_geotiff(tmp_path / "dem.tif", dem)
+    raster_path = write_geotiff(tmp_path / "r.tif", np.ones_like(dem), nodata=None)
+    with open(raster_path, "rb") as source, open(dem_path, "rb") as grid:
+        content = geotiff_bytes(source, unit="kJ", description="d", tags={"A": 1}, dem=grid)
+    with MemoryFile(content) as memory, memory.open() as src:
+        data = src.read(1)
+    assert (data[:10, :10] == NODATA).all() and (data[10:, 10:] == 1).all()
+    assert rasterio  # imported for MemoryFile's driver registration
+
+
+def test_missing_raster_and_unknown_format_answer_in_json(client, analysed):
+    scenario = analysed.scenarios[0]
+    response = client.get(f"/api/scenarios/{scenario.pk}/rasters/deposit_volume.tif")
+    assert response.status_code == 404
+    assert response["Content-Type"].startswith("application/json")
+    assert client.get(f"/api/sites/{analysed.site.pk}/qra-table.pdf").status_code == 404
+
+
+def test_anonymous_downloads_get_401(analysed):
+    from django.test import Client
+
+    response = Client().get(f"/api/sites/{analysed.site.pk}/qra-table.csv")
+    assert response.status_code == 401 and response["Content-Type"].startswith("application/json")
+
+
+@pytest.mark.parametrize(
+    ("slug", "expected"),
+    [
+        ("../../etc/passwd", "etcpasswd-qra-table.csv"),
+        ('a"; filename=x.exe', "a-filenamexexe-qra-table.csv"),
+        ("", "site-qra-table.csv"),
+    ],
+)
+def test_export_names_are_safe(slug, expected):
+    from types import SimpleNamespace
+
+    from risk.exports.names import export_filename
+
+    assert export_filename(SimpleNamespace(slug=slug, name=""), "qra-table", "csv") == expected
