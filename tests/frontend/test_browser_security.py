@@ -356,7 +356,21 @@ def test_no_page_requests_another_host(new_page, live_server, analysed, superuse
     page.wait_for_selector(".opblock-summary")
     page.goto(f"{live_server.url}/admin/")
     page.wait_for_selector("#content-main")
+    # issue 14: the report page, the admin analysis page that links it, and the downloads
+    page.goto(f"{live_server.url}/admin/risk/analysis/{analysed.analysis.pk}/change/")
+    page.wait_for_selector("#analysis-report-html")
+    page.locator("#analysis-report-html").click()
+    page.wait_for_selector("#figure-energy img")
+    with page.expect_download():
+        page.locator("#report-pdf").click()
+    page.goto(f"{live_server.url}/sites/{analysed.site.pk}/")
+    page.wait_for_selector("#downloads-list a[data-export]")
+    for link in page.locator("#downloads-list a[download]").all():
+        with page.expect_download():
+            link.click()
     paths = {urlsplit(url).path for url in log.requests}
+    assert f"/analyses/{analysed.analysis.pk}/report/" in paths
+    assert f"/api/sites/{analysed.site.pk}/exports/" in paths
     assert any(p.endswith("hillshade.png") for p in paths)
     assert any(p.endswith("/trajectories/") for p in paths)
     assert any(p.startswith("/static/drf_spectacular_sidecar/") for p in paths)

@@ -44,6 +44,7 @@ const state = {
   sectionQra: new Map(), // section id -> Promise of GET /api/sections/<id>/qra/
   hillshadeLegend: null,
   hasFences: false,
+  exports: null, // GET /api/sites/<id>/exports/
 };
 
 // --- configuration keys ---------------------------------------------------------------------
@@ -546,6 +547,7 @@ async function updatePanel() {
       openPanel("section");
       renderSection(section, { configLabel: configLabel(state.fragmentation, state.fences), compare });
       $("panel").dataset.sectionId = id;
+      renderSectionDownloads(id);
       // the F-N curve comes from the section's own QRA (all four configurations)
       $("fn-summary").textContent = "Loading the F-N curve…";
       $("fn-summary").dataset.config = "";
@@ -1062,6 +1064,7 @@ function pollAnalysis(id) {
         state.trajectories.clear();
         state.raster = null;
         await loadRasterIndex();
+        await loadExports();
         await recolour();
         await refreshRaster();
         await refreshDeposits();
@@ -1108,6 +1111,7 @@ function onConfigChange() {
   state.fences = $("switch-fences").checked;
   state.fragmentation = $("switch-fragmentation").checked;
   fencesLayer.setStyle(fenceStyle());
+  renderRasterDownload();
   recolour();
   refreshRaster();
   refreshDeposits();
@@ -1134,7 +1138,9 @@ function bindControls() {
   });
   $("layer-deposits").addEventListener("change", refreshDeposits);
   $("raster-kind").addEventListener("change", refreshRaster);
+  $("raster-kind").addEventListener("change", renderRasterDownload);
   $("scenario-class").addEventListener("change", () => {
+    renderRasterDownload();
     refreshRaster();
     refreshDeposits();
     refreshTrajectories();
@@ -1172,6 +1178,64 @@ function bindControls() {
   window.addEventListener("resize", () => map.invalidateSize());
 }
 
+// --- downloads: the files of the latest done analysis (GET /api/sites/<id>/exports/) -------------------
+function downloadLink(url, text, dataset = {}) {
+  return h("a", { href: url, download: "", class: "download", dataset }, text);
+}
+
+async function loadExports() {
+  const box = $("downloads");
+  if (!box || !config.api.exports) return;
+  try {
+    const index = await getJSON(config.api.exports);
+    state.exports = index;
+    const items = index.files.map((file) =>
+      h("li", {}, downloadLink(file.url, file.label, { export: `${file.name}.${file.format}` }))
+    );
+    if (index.report && index.report.html) {
+      items.push(
+        h("li", {}, h("a", { href: index.report.html, class: "download", dataset: { export: "report.html" } }, "Report of the analysis (print-friendly page)")),
+        h("li", {}, downloadLink(index.report.pdf, "Report of the analysis (PDF)", { export: "report.pdf" }))
+      );
+    }
+    $("downloads-list").replaceChildren(...items);
+    $("downloads-note").textContent = index.analysis_id
+      ? `Files of analysis ${index.analysis_id}; rasters: choose a class and a raster above.`
+      : "Nothing to download before the first analysis.";
+    renderRasterDownload();
+  } catch (error) {
+    $("downloads-note").textContent = `Downloads unavailable: ${describeError(error)}`;
+  }
+}
+
+/** The GeoTIFF of the raster shown (class, configuration and kind of the map). */
+function renderRasterDownload() {
+  const holder = $("raster-download");
+  if (!holder) return;
+  const rasters = (state.exports && state.exports.rasters) || [];
+  const kind = $("raster-kind").value;
+  const entry = rasters.find(
+    (r) =>
+      String(r.volume_class) === scenarioClass() &&
+      r.kind === kind &&
+      r.fragmentation === state.fragmentation &&
+      r.fences === state.fences
+  );
+  holder.replaceChildren(
+    entry ? downloadLink(entry.url, `GeoTIFF of this raster (${entry.unit || "-"})`, { export: "raster.tif", scenarioId: entry.scenario_id, kind }) : ""
+  );
+}
+
+function renderSectionDownloads(id) {
+  const holder = $("section-downloads");
+  if (!holder) return;
+  holder.replaceChildren(
+    downloadLink(config.api.section_qra_table.replace("{id}", id), "QRA table of this section (CSV)", { export: "section-qra-table.csv" }),
+    " · ",
+    downloadLink(config.api.section_fn_curves.replace("{id}", id), "its F-N curves (CSV)", { export: "section-fn-curves.csv" })
+  );
+}
+
 // --- start --------------------------------------------------------------------------------------------
 async function main() {
   bindControls();
@@ -1202,6 +1266,7 @@ async function main() {
   }
   if (!hillshadeLayer && sectionsLayer.getLayers().length) fitTo(sectionsLayer.getBounds());
   await loadRasterIndex();
+  await loadExports();
   loadTrajectories(site);
   renderLayerLegend();
   const analysis = site && site.last_analysis;
