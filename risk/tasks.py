@@ -22,9 +22,7 @@ RETRY = dict(
 )
 
 
-@shared_task(
-    name=queue.RUN_CHUNK, bind=True, acks_late=True, reject_on_worker_lost=True, **RETRY
-)
+@shared_task(name=queue.RUN_CHUNK, bind=True, acks_late=True, reject_on_worker_lost=True, **RETRY)
 def run_chunk(self, chunk_id: int) -> str:
     """Simulate one chunk of releases of a scenario and store its result once."""
     return chunks.chunk_run(chunk_id=chunk_id, worker=self.request.hostname or "")

@@ -5,11 +5,14 @@ from __future__ import annotations
 
 from django.contrib import admin, messages
 from django.core.exceptions import ValidationError
+from django.urls import reverse
+from django.utils.html import format_html
 
 from risk.admin.base import ReadOnlyAdmin, progress_bar
 from risk.analyses import selectors as analysis_selectors
 from risk.analyses.estimate import format_seconds
 from risk.analyses.models import Analysis, Chunk, Scenario
+from risk.core.status import Status
 from risk.pipeline import control
 
 
@@ -77,8 +80,20 @@ class AnalysisAdmin(ReadOnlyAdmin):
         "cancel_requested",
         "cancelled_by",
         "error",
+        "report",
     ]
     fields = readonly_fields
+
+    @admin.display(description="report")
+    def report(self, obj):
+        if obj.status != Status.DONE:
+            return "when the analysis is done"
+        return format_html(
+            '<a href="{}" id="analysis-report-html">Report (print-friendly page)</a> · '
+            '<a href="{}" id="analysis-report-pdf">PDF</a>',
+            reverse("frontend:analysis-report", args=[obj.pk]),
+            f"/api/analyses/{obj.pk}/report.pdf",
+        )
 
     def get_queryset(self, request):
         queryset = super().get_queryset(request).select_related("site", "requested_by")
