@@ -962,7 +962,8 @@ cdef int record_crossings(Ctx* c, const Block* b, double t1, double s_lo, double
                 r.volume = b.volume
                 r.radius = b.radius
                 r.energy = 0.5 * mass * (b.vx * b.vx + b.vy * b.vy + vz * vz) + erot
-                r.height = (b.z + b.vz * t - 0.5 * c.p.g * t * t) - zg
+                # no ground under the crossing (next to a nodata cell): height 0, as in dda
+                r.height = (b.z + b.vz * t - 0.5 * c.p.g * t * t) - zg if zg == zg else 0.0
                 r.vx = b.vx
                 r.vy = b.vy
                 r.vz = vz
@@ -1227,7 +1228,10 @@ cdef inline int step_advance(Ctx* c, Block* b, Flight* f, Step* s) noexcept nogi
 
 
 cdef enum:
-    NBIN = 32                # most bundles one break makes (volume bins)
+    NBIN = 32                # volume bins of one break's small fragments
+    NPAIR = 64               # (volume bin, harmful or not) pairs
+    NSPLIT = 8               # most sub-bundles of a pair of harmful fragments (harm_split)
+    NSLOT = 512              # NPAIR * NSPLIT
 
 cdef double TWO_M53 = 1.0 / 9007199254740992.0     # 2^-53: 53 random bits -> U[0, 1)
 
@@ -1267,45 +1271,82 @@ cdef inline int64_t bundle_bin(const ParamsC* p, const Block* b, double v) noexc
 
 
 cdef struct BundlePlan:
-    # How one break's small fragments fly in bounded tracking (see ``bundle_plan``).
-    int64_t count[NBIN]      # members of each bundle (0 once its member is picked)
-    int64_t last[NBIN]       # index of each bundle's last member
-    double vol[NBIN]         # m^3, each bundle's total volume
-    double keep[NBIN]        # probability that the bundle flies at all (Russian roulette)
-    double draw[NBIN]        # U[0, 1) that picks each bundle's member
-    double cum[NBIN]         # running sum of the members' pick probabilities
+    # How one break's small fragments fly in bounded tracking (see ``bundle_plan``). A bundle
+    # is a (volume bin, harmful or not) pair cut into up to harm_split sub-bundles; slot
+    # ``NSPLIT * pair + sub-bundle``.
+    int64_t members[NPAIR]   # fragments of each (bin, harmful) pair
+    int64_t groups[NPAIR]    # its sub-bundles: up to harm_split when harmful, else 1
+    int64_t seen[NPAIR]      # members met so far (in creation order)
+    int64_t count[NSLOT]     # members of each sub-bundle (0 once its member is picked)
+    int64_t last[NSLOT]      # index of each sub-bundle's last member
+    double vol[NSLOT]        # m^3, each sub-bundle's total volume
+    double keep[NSLOT]       # probability that the sub-bundle flies at all (Russian roulette)
+    double draw[NSLOT]       # U[0, 1) that picks each sub-bundle's member
+    double cum[NSLOT]        # running sum of the members' pick probabilities
+
+
+cdef inline int64_t bundle_pair(const ParamsC* p, const Block* b, double v) noexcept nogil:
+    """-1 when a fragment of volume ``v`` (m3) flies one by one, else its (volume bin,
+    harmful) pair ``2 bin + (v >= track_volume)`` (:func:`bundle_bin`)."""
+    cdef int64_t j = bundle_bin(p, b, v)
+    if j < 0:
+        return -1
+    return 2 * j + (1 if v >= p.track_volume else 0)
+
+
+cdef inline int64_t bundle_slot(BundlePlan* plan, int64_t pair) noexcept nogil:
+    """The sub-bundle of the next member of ``pair`` (consecutive members, equal shares)."""
+    cdef int64_t rank = plan.seen[pair]
+    plan.seen[pair] += 1
+    return NSPLIT * pair + (rank * plan.groups[pair]) // plan.members[pair]
 
 
 cdef inline int64_t bundle_plan(const ParamsC* p, const Block* b, const double* fv, int64_t nfr,
                                 BundlePlan* plan) noexcept nogil:
     """Sort the ``nfr`` fragments (volumes ``fv``, m3) of ``b`` into one-by-one fragments and
-    bundles (:func:`bundle_bin`). A bundle of total volume V_j stands for the real volume
-    ``M_j = b.weight V_j``; below the volume quantum q of the release it flies only with the
-    probability ``M_j / q`` (Russian roulette, drawn from a hash of (``b.key``, bundle)).
-    Returns the number of particles that will fly."""
-    cdef int64_t k, j, npush = 0
+    bundles: volume bins (:func:`bundle_bin`), harmful fragments (at least ``track_volume``)
+    apart, a bin of harmful ones cut into up to ``harm_split`` sub-bundles of consecutive
+    members (more paths across the trail for the same count). A bundle of total volume V_j
+    stands for the real volume ``M_j = b.weight V_j``; below the volume quantum q of the
+    release it flies only with the probability ``M_j / q`` (Russian roulette, drawn from a hash
+    of (``b.key``, bundle)). Returns the number of particles that will fly."""
+    cdef int64_t k, pair, slot, npush = 0
     cdef double mass
+    memset(plan.members, 0, sizeof(plan.members))
+    memset(plan.seen, 0, sizeof(plan.seen))
     memset(plan.count, 0, sizeof(plan.count))
     memset(plan.vol, 0, sizeof(plan.vol))
     memset(plan.cum, 0, sizeof(plan.cum))
     for k in range(nfr):
-        j = bundle_bin(p, b, fv[k])
-        if j < 0:
+        pair = bundle_pair(p, b, fv[k])
+        if pair < 0:
             npush += 1
         else:
-            plan.count[j] += 1
-            plan.vol[j] += fv[k]
-            plan.last[j] = k
-    for j in range(NBIN):
-        if plan.count[j] == 0:
+            plan.members[pair] += 1
+    for pair in range(NPAIR):
+        plan.groups[pair] = 1
+        if pair % 2 == 1 and plan.members[pair] > 1:
+            plan.groups[pair] = min(plan.members[pair], p.harm_split)
+    for k in range(nfr):
+        pair = bundle_pair(p, b, fv[k])
+        if pair >= 0:
+            slot = bundle_slot(plan, pair)
+            plan.count[slot] += 1
+            plan.vol[slot] += fv[k]
+            plan.last[slot] = k
+    memset(plan.seen, 0, sizeof(plan.seen))
+    for slot in range(NSLOT):
+        if plan.count[slot] == 0:
             continue
-        mass = b.weight * plan.vol[j]
-        plan.keep[j] = 1.0 if mass >= p.quantum else mass / p.quantum
-        if plan.keep[j] < 1.0 and hash_uniform(b.key ^ RR_ROULETTE_SALT, j) >= plan.keep[j]:
-            plan.count[j] = 0                # the roulette ended this bundle
-            continue
+        mass = b.weight * plan.vol[slot]
+        plan.keep[slot] = 1.0
+        if mass < p.quantum:
+            plan.keep[slot] = mass / p.quantum
+            if hash_uniform(b.key ^ RR_ROULETTE_SALT, slot) >= plan.keep[slot]:
+                plan.count[slot] = 0             # the roulette ended this bundle
+                continue
         npush += 1
-        plan.draw[j] = hash_uniform(b.key ^ RR_BUNDLE_SALT, j)
+        plan.draw[slot] = hash_uniform(b.key ^ RR_BUNDLE_SALT, slot)
     return npush
 
 
@@ -1317,16 +1358,18 @@ cdef inline double bundle_take(const ParamsC* p, const Block* b, BundlePlan* pla
     the weight ``b.weight (V_j / v_k) / keep_j`` (Horvitz-Thompson), rounded to a multiple of
     2^-10 (:func:`dyadic_weight`): it carries the bundle's real volume exactly, its count
     within a factor ``bundle_ratio``."""
-    cdef int64_t j = bundle_bin(p, b, v)
-    if j < 0:
+    cdef int64_t pair = bundle_pair(p, b, v)
+    cdef int64_t slot
+    if pair < 0:
         return b.weight
-    if plan.count[j] == 0:
+    slot = bundle_slot(plan, pair)
+    if plan.count[slot] == 0:
         return 0.0
-    plan.cum[j] += v / plan.vol[j]
-    if plan.cum[j] <= plan.draw[j] and k != plan.last[j]:
+    plan.cum[slot] += v / plan.vol[slot]
+    if plan.cum[slot] <= plan.draw[slot] and k != plan.last[slot]:
         return 0.0
-    plan.count[j] = 0
-    return dyadic_weight(b.weight * (plan.vol[j] / v) / plan.keep[j])
+    plan.count[slot] = 0
+    return dyadic_weight(b.weight * (plan.vol[slot] / v) / plan.keep[slot])
 
 
 cdef int break_up(Ctx* c, const Block* b, const MaterialC* m, const double* v, double sp,
@@ -1420,7 +1463,8 @@ cdef int break_up(Ctx* c, const Block* b, const MaterialC* m, const double* v, d
 
 
 def _bundles(double[::1] volumes, double track, double weight=1.0, double quantum=0.0,
-             double bundle_ratio=4.0, uint64_t key=0):
+             double bundle_ratio=4.0, uint64_t key=0, double track_volume=INFINITY,
+             int64_t harm_split=1):
     """Test hook: which fragments of one break fly in bounded tracking, for a parent of weight
     ``weight`` whose lineage's track volume is ``track`` (m3), in a release of volume quantum
     ``quantum`` (m3): (indices, weights)."""
@@ -1434,6 +1478,8 @@ def _bundles(double[::1] volumes, double track, double weight=1.0, double quantu
     p.bounded = 1
     p.inv_log_ratio = 1.0 / log(bundle_ratio)
     p.quantum = quantum
+    p.track_volume = track_volume
+    p.harm_split = harm_split
     b.weight = weight
     b.track = track
     b.key = key
@@ -1780,6 +1826,7 @@ cdef class Engine:
         c.p.fragment_budget = params["fragment_budget"]
         c.p.inv_log_ratio = 1.0 / log(params["bundle_ratio"])
         c.p.particle_budget = params["particle_budget"]
+        c.p.harm_split = params["harm_split"]
         self._set_lines(&c.cl, lines)
         self._set_lines(&c.fe, fences)
         cdef const double[:, ::1] src = releases["points"]

@@ -199,6 +199,10 @@ class SimulationParams:
     raster_volume : float
         m3, >= 0; the reach, maximum-energy and maximum-height rasters count fragments at least
         this big (0: all; passages and deposits always count every fragment).
+    harm_split : int
+        1-8; a bundle of harmful fragments (at least ``track_volume`` but below the lineage's
+        track volume) flies up to this many members, each for an equal share of the bundle:
+        more paths across a trail for the same count, at the cost of more particles (1: off).
     """
 
     dt: float = 0.01
@@ -217,10 +221,11 @@ class SimulationParams:
     settle_hops: int = 10
     tracking: str = "bounded"
     track_volume: float = 1e-3
-    fragment_budget: int = 256
+    fragment_budget: int = 4096
     bundle_ratio: float = 4.0
     particle_budget: int = 512
     raster_volume: float = 0.0
+    harm_split: int = 1
 
     def __post_init__(self):
         self.validate()
@@ -244,6 +249,9 @@ class SimulationParams:
             raise ParameterError(
                 f"tracking must be one of {', '.join(TRACKING_MODES)}, got {self.tracking!r}")
         _num("track_volume", self.track_volume, 0.0, unit="m3")
+        split = self.harm_split
+        if isinstance(split, bool) or int(split) != split or not (1 <= split <= 8):
+            raise ParameterError(f"harm_split must be an integer in [1, 8], got {split!r}")
         for name in ("fragment_budget", "particle_budget"):
             value = getattr(self, name)
             if isinstance(value, bool) or int(value) != value or not (1 <= value <= 10**7):
@@ -274,7 +282,8 @@ class SimulationParams:
                     track_volume=float(self.track_volume),
                     fragment_budget=int(self.fragment_budget),
                     bundle_ratio=float(self.bundle_ratio),
-                    particle_budget=int(self.particle_budget))
+                    particle_budget=int(self.particle_budget),
+                    harm_split=int(self.harm_split))
 
 
 def _vec3(name, v, unit):

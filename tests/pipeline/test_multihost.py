@@ -59,11 +59,14 @@ def test_two_workers_with_their_own_media_folders_finish_an_analysis(
 ):
     from simulator import simulate
 
+    (tmp_path / "web").mkdir()
     site = build_site(tmp_path / "web")
     assert StoredFile.objects.filter(name=site.dem.name).exists()  # the DEM is in the database
     analysis = wait_done(run_analysis(site), timeout=300)
 
-    workers = set(Chunk.objects.filter(scenario__analysis=analysis).values_list("worker", flat=True))
+    workers = set(
+        Chunk.objects.filter(scenario__analysis=analysis).values_list("worker", flat=True)
+    )
     assert len(workers) == 2, f"both hosts ran chunks: {workers}"
     for host in ("alpha", "beta"):
         media = tmp_path / host / "media"

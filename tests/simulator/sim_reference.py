@@ -512,6 +512,7 @@ def simulate_release(
 BUNDLE_SALT = 0x5851F42D4C957F2D
 ROULETTE_SALT = 0x14057B7EF767814F
 NBIN = 32
+NSPLIT = 8
 
 
 def hash_uniform(key: int, j: int) -> float:
@@ -519,30 +520,49 @@ def hash_uniform(key: int, j: int) -> float:
     return (child_key(key & M64, j) >> 11) * 2.0**-53
 
 
-def bundles(volumes, track, weight=1.0, quantum=0.0, bundle_ratio=4.0, key=0):
+def bundles(
+    volumes,
+    track,
+    weight=1.0,
+    quantum=0.0,
+    bundle_ratio=4.0,
+    key=0,
+    track_volume=math.inf,
+    harm_split=1,
+):
     """The fragments of one break that fly in bounded tracking: [(index, weight)].
 
     A fragment at least ``track`` (m3) big of a parent of weight 1 flies one by one with
-    weight 1. The others fall in volume bins j = floor(ln(track / v) / ln(bundle_ratio)); a
-    bin of total volume V_j stands for the real volume weight * V_j, flies with probability
-    min(1, weight * V_j / quantum), and then as its member k picked with probability
-    v_k / V_j (the first k whose running sum of v / V_j exceeds a hashed uniform), with the
-    weight weight * (V_j / v_k) / keep_j rounded to a multiple of 2^-10."""
-    members = {}
+    weight 1. The others fall in volume bins j = floor(ln(track / v) / ln(bundle_ratio)),
+    harmful ones (at least ``track_volume``) apart from the others; the members of a pair
+    (bin, harmful), in creation order, are cut into ``groups`` sub-bundles of consecutive
+    members (up to ``harm_split`` for harmful pairs, else 1): member of rank r goes to
+    ``r * groups // members``. A sub-bundle of total volume V flies with probability
+    min(1, weight * V / quantum), then as its member k picked with
+    probability v_k / V (the first k whose running sum of v / V exceeds a hashed uniform),
+    with the weight weight * (V / v_k) / keep rounded to a multiple of 2^-10."""
+    pairs = {}
     for k, v in enumerate(volumes):
         if weight == 1.0 and v >= track:
             continue
         j = int(math.log(track / v) * (1.0 / math.log(bundle_ratio)))  # as the kernel
         j = min(max(j, 0), NBIN - 1)
-        members.setdefault(j, []).append(k)
+        pairs.setdefault(2 * j + (1 if v >= track_volume else 0), []).append(k)
+    slots = {}
+    for pair, ks in pairs.items():
+        groups = min(len(ks), harm_split) if pair % 2 == 1 and len(ks) > 1 else 1
+        for rank, k in enumerate(ks):
+            slots.setdefault(NSPLIT * pair + (rank * groups) // len(ks), []).append(k)
     chosen = {}
-    for j, ks in members.items():
+    for slot, ks in slots.items():
         vol = sum(volumes[k] for k in ks)
         mass = weight * vol
-        keep = 1.0 if mass >= quantum else mass / quantum
-        if keep < 1.0 and hash_uniform(key ^ ROULETTE_SALT, j) >= keep:
-            continue
-        draw = hash_uniform(key ^ BUNDLE_SALT, j)
+        keep = 1.0
+        if mass < quantum:
+            keep = mass / quantum
+            if hash_uniform(key ^ ROULETTE_SALT, slot) >= keep:
+                continue
+        draw = hash_uniform(key ^ BUNDLE_SALT, slot)
         cum = 0.0
         for k in ks:
             cum += volumes[k] / vol

@@ -43,12 +43,23 @@ def _fragment_volumes(volume: float, n: int = 300) -> np.ndarray:
     weight=st.sampled_from([1.0, 3.5, 250.0]),
     quantum_share=st.floats(0.0, 0.2),
     key=st.integers(0, 2**64 - 1),
+    harm_share=st.floats(1e-4, 2.0),
+    harm_split=st.integers(1, 8),
 )
-def test_one_break_matches_the_reference(volume, track_share, weight, quantum_share, key):
+def test_one_break_matches_the_reference(
+    volume, track_share, weight, quantum_share, key, harm_share, harm_split
+):
     vols = _fragment_volumes(volume)
     track, quantum = volume * track_share, volume * quantum_share
-    idx, wts = _trajectory._bundles(vols, track, weight=weight, quantum=quantum, key=key)
-    expected = ref.bundles(list(vols), track, weight=weight, quantum=quantum, key=key)
+    kw = dict(
+        weight=weight,
+        quantum=quantum,
+        key=key,
+        track_volume=track * harm_share,
+        harm_split=harm_split,
+    )
+    idx, wts = _trajectory._bundles(vols, track, **kw)
+    expected = ref.bundles(list(vols), track, **kw)
     assert list(idx) == [k for k, _ in expected]
     assert list(wts) == [w for _, w in expected]
 
@@ -90,6 +101,26 @@ def test_weights_conserve_counts_and_volume_in_expectation():
         assert volume_sum[j] / n == pytest.approx(members.sum(), rel=1e-3)
         # a count estimate of a bin of ratio 4: each draw within 4x of the truth
         assert count_sum[j] / n == pytest.approx(len(members), rel=0.05)
+
+
+def test_harmful_bundles_fly_several_members():
+    vols = _fragment_volumes(20.0)
+    track, harm = 0.5, 0.02
+    harmful = (vols < track) & (vols >= harm)
+    counts, n = np.zeros(len(vols)), 3000
+    for key in range(n):
+        idx, wts = _trajectory._bundles(
+            vols, track, quantum=0.0, key=key, track_volume=harm, harm_split=8
+        )
+        picked = idx[harmful[idx]]
+        # each bin of harmful fragments flies up to 8 members (roulette or not)
+        bins = np.floor(np.log(track / vols[picked]) / np.log(4.0))
+        for b in np.unique(np.floor(np.log(track / vols[harmful]) / np.log(4.0))):
+            members = int(np.sum(np.floor(np.log(track / vols[harmful]) / np.log(4.0)) == b))
+            assert np.sum(bins == b) == min(members, 8)
+        counts[idx] += wts
+    # unbiased: each harmful fragment counted once on average
+    assert counts[harmful].sum() / n == pytest.approx(harmful.sum(), rel=0.03)
 
 
 def test_the_roulette_keeps_bundles_below_the_quantum_unbiased():
@@ -173,7 +204,7 @@ def test_bounded_runs_agree_with_the_full_simulation_in_expectation():
 def test_particles_per_release_hardly_grow_with_the_volume():
     rates = {}
     for volume in (1.0, 100.0, 10_000.0):
-        t, rel, p, lines = _scene(volume, fragment_budget=16, particle_budget=64)
+        t, rel, p, lines = _scene(volume, fragment_budget=16, particle_budget=64, harm_split=1)
         r = simulate(t, rel, p, fragmentation=True, seed=3, n_releases=20)
         rates[volume] = r.stats["fragments"] / 20
         represented = r.stats["represented_fragments"] / 20

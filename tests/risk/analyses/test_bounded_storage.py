@@ -65,7 +65,9 @@ def test_deposit_summaries_add_exactly_whatever_the_split():
     assert whole["volume_m3"] == pytest.approx((rows["weight"] * rows["volume"]).sum(), rel=1e-6)
     assert sum(c for c, _ in whole["by_volume"].values()) == pytest.approx(whole["count"])
     curves = deposits.summary_curves(whole)
-    assert curves["rbsd"][0][1] == pytest.approx(1.0) and curves["runout"][-1][1] == pytest.approx(0)
+    assert curves["rbsd"][0][1] == pytest.approx(1.0) and curves["runout"][-1][1] == pytest.approx(
+        0
+    )
     assert curves["cumulative_volume"][-1][1] == pytest.approx(1.0)
 
 

@@ -36,7 +36,7 @@ def test_the_html_report_has_its_sections_tables_and_figures(engineer_client, an
         assert f'<th scope="row">{label}</th>' in html
     assert "Unfragmented rockfalls" in html and "Fragmental rockfalls" in html
     assert "F = 1e-4 / N: tolerable limit" in html  # the criterion is named
-    assert "bounded (default)" in html  # the simulator mode of each scenario
+    assert "bounded (0.001 m3)" in html  # the simulator mode and harm volume of each scenario
     assert 'id="calibration-state"' in html and "Not calibrated on this site" in html
     assert f'href="/api/analyses/{analysis.pk}/report.pdf"' in html
     assert "<script" not in html and "<style" not in html  # the page's CSP holds

@@ -673,6 +673,9 @@ def test_template_csvs_preview_without_errors(admin_client, site, inventory, kin
     path.write_text(text)
     preview = inventory_preview(site=site, inventory=inventory, path=path, kind=kind)
     assert preview.errors == [] and len(preview.rows) == 1
-    assert admin_client.get(
-        f"/admin/risk/inventory/{inventory.pk}/upload/template-nonsense.csv"
-    ).status_code == 404
+    assert (
+        admin_client.get(
+            f"/admin/risk/inventory/{inventory.pk}/upload/template-nonsense.csv"
+        ).status_code
+        == 404
+    )

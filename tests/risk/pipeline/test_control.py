@@ -91,9 +91,7 @@ def test_the_dispatcher_takes_turns_between_analyses(ready, broker_queue, settin
     settings.ROCKRISK_MAX_CHUNKS_IN_FLIGHT = 6
     assert dispatch.dispatch() == 6
     sent = Chunk.objects.filter(status=Status.SENT)
-    per_analysis = {
-        a: sent.filter(scenario__analysis=a).count() for a in (big.pk, small.pk)
-    }
+    per_analysis = {a: sent.filter(scenario__analysis=a).count() for a in (big.pk, small.pk)}
     assert per_analysis == {big.pk: 3, small.pk: 3}  # round robin, not FIFO
     # in flight at the limit: nothing more until a chunk finishes
     assert dispatch.dispatch() == 0

@@ -20,12 +20,17 @@ def _batches(p_reach: float, n_batches: int, n: int = 100, width: float = 2.0, s
     for _ in range(n_batches):
         hits = int(rng.binomial(n, p_reach))
         out.append(
-            {"n": n, "counts": {"0": n - hits, "1": hits}, "width_sum": {"0": 0.0, "1": hits * width}}
+            {
+                "n": n,
+                "counts": {"0": n - hits, "1": hits},
+                "width_sum": {"0": 0.0, "1": hits * width},
+            }
         )
     return out
 
 
-def _verdict(batches, rule=StopRule(), frequency=0.5, n_releases=100_000):
+def _verdict(batches, rule=None, frequency=0.5, n_releases=100_000):
+    rule = StopRule() if rule is None else rule
     return stop_verdict(
         rule=rule,
         releases=sum(b["n"] for b in batches),

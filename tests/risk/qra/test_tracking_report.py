@@ -1,0 +1,80 @@
+"""The bounded-vs-full validation report (issue 11, "Proof") on a cliff built in code."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from django.core.management import CommandError, call_command
+
+from risk.qra.tracking_report import tracking_report
+from simulator import Terrain
+
+
+def _cliff(tmp_path=None):
+    """A 70 degree cliff 40 m high over a 20 degree talus and a flat valley, 2 m cells."""
+    cs, nx, ny = 2.0, 150, 40
+    x = (np.arange(nx) + 0.5) * cs
+    z = np.where(
+        x < 15,
+        300.0 - x * np.tan(np.radians(70)),
+        np.where(
+            x < 140,
+            300.0 - 15 * np.tan(np.radians(70)) - (x - 15) * np.tan(np.radians(20)),
+            300.0 - 15 * np.tan(np.radians(70)) - 125 * np.tan(np.radians(20)),
+        ),
+    )
+    terrain = Terrain.from_array(
+        np.tile(z, (ny, 1)), origin_x=0.0, origin_y=ny * cs, cell_size=cs, crs="EPSG:2056"
+    )
+    if tmp_path is not None:
+        import rasterio
+
+        path = tmp_path / "cliff.tif"
+        with rasterio.open(
+            path,
+            "w",
+            driver="GTiff",
+            width=nx,
+            height=ny,
+            count=1,
+            dtype="float32",
+            crs="EPSG:2056",
+            transform=terrain.transform,
+            nodata=-9999.0,
+        ) as dst:
+            dst.write(np.tile(z, (ny, 1)).astype("float32"), 1)
+        return terrain, path
+    return terrain
+
+
+def test_bounded_agrees_with_full_on_a_cliff():
+    terrain = _cliff()
+    sources = np.array([[6.0, 20.0 + dy] for dy in (-10, -5, 0, 5, 10)])
+    sections = [np.array([[x, 2.0], [x, 78.0]]) for x in (60.0, 120.0, 200.0)]
+    report = tracking_report(
+        terrain, volume_m3=2.0, releases=60, sources=sources, sections=sections
+    )
+    assert report.particles_bounded < report.particles_full  # cheaper ...
+    assert report.sections, "the blocks reach the sections"
+    agree = [c.agrees for c in report.compared]
+    assert sum(agree) >= 0.85 * len(agree)  # ... and consistent with the full simulation
+    volume = next(c for c in report.deposits if c.name.startswith("volume"))
+    assert volume.bounded == pytest.approx(2.0, rel=0.05) and volume.full == pytest.approx(2.0)
+    assert report.epsilons["runout"] < 0.05 and report.epsilons["rbsd"] < 0.05
+    text = report.text()
+    assert "P(X:D)" in text and "agree within" in text
+
+
+def test_the_command_writes_the_report_and_refuses_bad_input(tmp_path, capsys):
+    _, dem = _cliff(tmp_path)
+    with pytest.raises(CommandError, match="no DEM"):
+        call_command("tracking_report", dem=str(tmp_path / "missing.tif"))
+    with pytest.raises(CommandError, match="at least 40"):
+        call_command("tracking_report", dem=str(dem), releases=10)
+    with pytest.raises(CommandError, match="steeper than"):  # a flat DEM has no cliff
+        import rasterio
+
+        flat = tmp_path / "flat.tif"
+        with rasterio.open(dem) as src, rasterio.open(flat, "w", **src.profile) as dst:
+            dst.write(np.zeros((src.height, src.width), "float32"), 1)
+        call_command("tracking_report", dem=str(flat), releases=40)
