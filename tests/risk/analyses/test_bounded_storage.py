@@ -80,7 +80,7 @@ def test_deposit_sample_is_per_release_and_bounded():
         assert np.array_equal(np.sort(sample["fragment"][sample["release"] == release]), mine)
     # the same rows whatever the chunk they came from
     halves = np.concatenate([deposits.deposit_sample(p, 25, 10) for p in np.array_split(rows, 7)])
-    key = lambda a: sorted(zip(a["release"].tolist(), a["fragment"].tolist()))  # noqa: E731
+    key = lambda a: sorted(zip(a["release"].tolist(), a["fragment"].tolist(), strict=True))  # noqa: E731
     assert key(deposits.deposit_sample(halves, 25, 10)) == key(sample)
 
 
