@@ -260,7 +260,7 @@ def fn_figure(
 
 def hillshade(elevation: np.ndarray, cell_size: float) -> np.ndarray:
     """Shade (0..1) of a north-up DEM (m) lit from the north-west at 45 degrees, cell size
-    in m; NaN where the elevation is NaN. (The map's ``frontend.maps`` draws the same light
+    in m; NaN where the elevation is NaN. (The map's ``frontend.rendering`` draws the same light
     from several directions for the screen; one is enough on paper.)"""
     z = np.asarray(elevation, dtype=np.float64)
     d_row, d_col = np.gradient(z, cell_size, cell_size)

@@ -24,7 +24,8 @@ def analysed(media_root, tmp_path, users):
 
 
 def download(page, locator, folder):
-    with page.expect_download() as info:
+    # The PDF is laid out on demand (WeasyPrint, several pages): give a loaded machine time.
+    with page.expect_download(timeout=90_000) as info:
         locator.click()
     item = info.value
     path = folder / item.suggested_filename

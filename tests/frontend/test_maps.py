@@ -1,4 +1,4 @@
-"""frontend/maps.py: hillshade, colour ramps, reprojection to Web Mercator, the PNG cache.
+"""frontend/rendering.py: hillshade, colour ramps, reprojection to Web Mercator, the PNG cache.
 
 The alignment tests place a feature at a known projected coordinate of a synthetic DEM, render
 the image as the map gets it, and check that the feature lands at the pixel where Leaflet puts
@@ -22,7 +22,7 @@ from PIL import Image
 from rasterio.transform import from_origin
 from rasterio.warp import transform as transform_points
 
-from frontend import maps
+from frontend import rendering as maps
 
 EARTH_RADIUS = 6378137.0  # m, Leaflet's L.Projection.SphericalMercator.R
 
