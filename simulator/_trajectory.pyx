@@ -1605,6 +1605,7 @@ cdef int fly(Ctx* c, Block* b, int64_t release, int32_t* next_id) noexcept nogil
     cdef int64_t cell
     cdef int64_t* ti
     cdef int rc
+    cdef double zg
     rr_seed(&c.frng.s0, c.seed, b.key)       # fly never nests: one stream in the context
     f.release = release
     f.mark = release + 1
@@ -1657,6 +1658,12 @@ cdef int fly(Ctx* c, Block* b, int64_t release, int32_t* next_id) noexcept nogil
             rc = fence_event(c, b, release, f.f_line, f.mass, &f.erot, f.h0, &f.status)
             if rc != RC_OK:
                 return rc
+            zg = ground_z(g, b.x, b.y)
+            if f.status < 0 and zg != zg:
+                # A fence standing within half a cell of nodata: the block that passes it
+                # is over undefined ground (bilinear terrain), so it has left the terrain.
+                f.status = ST_EXITED
+                break
             f.skip_eps = 1e-9
             continue
         if s.contact:

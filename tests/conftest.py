@@ -16,6 +16,14 @@ import uuid
 from pathlib import Path
 
 import pytest
+from hypothesis import settings as hypothesis_settings
+
+# Property tests: a fresh random search on a developer's machine (failures are kept in
+# .hypothesis/ and replayed first), the same fixed search in CI so a merge never fails on an
+# example nobody has seen; print_blob gives the @reproduce_failure line of any failure.
+hypothesis_settings.register_profile("dev", print_blob=True)
+hypothesis_settings.register_profile("ci", derandomize=True, print_blob=True)
+hypothesis_settings.load_profile("ci" if os.environ.get("CI") else "dev")
 
 ROOT = Path(__file__).resolve().parent.parent
 ARTIFACTS = ROOT / "artifacts"

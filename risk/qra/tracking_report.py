@@ -11,12 +11,16 @@ release's random streams):
   only (at least the harm volume);
 - the rasters: passages and reached cells per release, the largest energy and height;
 - the deposits: the RBSD and the runout curve (weighted), their epsilon (thesis Eq. 4.21)
-  between the two modes, and the runout percentiles;
+  between the two modes beside the epsilon between the two halves of the full run (the
+  sampling noise at half the releases: Eq. 4.21 weighs a curve's sparse low tail heavily),
+  and the runout percentiles;
 - the cost: seconds per release of each mode.
 
-A quantity *agrees* when the bounded estimate lies within the full simulation's 95 % interval;
-the interval of the paired difference (bounded - full) is printed too: with common random
-numbers it is much narrower, and shows any bias, however small.
+A quantity *agrees* when the bounded estimate lies within the full simulation's 95 % interval
+or the 95 % interval of the paired difference (bounded - full) holds 0 (no bias detected; a
+quantity the full run knows exactly, such as the released volume, has a zero-width interval
+of its own). The paired interval is printed too: with common random numbers it is much
+narrower, and shows any bias, however small.
 """
 
 from __future__ import annotations
@@ -81,8 +85,10 @@ class Compared:
 
     @property
     def agrees(self) -> bool:
-        """The bounded estimate lies within the full simulation's interval."""
-        return self.full_low <= self.bounded <= self.full_high
+        """The bounded estimate lies within the full simulation's interval, or the paired
+        difference's interval holds 0."""
+        within = self.full_low <= self.bounded <= self.full_high
+        return within or self.bias_low <= 0.0 <= self.bias_high
 
     def row(self) -> str:
         verdict = "agrees" if self.agrees else "OUTSIDE"
@@ -141,6 +147,7 @@ class TrackingReport:
     rasters: list[Compared]
     deposits: list[Compared]
     epsilons: dict
+    epsilons_noise: dict  # the full run's first half vs its second: the sampling noise
 
     @property
     def compared(self) -> list[Compared]:
@@ -168,6 +175,11 @@ class TrackingReport:
             "epsilon (Eq. 4.21) bounded vs full: "
             + ", ".join(f"{k} {v:.4g}" for k, v in self.epsilons.items())
         )
+        if self.epsilons_noise:
+            lines.append(
+                "epsilon of the full run's two halves (its sampling noise): "
+                + ", ".join(f"{k} {v:.4g}" for k, v in self.epsilons_noise.items())
+            )
         agree = sum(c.agrees for c in self.compared)
         lines.append(f"{agree} of {len(self.compared)} quantities agree within their 95 % CI")
         return "\n".join(lines)
@@ -291,14 +303,19 @@ def tracking_report(
             lambda b, q=q: _weighted_quantile(b.deposits["runout"], b.deposits["weight"], q)
         )
         deposits.append(_paired(f"runout p{q} (m)", runout["full"], runout["bounded"], weights))
-    epsilons = {}
+    epsilons, noise = {}, {}
+    half = len(batches["full"]) // 2
     for label, field, log in (("rbsd", "volume", True), ("runout", "runout", False)):
-        curves = {}
-        for m, r in merged.items():
-            d = r.deposits
-            values = np.log10(d[field]) if log else d[field]
-            curves[m] = ecdf_curve(values, d["weight"])
-        epsilons[label] = float(epsilon(curves["bounded"], curves["full"]))
+
+        def curve(runs, field=field, log=log):
+            d = np.concatenate([r.deposits for r in runs])
+            return ecdf_curve(np.log10(d[field]) if log else d[field], d["weight"])
+
+        epsilons[label] = float(epsilon(curve(batches["bounded"]), curve(batches["full"])))
+        if half:  # the full run against itself: its first half of batches vs the second
+            noise[label] = float(
+                epsilon(curve(batches["full"][:half]), curve(batches["full"][half:]))
+            )
     return TrackingReport(
         volume_m3=volume_m3,
         releases=releases,
@@ -310,6 +327,7 @@ def tracking_report(
         rasters=rasters,
         deposits=deposits,
         epsilons=epsilons,
+        epsilons_noise=noise,
     )
 
 

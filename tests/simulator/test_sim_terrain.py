@@ -114,3 +114,45 @@ def test_blocks_over_nodata_have_left_the_terrain():
     assert np.all(d["status"] == STATUS_EXITED)
     assert np.all(d["x"] <= 40.0 + 1e-9)
     assert r.rasters["passages"][:, 40:].sum() == 0
+
+
+def test_a_block_passing_a_fence_beside_a_nodata_cell_leaves_the_terrain():
+    """The fuzzing found it: a fence on a cell edge half a cell from a nodata cell puts the
+    block that passes it over undefined (bilinear) ground; it must leave, not fly on in NaN."""
+    from simulator import STATUS_EXITED, Fence, Material, Releases, SimulationParams, simulate
+
+    z = np.tile(np.arange(105.0, 99.0, -1.0), (14, 1))  # 1 m cells, 45 degrees down east
+    z[11, 3] = np.nan  # the cell north-east of the fence foot
+    t = Terrain.from_array(z, origin_x=0.0, origin_y=14.0, cell_size=1.0, crs="EPSG:2056")
+    soft = Material(
+        kna=1.0,
+        knb=0.0,
+        kn_max=1.0,
+        et05=1.0,
+        slope_var=0.0,
+        aspect_var=0.0,
+        energy_loss=0.0,
+        rolling_friction=0.0,
+    )
+    p = SimulationParams(
+        dt=0.005,
+        stop_speed=1.0,
+        max_impacts=10,
+        max_time=1.0,
+        default_material=soft,
+        tracking="bounded",
+        fragment_budget=4,
+        particle_budget=8,
+        min_fragment_volume=1e-3,
+    )
+    rel = Releases(
+        [[0.6, 0.5], [0.6, 1.5], [0.6, 2.5]], volumes=[5.0], height=0.0, velocity=(9.0, 0.0, 0.0)
+    )
+    fence = Fence([[3.0, 0.0], [3.0, 14.0]], capacity_kj=500.0)  # 536 kJ blocks pass it, slowed
+    r = simulate(t, rel, p, fences=[fence], fragmentation=False, seed=0, n_releases=3)
+    d = r.deposits
+    for name in ("x", "y", "z", "runout"):
+        assert np.all(np.isfinite(d[name])), name
+    passed = d[np.isclose(d["x"], 3.0)]
+    assert len(passed) >= 1 and np.all(passed["status"] == STATUS_EXITED)
+    assert len(r.fence_events) >= 1

@@ -58,9 +58,16 @@ def test_bounded_agrees_with_full_on_a_cliff():
     assert report.sections, "the blocks reach the sections"
     agree = [c.agrees for c in report.compared]
     assert sum(agree) >= 0.85 * len(agree)  # ... and consistent with the full simulation
+    # 2 m3 <= fragment_budget x harm volume: no harmful fragment flies in a bundle, so the
+    # QRA's quantities are the full simulation's, to the last bit.
+    risks = [c for c in report.compared if "risk" in c.name or "P(X:D)" in c.name]
+    assert risks and all(c.bounded == c.full for c in risks)
     volume = next(c for c in report.deposits if c.name.startswith("volume"))
     assert volume.bounded == pytest.approx(2.0, rel=0.05) and volume.full == pytest.approx(2.0)
-    assert report.epsilons["runout"] < 0.05 and report.epsilons["rbsd"] < 0.05
+    # Eq. 4.21 between two samples of 60 releases is noisy (measured between full runs of
+    # other seeds: 0.015-0.07 for the runout curve): the bounded run stays at that scale.
+    assert report.epsilons["rbsd"] < 0.05
+    assert report.epsilons["runout"] < 2.0 * max(report.epsilons_noise["runout"], 0.05)
     text = report.text()
     assert "P(X:D)" in text and "agree within" in text
 
