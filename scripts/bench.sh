@@ -2,7 +2,8 @@
 # `make bench`: the simulator benchmark (scenes a, b, c and the pure-Python reference ratio),
 # then the pipeline benchmark (the demo site's analysis with 1 and 2 workers, the QRA endpoint
 # for a site with 100 trail sections). Tables on stdout, JSON in bench-results/.
-# ROCKRISK_REAL_DEM=/path/to/dem.tif adds a run on real terrain.
+# ROCKRISK_REAL_DEM=/path/to/dem.tif adds the real-site runs: the cost per release for 0.03-300
+# m3 and the whole scenario matrix of that DEM through 2 workers (tens of minutes).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${VENV:-.venv}/bin/python
@@ -22,3 +23,5 @@ export MEDIA_ROOT="$PWD/var/bench-media"
 export DJANGO_SETTINGS_MODULE=rockrisk.settings.local
 "$PY" manage.py migrate --noinput -v0
 "$PY" scripts/bench_pipeline.py --out bench-results/pipeline.json
+echo "==> real-site matrix through 2 workers (ROCKRISK_REAL_DEM)"
+"$PY" scripts/bench_real_matrix.py --out bench-results/real-matrix.json

@@ -4,8 +4,8 @@
   ``ChunkOutput`` row, written in the transaction that marks the chunk done (so a duplicate
   run writes nothing, ADR 0001) and deleted when its scenario is finalised.
 - A scenario's merged rasters are GeoTIFFs on the DEM grid, saved through Django's default
-  storage (:func:`scenario_raster_write`): files under MEDIA_ROOT, rows of the database
-  storage or objects of an S3 store (``ROCKRISK_STORAGE``, docs/deployment.md).
+  storage (:func:`scenario_raster_write`): files under MEDIA_ROOT or rows of the database
+  storage (``ROCKRISK_STORAGE``, docs/deployment.md).
 - Its sample of trajectories is JSON on the scenario row (:func:`trajectories_sample`).
 
 Nothing here reads or writes a path of another process's disk: a worker on another host with

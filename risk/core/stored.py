@@ -1,7 +1,7 @@
 """Reading stored files through Django's storage API, whatever the storage (ADR 0012).
 
 DEMs and land-cover rasters are FileFields: on one host they are files under MEDIA_ROOT, on
-several hosts rows of the database storage or objects of an S3 store. rasterio and GDAL read
+several hosts rows of the database storage (or any other Django storage). rasterio and GDAL read
 paths, so a process that needs one reads it once through the storage and keeps a local copy
 named by its checksum (:func:`local_copy`); :func:`stored_checksum` is what the scenario
 fingerprints record. Neither ever calls ``.path``.

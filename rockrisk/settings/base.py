@@ -115,8 +115,9 @@ MEDIA_URL = "/media/"
 MEDIA_ROOT = Path(env_str("MEDIA_ROOT", str(BASE_DIR / "var" / "media")))
 #: Where stored files (DEMs, land covers, the scenarios' GeoTIFFs) live: "filesystem" (under
 #: MEDIA_ROOT; every process must share that disk), "database" (PostgreSQL rows: web servers and
-#: workers on several hosts share them, risk.core.storage) or "s3" (django-storages with the
-#: AWS_* variables, e.g. a MinIO service; docs/deployment.md).
+#: workers on several hosts share them, risk.core.storage). Any other Django storage (an object
+#: store through django-storages) can be set in STORAGES by a settings module of your own: the
+#: code uses only the storage API (docs/deployment.md).
 ROCKRISK_STORAGE = env_str("ROCKRISK_STORAGE", "filesystem")
 STORAGES = {
     "default": storage_backend(ROCKRISK_STORAGE),

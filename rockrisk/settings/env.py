@@ -55,7 +55,6 @@ def env_float(name: str, default: float) -> float:
 STORAGE_BACKENDS = {
     "filesystem": {"BACKEND": "django.core.files.storage.FileSystemStorage"},
     "database": {"BACKEND": "risk.core.storage.DatabaseStorage"},
-    "s3": {"BACKEND": "storages.backends.s3.S3Storage"},
 }
 
 

@@ -9,7 +9,7 @@ class Command(BaseCommand):
     help = (
         "Simulate the same releases of a block from a DEM's cliffs in the full simulation and "
         "in bounded tracking, and compare the section P(X:D) and risk, the rasters and the "
-        "deposits with paired bootstrap 95 %% intervals. Example: manage.py tracking_report "
+        "deposits with paired bootstrap 95 % intervals. Example: manage.py tracking_report "
         "--dem ../shared/data/avaGar_5m.tif --volume 3 --releases 400"
     )
 

@@ -1,0 +1,326 @@
+#!/usr/bin/env python
+"""Real-site benchmark, part 2 (issue 11): the whole scenario matrix of a real DEM through two
+Celery workers, as an engineer would run it.
+
+The DEM in ``ROCKRISK_REAL_DEM`` (e.g. ../shared/data/avaGar_5m.tif; never committed) goes
+through ``manage.py site_import`` with, written next to it in a temporary folder as GeoJSON in
+the DEM's CRS:
+
+- sources: 400 cells steeper than 55 degrees (points), a fixed sample;
+- a trail of six sections 20 m above the valley floor (the lowest cell of each column in the
+  DEM's lower half, followed up the slope), 100 visitors a day;
+- one 5 m, 2,000 kJ fence 15 m uphill of the fourth section.
+
+Then the six volume classes of thesis table 5.4 with their frequencies and vulnerabilities
+(what an admin enters), ``n_releases`` 20,000 per class and the default stop rule, and
+``analysis_start`` (confirmed) with two worker processes of one slot each. Reported: the wall
+time from the start request (the cost pilot included), releases actually run per scenario and
+in all, releases per second, each scenario's stop reason and CI half-width, the peak RSS of
+every worker process (VmHWM, sampled), and the database rows each scenario keeps.
+
+    ROCKRISK_REAL_DEM=dem.tif python scripts/bench_real_matrix.py [--out FILE]
+
+Run through ``make bench`` (it sets up the database); without ROCKRISK_REAL_DEM it says so and
+exits 0.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import threading
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "scripts"))
+
+TARGET_S = 20 * 60  # the whole matrix on 2 workers (issue 11)
+TARGET_RSS = 2 * 1024**3  # B, per worker process
+N_RELEASES = 20_000
+
+
+def valley_trail(terrain, rise_m: float = 20.0, step: int = 20) -> np.ndarray:
+    """A polyline (m) ``rise_m`` above the valley floor: per column (every ``step``), the
+    lowest cell of the DEM's lower half, then up the column until ``rise_m`` higher."""
+    z = terrain.elevation
+    ny, nx = z.shape
+    x0, y0 = terrain.origin
+    cs = terrain.cell_size
+    points = []
+    for c in range(0, nx, step):
+        col = z[:, c].copy()
+        col[: ny // 2] = np.nan
+        if np.isfinite(col).sum() < 10:
+            continue
+        r = int(np.nanargmin(col))
+        floor = col[r]
+        while r > ny // 2 and np.isfinite(z[r - 1, c]) and z[r, c] < floor + rise_m:
+            r -= 1
+        points.append((x0 + (c + 0.5) * cs, y0 - (r + 0.5) * cs))
+    if len(points) < 7:
+        raise SystemExit("no valley found in the DEM's lower half")
+    return np.array(points)
+
+
+def offset_uphill(terrain, line: np.ndarray, distance: float) -> np.ndarray:
+    """``line`` moved ``distance`` (m) towards the higher side (along its normal)."""
+    d = line[-1] - line[0]
+    normal = np.array([-d[1], d[0]]) / np.hypot(*d)
+    mid = line.mean(axis=0)
+    up = terrain.height_at(*(mid + 5 * normal)) > terrain.height_at(*(mid - 5 * normal))
+    return line + (normal if up else -normal) * distance
+
+
+def write_inputs(terrain, folder: Path, n_releases: int) -> dict[str, Path]:
+    from bench_real_site import cliff_sources
+
+    crs = {"type": "name", "properties": {"name": f"EPSG:{terrain.crs.to_epsg()}"}}
+
+    def collection(features):
+        return {"type": "FeatureCollection", "crs": crs, "features": features}
+
+    sources = cliff_sources(terrain, n=400)
+    trail = valley_trail(terrain)
+    pieces = np.array_split(np.arange(len(trail)), 6)
+    sections = []
+    for k, idx in enumerate(pieces):
+        stop = min(idx[-1] + 1, len(trail) - 1)  # sections share their end points
+        coords = trail[idx[0] : stop + 1]
+        sections.append(
+            {
+                "type": "Feature",
+                "properties": {"name": f"Valley road {k + 1}", "visitors_per_day": 100.0},
+                "geometry": {"type": "LineString", "coordinates": coords.tolist()},
+            }
+        )
+    fourth = trail[pieces[3][0] : pieces[3][-1] + 2]
+    fence = offset_uphill(terrain, fourth[[0, -1]], 15.0)
+    paths = {
+        "sources": collection(
+            [
+                {
+                    "type": "Feature",
+                    "properties": {"name": f"Cliff cell {i}"},
+                    "geometry": {"type": "Point", "coordinates": p.tolist()},
+                }
+                for i, p in enumerate(sources)
+            ]
+        ),
+        "sections": collection(sections),
+        "fences": collection(
+            [
+                {
+                    "type": "Feature",
+                    "properties": {
+                        "name": "Fence above road 4",
+                        "height_m": 5.0,
+                        "capacity_kj": 2000.0,
+                    },
+                    "geometry": {"type": "LineString", "coordinates": fence.tolist()},
+                }
+            ]
+        ),
+    }
+    out = {}
+    for kind, data in paths.items():
+        out[kind] = folder / f"{kind}.geojson"
+        out[kind].write_text(json.dumps(data))
+    out["parameters"] = folder / "parameters.json"
+    out["parameters"].write_text(json.dumps({"n_releases": n_releases}))
+    return out
+
+
+class RssSampler(threading.Thread):
+    """The peak RSS (VmHWM, B) of every process in the workers' sessions, sampled each second:
+    a pool child's peak is kept after it exits."""
+
+    def __init__(self, sessions):
+        super().__init__(daemon=True)
+        self.sessions = set(sessions)
+        self.peaks: dict[int, int] = {}
+        self.stop = threading.Event()
+
+    def run(self):
+        while not self.stop.wait(1.0):
+            for pid_dir in Path("/proc").iterdir():
+                if not pid_dir.name.isdigit():
+                    continue
+                try:
+                    stat = (pid_dir / "stat").read_text()
+                    sid = int(stat.rsplit(")", 1)[1].split()[3])  # state ppid pgrp session
+                    if sid not in self.sessions:
+                        continue
+                    for line in (pid_dir / "status").read_text().splitlines():
+                        if line.startswith("VmHWM:"):
+                            kb = int(line.split()[1])
+                            pid = int(pid_dir.name)
+                            self.peaks[pid] = max(self.peaks.get(pid, 0), kb * 1024)
+                except (OSError, ValueError, IndexError):
+                    continue
+
+
+def rows_per_scenario(analysis) -> dict:
+    from django.db.models import Count
+
+    from risk.analyses.models import (
+        Chunk,
+        ChunkOutput,
+        Deposit,
+        ScenarioRaster,
+        SectionChunkResult,
+        SectionReach,
+    )
+
+    tables = {
+        "chunks": (Chunk, "scenario"),
+        "chunk outputs": (ChunkOutput, "chunk__scenario"),
+        "section chunk results": (SectionChunkResult, "chunk__scenario"),
+        "section reaches": (SectionReach, "scenario"),
+        "deposits": (Deposit, "scenario"),
+        "rasters": (ScenarioRaster, "scenario"),
+    }
+    ids = list(analysis.scenarios.values_list("pk", flat=True))
+    out = {}
+    for name, (model, field) in tables.items():
+        counts = (
+            model.objects.filter(**{f"{field}__in": ids})
+            .values(field)
+            .annotate(n=Count("pk"))
+            .values_list("n", flat=True)
+        )
+        counts = list(counts) or [0]
+        out[name] = {"max": max(counts), "total": sum(counts)}
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--out", default="bench-results/real-matrix.json")
+    parser.add_argument("--releases", type=int, default=N_RELEASES, help="n_releases per class")
+    args = parser.parse_args()
+    n_releases = args.releases
+    dem = os.environ.get("ROCKRISK_REAL_DEM")
+    if not dem:
+        print("    ROCKRISK_REAL_DEM is not set: no real-site matrix (see scripts/bench.sh)")
+        return
+    from bench_pipeline import analyse, start_workers, stop_workers
+    from django.core.management import call_command
+
+    from risk.sites import demo_terrain
+    from risk.sites import services as site_services
+    from risk.sites.models import Site
+    from simulator import Terrain
+
+    terrain = Terrain.from_geotiff(dem)
+    Site.objects.filter(slug="bench-real").delete()
+    with tempfile.TemporaryDirectory() as tmp:
+        paths = write_inputs(terrain, Path(tmp), n_releases)
+        call_command(
+            "site_import",
+            name="Bench real site",
+            slug="bench-real",
+            dem=dem,
+            sources=str(paths["sources"]),
+            sections=str(paths["sections"]),
+            fences=str(paths["fences"]),
+            parameters=str(paths["parameters"]),
+            verbosity=0,
+        )
+    site = Site.objects.get(slug="bench-real")
+    site_services.volume_classes_replace(
+        site=site,
+        classes=[
+            {
+                "label": c.label,
+                "lower_m3": c.lower_m3,
+                "upper_m3": c.upper_m3,
+                "representative_volumes": list(c.representative_volumes),
+            }
+            for c in demo_terrain.demo_volume_classes()
+        ],
+    )
+    site_services.mf_table_create(
+        site=site, frequencies=demo_terrain.demo_frequencies(), activate=True, note="bench"
+    )
+    vulnerability = demo_terrain.demo_vulnerability()
+    for vc in site.volume_classes.all():
+        site_services.vulnerability_set(volume_class=vc, value=vulnerability[vc.label])
+    print(
+        f"    {site.name}: {site.width} x {site.height} cells of {site.cell_size:g} m, "
+        f"{site.source_areas.count()} source cells, {site.trail_sections.count()} sections, "
+        f"{site.fences.count()} fence, {site.volume_classes.count()} classes, "
+        f"n_releases {n_releases:,}"
+    )
+
+    procs = start_workers(2)
+    sampler = RssSampler([p.pid for p in procs])
+    sampler.start()
+    try:
+        wall, analysis = analyse(site)
+    finally:
+        sampler.stop.set()
+        sampler.join()
+        stop_workers(procs)
+
+    scenarios = []
+    for s in analysis.scenarios.select_related("volume_class").order_by(
+        "volume_class__order", "fragmentation", "fences"
+    ):
+        scenarios.append(
+            {
+                "class": s.volume_class.label,
+                "fragmentation": s.fragmentation,
+                "fences": s.fences,
+                "releases_done": s.releases_done,
+                "elapsed_s": s.elapsed_s,
+                "cost_per_release_s": s.cost_per_release_s,
+                "ci_half_width": s.ci_half_width,
+                "stop_reason": s.stop_reason,
+            }
+        )
+        print(
+            f"    {s.volume_class.label:<12} frag {'on ' if s.fragmentation else 'off'} "
+            f"fences {'on ' if s.fences else 'off'}: {s.releases_done:>6,} releases, "
+            f"compute {s.elapsed_s or 0:7.1f} s, CI half-width {s.ci_half_width or 0:.3g}; "
+            f"{s.stop_reason}"
+        )
+    releases = sum(s["releases_done"] for s in scenarios)
+    peak = max(sampler.peaks.values(), default=0)
+    rows = rows_per_scenario(analysis)
+    print(
+        f"    whole matrix: {wall / 60:.1f} min on 2 workers (target <= {TARGET_S / 60:.0f}), "
+        f"{releases:,} releases of {n_releases * len(scenarios):,} planned, "
+        f"{releases / wall:.0f} releases/s"
+    )
+    print(
+        f"    peak RSS of a worker process: {peak / 2**20:.0f} MiB "
+        f"(target < {TARGET_RSS / 2**30:.0f} GiB; {len(sampler.peaks)} processes sampled)"
+    )
+    print(
+        "    rows per scenario (max): "
+        + ", ".join(f"{name} {v['max']}" for name, v in rows.items())
+    )
+    report = {
+        "dem": Path(dem).name,
+        "wall_s": wall,
+        "releases": releases,
+        "releases_planned": n_releases * len(scenarios),
+        "releases_per_s": releases / wall,
+        "peak_rss_bytes": peak,
+        "rss_by_process": sampler.peaks,
+        "rows": rows,
+        "scenarios": scenarios,
+    }
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(report, indent=2))
+    print(f"    written {args.out}")
+
+
+if __name__ == "__main__":
+    main()
