@@ -1,0 +1,105 @@
+// The page's shared context: its config, the Leaflet map with its panes and layers, the state
+// of the switches and the cached API responses, and the configuration keys.
+import { getJSON, pageConfig } from "./api.js";
+
+export const config = pageConfig();
+export const $ = (id) => document.getElementById(id);
+
+export const state = {
+  fences: false,
+  fragmentation: true,
+  mode: "risk", // "risk" | "ratio-fragmentation" | "ratio-fences"
+  qra: new Map(), // "fragmentation=1&fences=0" -> Promise of the QRA response
+  deposits: new Map(), // same keys -> Promise of a FeatureCollection
+  sectionLayers: new Map(), // section id -> Leaflet path
+  sectionNames: new Map(),
+  selected: null, // section id shown in the panel
+  panel: null, // "section" | "site" | null
+  rasters: null, // /maps/sites/<id>/rasters.json
+  rasterLayer: null,
+  depositLayer: null,
+  recolourToken: 0,
+  rasterToken: 0,
+  raster: null, // {meta, scenario, kind} of the raster on the map
+  trajectories: new Map(), // "<config>&volume_class=<id>" -> Promise of a FeatureCollection
+  trajectoriesToken: 0,
+  sectionQra: new Map(), // section id -> Promise of GET /api/sections/<id>/qra/
+  hillshadeLegend: null,
+  hasFences: false,
+  exports: null, // GET /api/sites/<id>/exports/
+};
+
+// --- the map and its layers ------------------------------------------------------------
+export const map = L.map("map", { zoomSnap: 0.25, keyboard: true, maxZoom: 21, minZoom: 8 });
+map.attributionControl.setPrefix("Leaflet");
+for (const [name, zIndex] of [["base", 250], ["rasters", 350], ["sections", 450]]) {
+  map.createPane(name).style.zIndex = String(zIndex);
+}
+map.getPane("base").style.pointerEvents = "none";
+map.getPane("rasters").style.pointerEvents = "none";
+L.control.scale({ imperial: false, maxWidth: 160, position: "bottomleft" }).addTo(map);
+
+
+/** The map's layers: hillshade and tiles once loaded, the feature groups at once. */
+export const layers = {
+  hillshade: null,
+  tiles: null,
+  sources: L.featureGroup(),
+  fences: L.featureGroup(),
+  sections: L.featureGroup(),
+  trajectories: L.featureGroup(),
+};
+
+export function configKey(fragmentation, fences) {
+  return `fragmentation=${fragmentation ? 1 : 0}&fences=${fences ? 1 : 0}`;
+}
+
+export function configLabel(fragmentation, fences) {
+  return `${fragmentation ? "Fragmental" : "Unfragmented"}, ${fences ? "with fences" : "without fences"}`;
+}
+
+export function loadQra(fragmentation, fences) {
+  const key = configKey(fragmentation, fences);
+  if (!state.qra.has(key)) {
+    const promise = getJSON(config.api.qra, { fragmentation: fragmentation ? 1 : 0, fences: fences ? 1 : 0 });
+    promise.catch(() => state.qra.delete(key)); // retry on the next switch
+    state.qra.set(key, promise);
+  }
+  return state.qra.get(key);
+}
+
+/** The volume class chosen for rasters and deposits (a large site has too many deposits to
+ * draw all classes at once). */
+export function scenarioClass() {
+  return $("scenario-class").value;
+}
+
+export function loadDeposits(fragmentation, fences, volumeClass = scenarioClass()) {
+  const key = `${configKey(fragmentation, fences)}&volume_class=${volumeClass}`;
+  if (!state.deposits.has(key)) {
+    const params = { fragmentation: fragmentation ? 1 : 0, fences: fences ? 1 : 0 };
+    if (volumeClass) params.volume_class = volumeClass;
+    const promise = getJSON(config.api.deposits, params);
+    promise.catch(() => state.deposits.delete(key));
+    state.deposits.set(key, promise);
+  }
+  return state.deposits.get(key);
+}
+
+/** The two configurations compared in a ratio mode: [numerator, denominator]. */
+export function comparedConfigs() {
+  if (state.mode === "ratio-fragmentation") {
+    return [
+      { fragmentation: true, fences: state.fences },
+      { fragmentation: false, fences: state.fences },
+    ];
+  }
+  return [
+    { fragmentation: state.fragmentation, fences: true },
+    { fragmentation: state.fragmentation, fences: false },
+  ];
+}
+
+export function sectionsById(qra) {
+  return new Map((qra.sections || []).map((s) => [String(s.section_id), s]));
+}
