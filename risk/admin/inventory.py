@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import secrets
-import tempfile
 import time
 from pathlib import Path
 
@@ -19,7 +18,7 @@ from django.utils.safestring import mark_safe
 from django.utils.text import slugify
 
 from risk.admin.base import GeometryTextAdmin, ReadOnlyAdmin
-from risk.core import validators
+from risk.core import scratch, validators
 from risk.inventory import mf_fit
 from risk.inventory.accepting import inventory_accept
 from risk.inventory.fitting import mf_fit_accept, mf_fit_create
@@ -38,9 +37,14 @@ _UPLOAD_SESSION_KEY = "risk-inventory-upload"
 
 
 def upload_folder() -> Path:
-    folder = Path(tempfile.gettempdir()) / "rockrisk-inventory-uploads"
-    folder.mkdir(exist_ok=True)
-    return folder
+    """Where uploads wait for their preview: this instance's own (MEDIA_ROOT/tmp), swept after
+    ROCKRISK_UPLOAD_RETENTION_S, never a folder that other instances share."""
+    return scratch.scratch_folder("inventory-uploads")
+
+
+def stored_upload_name(token: str, filename: str) -> str:
+    """``<token>-<file name>``, the name shortened to fit the file system (255 bytes)."""
+    return scratch.safe_file_name(f"{token}-{scratch.safe_file_name(filename)}")
 
 
 def uploads_sweep(folder: Path, max_age_s: float, now: float | None = None) -> int:
@@ -220,25 +224,39 @@ class InventoryAdmin(admin.ModelAdmin):
             data = form.cleaned_data
             upload = data["file"]
             token = secrets.token_hex(16)
-            suffix = Path(upload.name).suffix.lower()
+            filename = scratch.safe_file_name(upload.name)
             uploads_sweep(upload_folder(), settings.ROCKRISK_UPLOAD_RETENTION_S)
-            with (upload_folder() / f"{token}{suffix}").open("wb") as out:
-                for piece in upload.chunks():
-                    out.write(piece)
-            uploads = request.session.get(_UPLOAD_SESSION_KEY, {})
-            uploads[token] = {
+            pending = {
                 "inventory": inventory.pk,
-                "filename": Path(upload.name).name,
-                "suffix": suffix,
+                "filename": filename,
+                "suffix": Path(filename).suffix.lower(),
                 "kind": data["kind"],
                 "epsg": data.get("epsg"),
                 "event": data["event"].pk if data.get("event") else None,
                 "law": [data["area_coefficient"], data["area_exponent"]],
             }
-            request.session[_UPLOAD_SESSION_KEY] = uploads
-            return HttpResponseRedirect(
-                reverse("admin:risk_inventory_preview", args=[inventory.pk, token])
-            )
+            stored = upload_folder() / stored_upload_name(token, filename)
+            try:
+                with stored.open("wb") as out:
+                    for piece in upload.chunks():
+                        out.write(piece)
+                # a file that cannot be read at all is refused here, on the form, and removed;
+                # a file with bad rows goes on to its preview
+                file_errors = self._preview(inventory, token, pending)[0].file_errors
+            except BaseException:
+                stored.unlink(missing_ok=True)
+                raise
+            if file_errors:
+                stored.unlink(missing_ok=True)
+                for message in file_errors[:20]:
+                    form.add_error("file", f"{filename}: {message}")
+            else:
+                uploads = request.session.get(_UPLOAD_SESSION_KEY, {})
+                uploads[token] = pending
+                request.session[_UPLOAD_SESSION_KEY] = uploads
+                return HttpResponseRedirect(
+                    reverse("admin:risk_inventory_preview", args=[inventory.pk, token])
+                )
         context = {
             **self.admin_site.each_context(request),
             "opts": self.model._meta,
@@ -258,10 +276,10 @@ class InventoryAdmin(admin.ModelAdmin):
         return TemplateResponse(request, "admin/risk/inventory/upload.html", context)
 
     def _preview(self, inventory: Inventory, token: str, upload: dict):
-        stored = upload_folder() / f"{token}{upload['suffix']}"
-        named = stored.with_name(f"{token}-{Path(upload['filename']).name}")
-        if not named.exists() and stored.exists():
-            stored.rename(named)
+        named = upload_folder() / stored_upload_name(token, upload["filename"])
+        earlier = named.with_name(f"{token}{upload['suffix']}")  # an upload of an older version
+        if not named.exists() and earlier.exists():
+            earlier.rename(named)
         event = inventory.events.filter(pk=upload["event"]).first() if upload["event"] else None
         preview = inventory_preview(
             site=inventory.site,

@@ -3,8 +3,6 @@ frequency tables, vulnerability, trail sections, fences, source areas."""
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 from django import forms
@@ -16,7 +14,7 @@ from django.urls import reverse
 from django.utils.html import format_html
 
 from risk.admin.base import GeometryTextAdmin
-from risk.core import validators
+from risk.core import scratch, validators
 from risk.pipeline import control
 from risk.sites import rasters
 from risk.sites import services as sites
@@ -33,18 +31,17 @@ from risk.sites.models import (
 
 
 def _save_upload(upload, field: str) -> Path:
-    """Write an uploaded raster to a server-side temporary file (checked there, then copied
-    into storage by the service). Refuses files above ROCKRISK_MAX_RASTER_BYTES unread."""
+    """Write an uploaded raster to a scratch file of this instance (MEDIA_ROOT/tmp/site-rasters;
+    checked there, then copied into storage by the service). Refuses files above
+    ROCKRISK_MAX_RASTER_BYTES unread."""
     limit = settings.ROCKRISK_MAX_RASTER_BYTES
     if upload.size > limit:
         raise ValidationError(
             {field: f"{field}: the file is {upload.size} bytes, above the limit of {limit} bytes."}
         )
-    handle, name = tempfile.mkstemp(suffix=".tif", prefix=f"rockrisk-{field}-")
-    with os.fdopen(handle, "wb") as out:
-        for piece in upload.chunks():
-            out.write(piece)
-    return Path(name)
+    return scratch.scratch_save(
+        upload, purpose="site-rasters", prefix=f"rockrisk-{field}-", suffix=".tif"
+    )
 
 
 class SiteAddForm(forms.ModelForm):
@@ -60,22 +57,30 @@ class SiteAddForm(forms.ModelForm):
         model = Site
         fields = ["name", "slug", "description", "dem", "landcover", "parameters", "is_synthetic"]
 
+    def full_clean(self):
+        # The saved rasters outlive clean() only for a valid form (save_form removes them after
+        # site_create): a field refused before or after clean() (parameters that are not JSON)
+        # or an unexpected error must leave nothing behind (issue 12, failure 6).
+        self.temporary_paths: dict[str, Path] = {}
+        try:
+            super().full_clean()
+        except BaseException:
+            self.remove_temporary_files()
+            raise
+        if self._errors:
+            self.remove_temporary_files()
+
     def clean(self):
         cleaned = super().clean()
         validators.site_parameters(cleaned.get("parameters"))
-        self.temporary_paths: dict[str, Path] = {}
-        try:
-            for field in ("dem", "landcover"):
-                upload = cleaned.get(field)
-                if upload:
-                    self.temporary_paths[field] = _save_upload(upload, field)
-            if "dem" in self.temporary_paths:
-                meta = rasters.read_dem_metadata(self.temporary_paths["dem"])
-                if "landcover" in self.temporary_paths:
-                    rasters.read_landcover_metadata(self.temporary_paths["landcover"], meta)
-        except ValidationError:
-            self.remove_temporary_files()
-            raise
+        for field in ("dem", "landcover"):
+            upload = cleaned.get(field)
+            if upload:
+                self.temporary_paths[field] = _save_upload(upload, field)
+        if "dem" in self.temporary_paths:
+            meta = rasters.read_dem_metadata(self.temporary_paths["dem"])
+            if "landcover" in self.temporary_paths:
+                rasters.read_landcover_metadata(self.temporary_paths["landcover"], meta)
         return cleaned
 
     def _post_clean(self):
@@ -85,6 +90,7 @@ class SiteAddForm(forms.ModelForm):
     def remove_temporary_files(self) -> None:
         for path in getattr(self, "temporary_paths", {}).values():
             path.unlink(missing_ok=True)
+        self.temporary_paths = {}
 
 
 class VolumeClassInlineFormSet(forms.BaseInlineFormSet):

@@ -17,14 +17,13 @@ from __future__ import annotations
 import io
 import tempfile
 from collections.abc import Iterable, Mapping
-from pathlib import Path
 
 import numpy as np
-from django.conf import settings
 from django.core.files import File
 from django.core.files.storage import default_storage
 
 from risk.analyses.models import Chunk, ChunkOutput, Scenario
+from risk.core.scratch import scratch_folder
 from risk.core.stored import local_copy
 
 __all__ = [
@@ -132,9 +131,7 @@ def scenario_raster_write(scenario_id: int, kind: str, array: np.ndarray, grid: 
 
     crs, transform = grid
     unit, description = RASTER_TAGS.get(kind, ("", kind))
-    tmp_dir = Path(settings.MEDIA_ROOT) / "tmp"
-    tmp_dir.mkdir(parents=True, exist_ok=True)
-    with tempfile.NamedTemporaryFile(dir=tmp_dir, suffix=".tif") as tmp:
+    with tempfile.NamedTemporaryFile(dir=scratch_folder("scenario-rasters"), suffix=".tif") as tmp:
         with rasterio.open(
             tmp.name,
             "w",

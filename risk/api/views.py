@@ -17,6 +17,7 @@ from risk.analyses import selectors as analysis_selectors
 from risk.analyses.models import Analysis, Scenario
 from risk.api import renderers, serializers
 from risk.api.authentication import ChallengeMixin
+from risk.core import scratch
 from risk.exports import names as export_names
 from risk.exports import rasters as export_rasters
 from risk.exports import report as export_report
@@ -110,6 +111,7 @@ def vector_file(request, site, stem: str, layer: dict) -> Response:
         epsg=layer["epsg"],
         fields=layer["fields"],
         metadata=layer["metadata"],
+        workdir=scratch.scratch_folder("exports"),
     )
     return file_response(content, export_names.export_filename(site, stem, fmt))
 

@@ -32,6 +32,7 @@ def vector_bytes(
     epsg: int,
     fields: Mapping[str, Sequence],
     metadata: Mapping[str, str] | None = None,
+    workdir: str | Path | None = None,
 ) -> bytes:
     """The bytes of a one-layer vector file.
 
@@ -49,6 +50,9 @@ def vector_bytes(
         Floats, ints or strings; None is a null.
     metadata : mapping, optional
         Layer metadata (GeoPackage: ``gpkg_metadata``; e.g. every column's unit).
+    workdir : path, optional
+        The folder of the file written on the way (removed before returning): the instance's
+        scratch folder (``risk.core.scratch``) rather than the system temp folder.
     """
     from pyogrio.raw import write
 
@@ -57,7 +61,7 @@ def vector_bytes(
         raise ValueError(f"GeoJSON is EPSG:4326 (RFC 7946), got EPSG:{epsg}")
     names = list(fields)
     arrays = [_column(fields[name]) for name in names]
-    with tempfile.TemporaryDirectory(prefix="rockrisk-export-") as folder:
+    with tempfile.TemporaryDirectory(prefix="rockrisk-export-", dir=workdir) as folder:
         path = Path(folder) / f"{layer}{suffix}"
         write(
             str(path),

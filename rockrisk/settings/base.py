@@ -139,6 +139,12 @@ ROCKRISK_MAX_INVENTORY_BYTES = env_int("ROCKRISK_MAX_INVENTORY_BYTES", 32 * 1024
 ROCKRISK_UPLOAD_RETENTION_S = env_int("ROCKRISK_UPLOAD_RETENTION_S", 24 * 3600)
 DATA_UPLOAD_MAX_MEMORY_SIZE = 10 * 1024 * 1024
 FILE_UPLOAD_MAX_MEMORY_SIZE = 10 * 1024 * 1024
+# Every temporary file is this instance's: under MEDIA_ROOT/tmp (risk.core.scratch), Django's
+# copies of uploads above FILE_UPLOAD_MAX_MEMORY_SIZE included, never the system temp folder.
+FILE_UPLOAD_HANDLERS = [
+    "django.core.files.uploadhandler.MemoryFileUploadHandler",
+    "risk.core.scratch.ScratchUploadHandler",
+]
 
 # --- Front end -----------------------------------------------------------------------------
 # An optional base-map tile URL for production (e.g. a national WMTS). Off by default; the

@@ -5,13 +5,13 @@ frequencies and table-5.4 vulnerabilities. The terrain is SYNTHETIC and labelled
 Running it again replaces the demo site (and its analyses) with an identical one.
 """
 
-import tempfile
 from pathlib import Path
 
 from django.contrib.gis.geos import LineString, Polygon
 from django.core.management.base import BaseCommand
 from django.db import transaction
 
+from risk.core.scratch import scratch_directory
 from risk.sites import demo_terrain
 from risk.sites import services as site_services
 from risk.sites.models import Site
@@ -81,7 +81,7 @@ class Command(BaseCommand):
 
     def handle(self, *args, n_releases: int, **options):
         parameters = dict(DEMO_PARAMETERS, n_releases=n_releases)
-        with tempfile.TemporaryDirectory() as tmp, transaction.atomic():
+        with scratch_directory("demo") as tmp, transaction.atomic():
             old = Site.objects.filter(slug=SLUG).first()
             if old is not None:
                 site_services.site_files_delete(site=old)

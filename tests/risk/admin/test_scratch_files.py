@@ -1,0 +1,210 @@
+"""Issue 12, failures 5 and 6: temporary and uploaded files live under the instance's own
+MEDIA_ROOT/tmp, nothing of a refused form or upload stays behind, and a 250-character file name
+is stored under a shortened name instead of an HTTP 500.
+
+The system temp folder of this process is pointed at an empty folder of the test
+(``tempfile.tempdir``), so any file the app put there would show up.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import tempfile
+
+import pytest
+from django.core.files.uploadedfile import SimpleUploadedFile
+
+from risk.core import scratch
+from risk.core.scratch import safe_file_name
+from risk.inventory import accepting
+from risk.models import InventoryEvent, Site
+from tests.risk import factories as f
+
+pytestmark = pytest.mark.django_db
+
+HEADER = "label,date,volume_m3,x,y,crs"
+
+
+@pytest.fixture(autouse=True)
+def system_temp(tmp_path, monkeypatch):
+    """An empty folder as this process's system temp folder for the test."""
+    folder = tmp_path / "system-tmp"
+    folder.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(folder))
+    return folder
+
+
+def files_under(folder) -> list[str]:
+    return sorted(str(p.relative_to(folder)) for p in folder.rglob("*") if p.is_file())
+
+
+def event_csv(label: str = "e1", volume: str = "1.5") -> bytes:
+    point = f.point(60, 90)
+    return f"{HEADER}\n{label},2010-05-01,{volume},{point.x},{point.y},EPSG:2056\n".encode()
+
+
+@pytest.fixture
+def inventory(site):
+    return accepting.inventory_create(
+        site=site,
+        name="Cliff record",
+        observation_start=dt.date(2000, 1, 1),
+        observation_end=dt.date(2019, 12, 31),
+    )
+
+
+def upload(admin_client, inventory, name: str, content: bytes):
+    return admin_client.post(
+        f"/admin/risk/inventory/{inventory.pk}/upload/",
+        {
+            "file": SimpleUploadedFile(name, content, content_type="text/csv"),
+            "kind": "events",
+            "area_coefficient": "0.453",
+            "area_exponent": "1.494",
+        },
+    )
+
+
+# --- the admin's "add site" ------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "parameters, message",
+    [
+        ("{not json", "Enter a valid JSON"),
+        ('{"n_releases": -5}', "must be a positive integer"),
+        ("[1, 2]", "must be a JSON object"),
+    ],
+)
+def test_add_site_with_a_valid_dem_and_bad_parameters_leaves_no_file(
+    admin_client, dem_path, media_root, system_temp, parameters, message
+):
+    dem = SimpleUploadedFile("dem.tif", dem_path.read_bytes(), content_type="image/tiff")
+    response = admin_client.post(
+        "/admin/risk/site/add/", {"name": "Bad params", "dem": dem, "parameters": parameters}
+    )
+    assert response.status_code == 200
+    assert message in response.content.decode()
+    assert not Site.objects.exists()
+    assert files_under(media_root) == []
+    assert files_under(system_temp) == []
+
+
+def test_add_site_with_a_refused_dem_leaves_no_file(admin_client, media_root, system_temp):
+    dem = SimpleUploadedFile("dem.tif", b"not a GeoTIFF at all", content_type="image/tiff")
+    response = admin_client.post(
+        "/admin/risk/site/add/", {"name": "Bad DEM", "dem": dem, "parameters": "{}"}
+    )
+    assert response.status_code == 200 and "errorlist" in response.content.decode()
+    assert files_under(media_root) == [] and files_under(system_temp) == []
+
+
+def test_add_site_keeps_only_the_stored_dem(admin_client, dem_path, media_root, system_temp):
+    dem = SimpleUploadedFile("dem.tif", dem_path.read_bytes(), content_type="image/tiff")
+    response = admin_client.post(
+        "/admin/risk/site/add/", {"name": "Good", "dem": dem, "parameters": "{}"}
+    )
+    assert response.status_code == 302, response.content.decode()[:2000]
+    site = Site.objects.get()
+    assert files_under(media_root) == [site.dem.name]
+    assert files_under(system_temp) == []
+
+
+def test_a_large_upload_is_spooled_under_media_root_and_removed(
+    admin_client, dem_path, media_root, system_temp, settings, monkeypatch
+):
+    """Django writes uploads above FILE_UPLOAD_MAX_MEMORY_SIZE to a temporary file: it is the
+    instance's (MEDIA_ROOT/tmp/uploads), and it is gone after the request."""
+    settings.FILE_UPLOAD_MAX_MEMORY_SIZE = 1024
+    seen = []
+    original = scratch.ScratchUploadedFile.__init__
+
+    def recording(self, *args, **kwargs):
+        original(self, *args, **kwargs)
+        seen.append(self.temporary_file_path())
+
+    monkeypatch.setattr(scratch.ScratchUploadedFile, "__init__", recording)
+    dem = SimpleUploadedFile("dem.tif", dem_path.read_bytes(), content_type="image/tiff")
+    response = admin_client.post(
+        "/admin/risk/site/add/", {"name": "Big", "dem": dem, "parameters": "{bad"}
+    )
+    assert response.status_code == 200
+    assert seen and all(path.startswith(str(media_root / "tmp" / "uploads")) for path in seen)
+    assert files_under(media_root) == [] and files_under(system_temp) == []
+
+
+# --- inventory uploads -------------------------------------------------------------------------
+
+
+def test_inventory_uploads_wait_in_the_instances_own_folder(
+    admin_client, inventory, media_root, system_temp
+):
+    response = upload(admin_client, inventory, "events.csv", event_csv())
+    assert response.status_code == 302
+    waiting = files_under(media_root / "tmp")
+    assert len(waiting) == 1 and waiting[0].startswith("inventory-uploads/")
+    assert files_under(system_temp) == []
+    assert admin_client.post(response["Location"], {"accept": "1"}).status_code == 302
+    assert InventoryEvent.objects.count() == 1
+    assert files_under(media_root / "tmp") == []  # accepted: the upload is removed
+
+
+@pytest.mark.parametrize(
+    "name, content, message",
+    [
+        ("events.txt", event_csv(), "Unsupported file type"),
+        ("events.csv", b"what,is,this\n1,2,3\n", "unknown columns"),
+        ("events.csv", b"", "The submitted file is empty"),
+    ],
+)
+def test_a_refused_inventory_upload_leaves_no_file(
+    admin_client, inventory, media_root, system_temp, name, content, message
+):
+    response = upload(admin_client, inventory, name, content)
+    assert response.status_code == 200, "the form is shown again with the error"
+    assert message in response.content.decode()
+    assert files_under(media_root / "tmp") == [] and files_under(system_temp) == []
+
+
+def test_a_too_large_inventory_upload_leaves_no_file(
+    admin_client, inventory, media_root, system_temp, settings
+):
+    settings.ROCKRISK_MAX_INVENTORY_BYTES = 100
+    settings.FILE_UPLOAD_MAX_MEMORY_SIZE = 50  # Django spools it to a file of its own
+    response = upload(admin_client, inventory, "events.csv", event_csv() * 3)
+    assert response.status_code == 200
+    assert "above the limit of 100 bytes" in response.content.decode()
+    assert files_under(media_root / "tmp") == [] and files_under(system_temp) == []
+
+
+@pytest.mark.parametrize("stem", ["e" * 246, "é" * 200, "岩" * 120])
+def test_an_inventory_file_with_a_250_character_name_is_stored_under_a_short_name(
+    admin_client, inventory, media_root, stem
+):
+    name = stem + ".csv"
+    response = upload(admin_client, inventory, name, event_csv("long"))
+    assert response.status_code == 302, response.content.decode()[:2000]
+    page = admin_client.get(response["Location"])
+    assert page.status_code == 200
+    stored = files_under(media_root / "tmp")
+    assert len(stored) == 1 and stored[0].endswith(".csv")
+    assert all(len(part.encode()) <= 255 for part in stored[0].split("/"))
+    assert admin_client.post(response["Location"], {"accept": "1"}).status_code == 302
+    assert list(InventoryEvent.objects.values_list("label", flat=True)) == ["long"]
+    assert files_under(media_root / "tmp") == []
+
+
+@pytest.mark.parametrize(
+    "name, expected",
+    [
+        ("events.csv", "events.csv"),
+        ("../../etc/passwd", "passwd"),
+        ("C:\\data\\events.csv", "events.csv"),
+        ("a" * 300 + ".csv", "a" * 251 + ".csv"),
+        ("é" * 200 + ".gpkg", "é" * 125 + ".gpkg"),
+        ("x." + "y" * 300, ("x." + "y" * 300)[:255]),
+    ],
+)
+def test_safe_file_name(name, expected):
+    assert safe_file_name(name) == expected
+    assert len(safe_file_name(name).encode()) <= 255
