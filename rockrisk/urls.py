@@ -1,12 +1,12 @@
 """URL configuration: admin, auth, health, the REST API and its schema, the map pages."""
 
 from django.conf import settings
-from django.conf.urls.static import static
 from django.contrib import admin
 from django.urls import include, path
 from drf_spectacular.views import SpectacularAPIView, SpectacularSwaggerSplitView
 
 from .health import healthz
+from .media import media_file
 
 urlpatterns = [
     path("healthz", healthz, name="healthz"),
@@ -23,8 +23,7 @@ urlpatterns = [
         name="api-docs",
     ),
     path("api/", include("risk.api.urls")),
+    # stored files for logged-in users only, DEBUG or not (rockrisk/media.py)
+    path(f"{settings.MEDIA_URL.strip('/')}/<path:path>", media_file, name="media"),
     path("", include("frontend.urls")),
 ]
-
-if settings.DEBUG:
-    urlpatterns += static(settings.MEDIA_URL, document_root=settings.MEDIA_ROOT)

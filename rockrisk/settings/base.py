@@ -113,6 +113,10 @@ STATIC_URL = "/static/"
 STATIC_ROOT = Path(env_str("STATIC_ROOT", str(BASE_DIR / "var" / "static")))
 MEDIA_URL = "/media/"
 MEDIA_ROOT = Path(env_str("MEDIA_ROOT", str(BASE_DIR / "var" / "media")))
+#: /media/ is served by Django to logged-in users only (rockrisk/media.py). Behind nginx, this
+#: prefix (e.g. "/protected-media/", an `internal` location aliased to MEDIA_ROOT) lets nginx
+#: send a file on disk after Django's check (X-Accel-Redirect); empty: Django sends the bytes.
+ROCKRISK_MEDIA_ACCEL_PREFIX = env_str("ROCKRISK_MEDIA_ACCEL_PREFIX", "")
 #: Where stored files (DEMs, land covers, the scenarios' GeoTIFFs) live: "filesystem" (under
 #: MEDIA_ROOT; every process must share that disk), "database" (PostgreSQL rows: web servers and
 #: workers on several hosts share them, risk.core.storage). Any other Django storage (an object
