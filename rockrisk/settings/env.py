@@ -76,8 +76,15 @@ def env_list(name: str, default: list[str]) -> list[str]:
     return [item.strip() for item in raw.split(",") if item.strip()]
 
 
-def database_from_url(url: str) -> dict:
-    """Turn ``postgis://user:pass@host:port/name`` into a Django DATABASES entry."""
+def database_from_url(url: str, *, conn_max_age: int = 0) -> dict:
+    """Turn ``postgis://user:pass@host:port/name`` into a Django DATABASES entry whose
+    connections live ``conn_max_age`` seconds (0: closed after each request; see
+    docs/deployment.md for sizing), each checked before it is reused."""
+    if conn_max_age < 0:
+        raise ImproperlyConfigured(
+            f"DATABASE_CONN_MAX_AGE={conn_max_age}: use 0 (a connection per request) or a "
+            f"number of seconds"
+        )
     parsed = urlparse(url)
     if parsed.scheme not in {"postgis", "postgres", "postgresql"}:
         raise ImproperlyConfigured(
@@ -93,6 +100,6 @@ def database_from_url(url: str) -> dict:
         "PASSWORD": unquote(parsed.password or ""),
         "HOST": parsed.hostname or "",
         "PORT": str(parsed.port or ""),
-        "CONN_MAX_AGE": 60,
+        "CONN_MAX_AGE": conn_max_age,
         "CONN_HEALTH_CHECKS": True,
     }

@@ -8,7 +8,7 @@ import os
 from django.core.exceptions import ImproperlyConfigured
 
 from .base import *  # noqa: F403
-from .env import env_bool, env_int, env_list
+from .env import database_from_url, env_bool, env_int, env_list
 
 SECRET_KEY = os.environ.get("SECRET_KEY", "")
 if len(SECRET_KEY) < 50 or SECRET_KEY.startswith("insecure"):
@@ -17,6 +17,13 @@ ALLOWED_HOSTS = env_list("ALLOWED_HOSTS", [])
 if not ALLOWED_HOSTS:
     raise ImproperlyConfigured("ALLOWED_HOSTS must be set in production")
 DEBUG = env_bool("DEBUG", False)
+# gunicorn's workers live long: keep a connection per worker thread (docs/deployment.md sizes it)
+DATABASES = {
+    "default": database_from_url(
+        DATABASE_URL,  # noqa: F405
+        conn_max_age=env_int("DATABASE_CONN_MAX_AGE", 60),
+    )
+}
 
 SECURE_PROXY_SSL_HEADER = ("HTTP_X_FORWARDED_PROTO", "https")
 SECURE_SSL_REDIRECT = env_bool("SECURE_SSL_REDIRECT", True)
