@@ -9,6 +9,7 @@ of the API take the first challenge of any of their authentication classes inste
 
 from __future__ import annotations
 
+from drf_spectacular.authentication import BasicScheme
 from rest_framework.routers import APIRootView
 
 
@@ -25,3 +26,10 @@ class ChallengeMixin:
 
 class ApiRootView(ChallengeMixin, APIRootView):
     """The router's index of the API (``GET /api/``), with the same challenge."""
+
+
+class ThrottledBasicScheme(BasicScheme):
+    """The schema's "basicAuth" for the throttled HTTP Basic (risk.api.basic_auth), which
+    drf-spectacular does not recognise as a subclass of DRF's."""
+
+    target_class = "risk.api.basic_auth.ThrottledBasicAuthentication"

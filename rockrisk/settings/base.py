@@ -165,12 +165,18 @@ CONTENT_SECURITY_POLICY = content_security_policy(tile_url=ROCKRISK_TILE_URL)
 REST_FRAMEWORK = {
     "DEFAULT_AUTHENTICATION_CLASSES": [
         "rest_framework.authentication.SessionAuthentication",
-        "rest_framework.authentication.BasicAuthentication",
+        "risk.api.basic_auth.ThrottledBasicAuthentication",
     ],
+    # the client of a request is REMOTE_ADDR, or behind N proxies (nginx: 1) the address the
+    # last of them saw; never an X-Forwarded-For the client wrote itself
+    "NUM_PROXIES": env_int("ROCKRISK_NUM_PROXIES", 0),
     "DEFAULT_PERMISSION_CLASSES": ["risk.api.permissions.EngineerReadAdminWrite"],
     "DEFAULT_SCHEMA_CLASS": "drf_spectacular.openapi.AutoSchema",
     "DEFAULT_PAGINATION_CLASS": None,
 }
+#: Wrong HTTP Basic passwords a client may send per period (s, min, hour, day) before its
+#: Basic attempts are answered 429 without a password check (risk.api.basic_auth).
+ROCKRISK_BASIC_AUTH_FAILURE_RATE = env_str("ROCKRISK_BASIC_AUTH_FAILURE_RATE", "10/min")
 SPECTACULAR_SETTINGS = {
     "TITLE": "RockRisk API",
     "DESCRIPTION": "Sites, trail sections, fences, scenarios and the fragment-aware QRA.",
@@ -188,6 +194,15 @@ SPECTACULAR_SETTINGS = {
 # --- Celery on Redis -----------------------------------------------------------------------
 _REDIS_URL = env_str("REDIS_URL", "redis://127.0.0.1:6379/0")
 CELERY_BROKER_URL = env_str("CELERY_BROKER_URL", _REDIS_URL)
+# Django's cache (the Basic-auth failure counts) in Redis: shared by every web process and host,
+# where a per-process cache would multiply every limit by the number of gunicorn workers.
+CACHES = {
+    "default": {
+        "BACKEND": "django.core.cache.backends.redis.RedisCache",
+        "LOCATION": env_str("ROCKRISK_CACHE_URL", _REDIS_URL),
+        "KEY_PREFIX": "rockrisk",
+    }
+}
 CELERY_RESULT_BACKEND = env_str("CELERY_RESULT_BACKEND", CELERY_BROKER_URL)
 CELERY_TASK_ACKS_LATE = True
 CELERY_TASK_REJECT_ON_WORKER_LOST = True

@@ -13,6 +13,16 @@ from .env import env_int, env_str, storage_backend  # noqa: E402
 
 CELERY_BROKER_URL = env_str("CELERY_BROKER_URL", "redis://127.0.0.1:6379/15")
 CELERY_RESULT_BACKEND = env_str("CELERY_RESULT_BACKEND", CELERY_BROKER_URL)
+# the tests' cache is the tests' Redis database (db 15 by default), never a demo's
+CACHES = {
+    "default": {
+        "BACKEND": "django.core.cache.backends.redis.RedisCache",
+        "LOCATION": env_str("ROCKRISK_CACHE_URL", CELERY_BROKER_URL),
+        "KEY_PREFIX": "rockrisk-test",
+    }
+}
+# the suite's other wrong-password tests share 127.0.0.1; the throttle's tests set their rate
+ROCKRISK_BASIC_AUTH_FAILURE_RATE = "1000/min"
 PASSWORD_HASHERS = ["django.contrib.auth.hashers.MD5PasswordHasher"]
 # a worker process of a test may get a media folder of its own (the multi-host test)
 MEDIA_ROOT = Path(env_str("MEDIA_ROOT", str(BASE_DIR / "var" / "test-media")))  # noqa: F405
