@@ -38,8 +38,11 @@ services:
     build: .
     command: >
       sh -c "python manage.py migrate --noinput && python manage.py collectstatic --noinput &&
-             gunicorn rockrisk.wsgi --bind 0.0.0.0:8000 --workers 2 --timeout 120"
-    environment: *app-env
+             gunicorn rockrisk.wsgi -c gunicorn.conf.py --bind 0.0.0.0:8000"
+    environment:
+      <<: *app-env
+      # gunicorn.conf.py: 2 workers x 4 threads, each keeping its connection (docs/deployment.md)
+      DATABASE_CONN_MAX_AGE: "60"
     ports:
       - "8000:8000"
     volumes:

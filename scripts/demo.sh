@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # `make demo`: migrate, create the admin, load the synthetic demo site, start two Celery
-# workers and beat, analyse the site through them, then serve http://127.0.0.1:8000.
+# workers and beat, analyse the site through them, then serve http://127.0.0.1:8000 with
+# gunicorn (gunicorn.conf.py: the production server, static files by whitenoise).
 # `scripts/demo.sh --stop` stops the background processes it started.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -10,6 +11,8 @@ RUN=var/run
 LOG=var/log
 mkdir -p "$RUN" "$LOG"
 WORKERS=${ROCKRISK_DEMO_WORKERS:-2}
+# gunicorn's workers live long: each thread keeps its connection (2 x 4 here, docs/deployment.md)
+export DATABASE_CONN_MAX_AGE=${DATABASE_CONN_MAX_AGE:-60}
 
 stop_all() {
   for pidfile in "$RUN"/*.pid; do
@@ -54,4 +57,5 @@ echo "==> RockRisk is running at http://127.0.0.1:8000/"
 echo "    the demo site's risk map: http://127.0.0.1:8000/sites/$SITE_ID/  (log in as admin)"
 echo "    admin: http://127.0.0.1:8000/admin/   API: http://127.0.0.1:8000/api/docs/"
 echo "    workers and beat keep running in the background; 'make stop' ends them."
-exec "$PY" manage.py runserver 127.0.0.1:8000 --noreload
+echo "==> gunicorn (gunicorn.conf.py; Ctrl-C stops it)"
+exec "$PY" -m gunicorn rockrisk.wsgi -c gunicorn.conf.py --bind 127.0.0.1:8000
