@@ -9,7 +9,7 @@ export DJANGO_SETTINGS_MODULE ?= rockrisk.settings.local
 help:
 	@echo "make demo   - set up, migrate, load the demo site, analyse it on Celery, serve http://127.0.0.1:8000"
 	@echo "make test   - set up and run the whole test suite (PostGIS, Redis, Celery worker, Chromium)"
-	@echo "make bench  - simulator and pipeline benchmarks (prints a table, writes bench-results/)"
+	@echo "make bench  - simulator, pipeline and load benchmarks (prints a table, writes bench-results/)"
 	@echo "make lint   - ruff, cython-lint and the import contracts (lint-imports, .importlinter)"
 	@echo "make stop   - stop the demo's worker, beat and web server"
 

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # `make bench`: the simulator benchmark (scenes a, b, c and the pure-Python reference ratio),
 # then the pipeline benchmark (the demo site's analysis with 1 and 2 workers, the QRA endpoint
-# for a site with 100 trail sections). Tables on stdout, JSON in bench-results/.
+# for a site with 100 trail sections), then the load benchmark (gunicorn, 16 logged-in clients,
+# 2,000 requests on that site). Tables on stdout, JSON in bench-results/.
 # ROCKRISK_REAL_DEM=/path/to/dem.tif adds the real-site runs: the cost per release for 0.03-300
 # m3 and the whole scenario matrix of that DEM through 2 workers (tens of minutes).
 set -euo pipefail
@@ -23,5 +24,7 @@ export MEDIA_ROOT="$PWD/var/bench-media"
 export DJANGO_SETTINGS_MODULE=rockrisk.settings.local
 "$PY" manage.py migrate --noinput -v0
 "$PY" scripts/bench_pipeline.py --out bench-results/pipeline.json
+echo "==> load benchmark (gunicorn, 16 clients, 2,000 requests; database rockrisk_bench)"
+"$PY" scripts/bench_load.py --out bench-results/load.json
 echo "==> real-site matrix through 2 workers (ROCKRISK_REAL_DEM)"
 "$PY" scripts/bench_real_matrix.py --out bench-results/real-matrix.json
