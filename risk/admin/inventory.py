@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import secrets
-import time
 from pathlib import Path
 
 from django import forms
@@ -45,21 +44,6 @@ def upload_folder() -> Path:
 def stored_upload_name(token: str, filename: str) -> str:
     """``<token>-<file name>``, the name shortened to fit the file system (255 bytes)."""
     return scratch.safe_file_name(f"{token}-{scratch.safe_file_name(filename)}")
-
-
-def uploads_sweep(folder: Path, max_age_s: float, now: float | None = None) -> int:
-    """Remove the files of ``folder`` last written more than ``max_age_s`` seconds ago (the
-    previews nobody accepted). Returns how many were removed."""
-    now = time.time() if now is None else now
-    removed = 0
-    for path in folder.iterdir():
-        try:
-            if path.is_file() and now - path.stat().st_mtime > max_age_s:
-                path.unlink()
-                removed += 1
-        except FileNotFoundError:  # removed meanwhile by another request
-            continue
-    return removed
 
 
 class InventoryUploadForm(forms.Form):
@@ -225,7 +209,7 @@ class InventoryAdmin(admin.ModelAdmin):
             upload = data["file"]
             token = secrets.token_hex(16)
             filename = scratch.safe_file_name(upload.name)
-            uploads_sweep(upload_folder(), settings.ROCKRISK_UPLOAD_RETENTION_S)
+            scratch.scratch_sweep(settings.ROCKRISK_UPLOAD_RETENTION_S)
             pending = {
                 "inventory": inventory.pk,
                 "filename": filename,

@@ -72,6 +72,7 @@ class SiteAddForm(forms.ModelForm):
 
     def clean(self):
         cleaned = super().clean()
+        scratch.scratch_sweep(settings.ROCKRISK_UPLOAD_RETENTION_S)
         validators.site_parameters(cleaned.get("parameters"))
         for field in ("dem", "landcover"):
             upload = cleaned.get(field)

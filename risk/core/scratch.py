@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import tempfile
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -28,6 +29,7 @@ __all__ = [
     "scratch_directory",
     "scratch_folder",
     "scratch_save",
+    "scratch_sweep",
 ]
 
 #: The folder under MEDIA_ROOT that holds every scratch file (and that is never served).
@@ -81,6 +83,39 @@ def scratch_directory(purpose: str) -> Iterator[Path]:
     """A new empty folder under ``scratch_folder(purpose)``, removed with its files on exit."""
     with tempfile.TemporaryDirectory(dir=scratch_folder(purpose)) as folder:
         yield Path(folder)
+
+
+def scratch_sweep(max_age_s: float, now: float | None = None) -> int:
+    """Remove what is left under MEDIA_ROOT/tmp and older than ``max_age_s`` seconds: uploads
+    nobody accepted, and the files of a process killed before its cleanup ran (a gunicorn
+    worker killed in mid-request). Returns how many files were removed."""
+    root = Path(settings.MEDIA_ROOT) / SCRATCH
+    if not root.is_dir():
+        return 0
+    now = time.time() if now is None else now
+    removed = 0
+    swept: set[Path] = set()  # folders this sweep took old files out of (their mtime is now)
+    # deepest first, so that a folder emptied here can go too
+    for folder, dirs, files in os.walk(root, topdown=False):
+        here = Path(folder)
+        for name in files:
+            path = here / name
+            try:
+                if now - path.lstat().st_mtime > max_age_s:
+                    path.unlink()
+                    removed += 1
+                    swept.add(here)
+            except FileNotFoundError:  # removed meanwhile by another process
+                continue
+        for name in dirs if here != root else ():  # the purposes' folders stay
+            path = here / name
+            try:
+                if path in swept or now - path.lstat().st_mtime > max_age_s:
+                    path.rmdir()  # only when empty
+                    swept.add(here)
+            except OSError:
+                continue
+    return removed
 
 
 class ScratchUploadedFile(TemporaryUploadedFile):

@@ -208,3 +208,48 @@ def test_an_inventory_file_with_a_250_character_name_is_stored_under_a_short_nam
 def test_safe_file_name(name, expected):
     assert safe_file_name(name) == expected
     assert len(safe_file_name(name).encode()) <= 255
+
+
+def test_what_a_killed_process_left_is_swept_on_the_next_upload(
+    admin_client, dem_path, media_root, settings
+):
+    """A gunicorn worker killed in mid-request runs no cleanup: its scratch files go with the
+    next upload once older than ROCKRISK_UPLOAD_RETENTION_S; younger ones (a request still
+    running elsewhere) stay."""
+    import os
+    import time
+
+    settings.ROCKRISK_UPLOAD_RETENTION_S = 3600
+    old = time.time() - 7200
+    left = [
+        scratch.scratch_folder("uploads") / "tmpabc.upload.tif",
+        scratch.scratch_folder("site-rasters") / "rockrisk-dem-x.tif",
+        scratch.scratch_folder("exports") / "rockrisk-export-1" / "layer.gpkg",
+    ]
+    left[2].parent.mkdir()
+    for path in left:
+        path.write_bytes(b"left behind")
+        os.utime(path, (old, old))
+    os.utime(left[2].parent, (old, old))
+    running = scratch.scratch_folder("uploads") / "tmpdef.upload.tif"
+    running.write_bytes(b"a request in flight")
+    dem = SimpleUploadedFile("dem.tif", dem_path.read_bytes(), content_type="image/tiff")
+    response = admin_client.post(
+        "/admin/risk/site/add/", {"name": "Next", "dem": dem, "parameters": "{}"}
+    )
+    assert response.status_code == 302
+    assert files_under(media_root / "tmp") == ["uploads/tmpdef.upload.tif"]
+    assert not left[2].parent.exists()
+    assert (media_root / "tmp" / "exports").is_dir()  # the purposes' folders stay
+
+
+def test_a_dem_with_a_250_character_name_is_accepted(admin_client, dem_path, media_root):
+    name = "ü" * 246 + ".tif"
+    dem = SimpleUploadedFile(name, dem_path.read_bytes(), content_type="image/tiff")
+    response = admin_client.post(
+        "/admin/risk/site/add/", {"name": "Long name", "dem": dem, "parameters": "{}"}
+    )
+    assert response.status_code == 302, response.content.decode()[:2000]
+    site = Site.objects.get()
+    assert site.dem.storage.exists(site.dem.name)
+    assert files_under(media_root / "tmp") == []
