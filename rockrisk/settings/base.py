@@ -89,9 +89,11 @@ GEOS_LIBRARY_PATH = _gis.get("GEOS_LIBRARY_PATH")
 # request in a new thread, and kept connections piled up until PostgreSQL refused more (issue
 # 12). Production (gunicorn's long-lived workers) keeps them 60 s: then workers x threads of
 # every web host, plus the Celery slots, must stay below max_connections (docs/deployment.md).
-DATABASE_URL = env_str("DATABASE_URL", "postgis://postgres@127.0.0.1:5432/rockrisk")
 DATABASES = {
-    "default": database_from_url(DATABASE_URL, conn_max_age=env_int("DATABASE_CONN_MAX_AGE", 0))
+    "default": database_from_url(
+        env_str("DATABASE_URL", "postgis://postgres@127.0.0.1:5432/rockrisk"),
+        conn_max_age=env_int("DATABASE_CONN_MAX_AGE", 0),
+    )
 }
 DEFAULT_AUTO_FIELD = "django.db.models.BigAutoField"
 

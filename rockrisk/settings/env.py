@@ -76,15 +76,21 @@ def env_list(name: str, default: list[str]) -> list[str]:
     return [item.strip() for item in raw.split(",") if item.strip()]
 
 
+def checked_conn_max_age(seconds: int) -> int:
+    """DATABASE_CONN_MAX_AGE: 0 (a connection per request) or a number of seconds."""
+    if seconds < 0:
+        raise ImproperlyConfigured(
+            f"DATABASE_CONN_MAX_AGE={seconds}: use 0 (a connection per request) or a number "
+            f"of seconds"
+        )
+    return seconds
+
+
 def database_from_url(url: str, *, conn_max_age: int = 0) -> dict:
     """Turn ``postgis://user:pass@host:port/name`` into a Django DATABASES entry whose
     connections live ``conn_max_age`` seconds (0: closed after each request; see
     docs/deployment.md for sizing), each checked before it is reused."""
-    if conn_max_age < 0:
-        raise ImproperlyConfigured(
-            f"DATABASE_CONN_MAX_AGE={conn_max_age}: use 0 (a connection per request) or a "
-            f"number of seconds"
-        )
+    conn_max_age = checked_conn_max_age(conn_max_age)
     parsed = urlparse(url)
     if parsed.scheme not in {"postgis", "postgres", "postgresql"}:
         raise ImproperlyConfigured(

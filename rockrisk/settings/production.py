@@ -8,7 +8,7 @@ import os
 from django.core.exceptions import ImproperlyConfigured
 
 from .base import *  # noqa: F403
-from .env import database_from_url, env_bool, env_int, env_list
+from .env import checked_conn_max_age, env_bool, env_int, env_list
 
 SECRET_KEY = os.environ.get("SECRET_KEY", "")
 if len(SECRET_KEY) < 50 or SECRET_KEY.startswith("insecure"):
@@ -19,10 +19,10 @@ if not ALLOWED_HOSTS:
 DEBUG = env_bool("DEBUG", False)
 # gunicorn's workers live long: keep a connection per worker thread (docs/deployment.md sizes it)
 DATABASES = {
-    "default": database_from_url(
-        DATABASE_URL,  # noqa: F405
-        conn_max_age=env_int("DATABASE_CONN_MAX_AGE", 60),
-    )
+    "default": {
+        **DATABASES["default"],  # noqa: F405
+        "CONN_MAX_AGE": checked_conn_max_age(env_int("DATABASE_CONN_MAX_AGE", 60)),
+    }
 }
 
 SECURE_PROXY_SSL_HEADER = ("HTTP_X_FORWARDED_PROTO", "https")
