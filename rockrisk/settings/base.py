@@ -85,9 +85,14 @@ GDAL_LIBRARY_PATH = _gis.get("GDAL_LIBRARY_PATH")
 GEOS_LIBRARY_PATH = _gis.get("GEOS_LIBRARY_PATH")
 
 # --- Database: PostGIS -------------------------------------------------------------------
+# A connection lives DATABASE_CONN_MAX_AGE seconds. 0 here: the development server runs each
+# request in a new thread, and kept connections piled up until PostgreSQL refused more (issue
+# 12). Production (gunicorn's long-lived workers) keeps them 60 s: then workers x threads of
+# every web host, plus the Celery slots, must stay below max_connections (docs/deployment.md).
 DATABASES = {
     "default": database_from_url(
-        env_str("DATABASE_URL", "postgis://postgres@127.0.0.1:5432/rockrisk")
+        env_str("DATABASE_URL", "postgis://postgres@127.0.0.1:5432/rockrisk"),
+        conn_max_age=env_int("DATABASE_CONN_MAX_AGE", 0),
     )
 }
 DEFAULT_AUTO_FIELD = "django.db.models.BigAutoField"
@@ -113,6 +118,10 @@ STATIC_URL = "/static/"
 STATIC_ROOT = Path(env_str("STATIC_ROOT", str(BASE_DIR / "var" / "static")))
 MEDIA_URL = "/media/"
 MEDIA_ROOT = Path(env_str("MEDIA_ROOT", str(BASE_DIR / "var" / "media")))
+#: /media/ is served by Django to logged-in users only (rockrisk/media.py). Behind nginx, this
+#: prefix (e.g. "/protected-media/", an `internal` location aliased to MEDIA_ROOT) lets nginx
+#: send a file on disk after Django's check (X-Accel-Redirect); empty: Django sends the bytes.
+ROCKRISK_MEDIA_ACCEL_PREFIX = env_str("ROCKRISK_MEDIA_ACCEL_PREFIX", "")
 #: Where stored files (DEMs, land covers, the scenarios' GeoTIFFs) live: "filesystem" (under
 #: MEDIA_ROOT; every process must share that disk), "database" (PostgreSQL rows: web servers and
 #: workers on several hosts share them, risk.core.storage). Any other Django storage (an object
@@ -139,6 +148,12 @@ ROCKRISK_MAX_INVENTORY_BYTES = env_int("ROCKRISK_MAX_INVENTORY_BYTES", 32 * 1024
 ROCKRISK_UPLOAD_RETENTION_S = env_int("ROCKRISK_UPLOAD_RETENTION_S", 24 * 3600)
 DATA_UPLOAD_MAX_MEMORY_SIZE = 10 * 1024 * 1024
 FILE_UPLOAD_MAX_MEMORY_SIZE = 10 * 1024 * 1024
+# Every temporary file is this instance's: under MEDIA_ROOT/tmp (risk.core.scratch), Django's
+# copies of uploads above FILE_UPLOAD_MAX_MEMORY_SIZE included, never the system temp folder.
+FILE_UPLOAD_HANDLERS = [
+    "django.core.files.uploadhandler.MemoryFileUploadHandler",
+    "risk.core.scratch.ScratchUploadHandler",
+]
 
 # --- Front end -----------------------------------------------------------------------------
 # An optional base-map tile URL for production (e.g. a national WMTS). Off by default; the
@@ -152,12 +167,18 @@ CONTENT_SECURITY_POLICY = content_security_policy(tile_url=ROCKRISK_TILE_URL)
 REST_FRAMEWORK = {
     "DEFAULT_AUTHENTICATION_CLASSES": [
         "rest_framework.authentication.SessionAuthentication",
-        "rest_framework.authentication.BasicAuthentication",
+        "risk.api.basic_auth.ThrottledBasicAuthentication",
     ],
+    # the client of a request is REMOTE_ADDR, or behind N proxies (nginx: 1) the address the
+    # last of them saw; never an X-Forwarded-For the client wrote itself
+    "NUM_PROXIES": env_int("ROCKRISK_NUM_PROXIES", 0),
     "DEFAULT_PERMISSION_CLASSES": ["risk.api.permissions.EngineerReadAdminWrite"],
     "DEFAULT_SCHEMA_CLASS": "drf_spectacular.openapi.AutoSchema",
     "DEFAULT_PAGINATION_CLASS": None,
 }
+#: Wrong HTTP Basic passwords a client may send per period (s, min, hour, day) before its
+#: Basic attempts are answered 429 without a password check (risk.api.basic_auth).
+ROCKRISK_BASIC_AUTH_FAILURE_RATE = env_str("ROCKRISK_BASIC_AUTH_FAILURE_RATE", "10/min")
 SPECTACULAR_SETTINGS = {
     "TITLE": "RockRisk API",
     "DESCRIPTION": "Sites, trail sections, fences, scenarios and the fragment-aware QRA.",
@@ -175,6 +196,15 @@ SPECTACULAR_SETTINGS = {
 # --- Celery on Redis -----------------------------------------------------------------------
 _REDIS_URL = env_str("REDIS_URL", "redis://127.0.0.1:6379/0")
 CELERY_BROKER_URL = env_str("CELERY_BROKER_URL", _REDIS_URL)
+# Django's cache (the Basic-auth failure counts) in Redis: shared by every web process and host,
+# where a per-process cache would multiply every limit by the number of gunicorn workers.
+CACHES = {
+    "default": {
+        "BACKEND": "django.core.cache.backends.redis.RedisCache",
+        "LOCATION": env_str("ROCKRISK_CACHE_URL", _REDIS_URL),
+        "KEY_PREFIX": "rockrisk",
+    }
+}
 CELERY_RESULT_BACKEND = env_str("CELERY_RESULT_BACKEND", CELERY_BROKER_URL)
 CELERY_TASK_ACKS_LATE = True
 CELERY_TASK_REJECT_ON_WORKER_LOST = True
