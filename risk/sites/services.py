@@ -80,14 +80,15 @@ def site_create(
     when a check fails.
     """
     source = Path(dem_path)
-    rasters.read_dem_metadata(source)  # fail before copying anything
+    rasters.read_dem_metadata(source)  # every block, before copying anything
     if landcover_path is not None:
         rasters.raster_file(landcover_path, "landcover")
     stored_dem = stored_landcover = None
     try:
         slug_value = _unique_slug(name, slug)
         stored_dem = _store(source, "dems", slug_value)
-        meta = rasters.read_dem_metadata(local_copy(StoredName(stored_dem)))
+        # the stored copy's header (its blocks are the bytes just checked)
+        meta = rasters.read_dem_metadata(local_copy(StoredName(stored_dem)), values=False)
         if landcover_path is not None:
             stored_landcover = _store(Path(landcover_path), "landcover", slug_value)
             rasters.read_landcover_metadata(local_copy(StoredName(stored_landcover)), meta)
@@ -130,7 +131,7 @@ def site_landcover_set(*, site: Site, landcover_path: str | Path | None) -> Site
     try:
         if landcover_path is not None:
             rasters.raster_file(landcover_path, "landcover")
-            meta = rasters.read_dem_metadata(local_copy(site.dem))
+            meta = rasters.read_dem_metadata(local_copy(site.dem), values=False)
             stored = _store(Path(landcover_path), "landcover", site.slug)
             rasters.read_landcover_metadata(local_copy(StoredName(stored)), meta)
         with transaction.atomic():

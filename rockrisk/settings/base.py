@@ -131,6 +131,12 @@ ROCKRISK_CACHE_DIR = Path(env_str("ROCKRISK_CACHE_DIR", str(BASE_DIR / "var" / "
 ROCKRISK_MAX_RASTER_BYTES = env_int("ROCKRISK_MAX_RASTER_BYTES", 512 * 1024 * 1024)
 #: Pixels (width x height) of a DEM or land cover.
 ROCKRISK_MAX_RASTER_PIXELS = env_int("ROCKRISK_MAX_RASTER_PIXELS", 50_000_000)
+#: Plausible elevations of a DEM's valid cells (m): a height outside is a unit error or an
+#: unset nodata value (risk.sites.rasters reads every block before a site is created).
+ROCKRISK_DEM_MIN_ELEVATION_M = env_float("ROCKRISK_DEM_MIN_ELEVATION_M", -500.0)
+ROCKRISK_DEM_MAX_ELEVATION_M = env_float("ROCKRISK_DEM_MAX_ELEVATION_M", 9000.0)
+#: Valid cells (neither nodata nor NaN) a DEM needs at least; some 2 x 2 window of them too.
+ROCKRISK_DEM_MIN_VALID_CELLS = env_int("ROCKRISK_DEM_MIN_VALID_CELLS", 4)
 #: Vector files of sections, fences and sources (GeoJSON, GeoPackage, Shapefile; bytes).
 ROCKRISK_MAX_VECTOR_BYTES = env_int("ROCKRISK_MAX_VECTOR_BYTES", 64 * 1024 * 1024)
 #: Inventory uploads (CSV, GeoJSON, GeoPackage; bytes).
