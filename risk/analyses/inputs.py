@@ -1,9 +1,10 @@
 """What the simulator is given for a scenario: terrain, release points, parameters, lines.
 
 Read from the site's rows and files through the simulator's public API only
-(``docs/simulator-api.md``). The simulator is imported inside the functions: a web process
-that never simulates does not load it. Used by the pipeline (``risk.pipeline.chunks``) and by
-the calibration (``risk.calibration.services``).
+(``docs/simulator-api.md``); the parameter JSON through ``risk.core.parameters``, the
+conversion that also checks it when a site is saved. The simulator is imported inside the
+functions: a web process that never simulates does not load it. Used by the pipeline
+(``risk.pipeline.chunks``) and by the calibration (``risk.calibration.services``).
 """
 
 from __future__ import annotations
@@ -14,6 +15,13 @@ import numpy as np
 from django.contrib.gis.geos import Point
 
 from risk.analyses.models import Scenario
+from risk.core.parameters import (
+    DEFAULT_HARM_VOLUME_M3,
+    MIN_FRAGMENT_FRACTION_KEY,
+    RISK_KEYS,
+    harm_thresholds,
+    simulation_params,
+)
 from risk.core.stored import local_copy, stored_checksum
 from risk.sites.models import Site
 
@@ -79,71 +87,6 @@ def source_points(site: Site, terrain) -> np.ndarray:
     # Release k starts from point k % n: a fixed permutation spreads any run of consecutive
     # releases (a chunk, or a scenario of fewer releases than points) over all source cells.
     return array[np.random.default_rng(SOURCE_ORDER_SEED).permutation(len(array))]
-
-
-#: Risk-level keys of a site's parameters that are not SimulationParams fields.
-MIN_FRAGMENT_FRACTION_KEY = "min_fragment_fraction"
-#: Every risk-level key a scenario's parameters may hold besides the simulator's: the harm
-#: thresholds (ADR 0010), the stop rule (ADR 0011), the chunk length (s).
-RISK_KEYS = (
-    MIN_FRAGMENT_FRACTION_KEY,
-    "harm_volume_m3",
-    "harm_energy_kj",
-    "stop_rule",
-    "chunk_seconds",
-)
-#: m3; a fragment smaller than this cannot harm a person (a 2.7 kg stone): the default of the
-#: site parameter harm_volume_m3.
-DEFAULT_HARM_VOLUME_M3 = 1e-3
-
-
-def harm_thresholds(parameters: dict) -> tuple[float, float]:
-    """(harm volume m3, harm energy kJ) of a site's or scenario's parameters."""
-    parameters = parameters or {}
-    return (
-        float(parameters.get("harm_volume_m3", DEFAULT_HARM_VOLUME_M3)),
-        float(parameters.get("harm_energy_kj", 0.0)),
-    )
-
-
-def simulation_params(parameters: dict, volumes: list[float]):
-    """SimulationParams and Releases keyword arguments from a scenario's parameter JSON.
-
-    The JSON holds SimulationParams' scalar fields at the top level, ``default_material`` and
-    ``materials`` ({land-cover class: Material fields}) as objects, ``releases`` (Releases
-    keyword arguments except points and volumes), and ``min_fragment_fraction``: fragments
-    smaller than this fraction of the class's largest released block (m3/m3) are not
-    tracked, so the fragment count per release stays bounded for large volume classes; the
-    simulator's ``min_fragment_volume`` (m3) is the larger of the two.
-
-    The harm volume (``harm_volume_m3``, default 1e-3 m3) is also the simulator's
-    ``track_volume`` (every harmful fragment flies one by one, ADR 0010) and ``raster_volume``
-    (the reach, energy and height rasters show harmful fragments) unless those are given.
-    The other risk-level keys (``RISK_KEYS``) are not the simulator's.
-    """
-    from simulator import Material, SimulationParams
-
-    parameters = dict(parameters or {})
-    release_kwargs = dict(parameters.pop("releases", {}) or {})
-    harm_volume, _harm_energy = harm_thresholds(parameters)
-    parameters.setdefault("track_volume", harm_volume)
-    parameters.setdefault("raster_volume", harm_volume)
-    fraction = parameters.pop(MIN_FRAGMENT_FRACTION_KEY, None)
-    for key in RISK_KEYS:
-        parameters.pop(key, None)
-    default_material = parameters.pop("default_material", None)
-    materials = parameters.pop("materials", None)
-    kwargs = dict(parameters)
-    if default_material is not None:
-        kwargs["default_material"] = Material(**default_material)
-    if materials:
-        kwargs["materials"] = {int(k): Material(**v) for k, v in materials.items()}
-    if fraction is not None:
-        floor = float(fraction) * max(volumes)
-        kwargs["min_fragment_volume"] = max(
-            float(kwargs.get("min_fragment_volume", SimulationParams().min_fragment_volume)), floor
-        )
-    return SimulationParams(**kwargs), release_kwargs
 
 
 def scenario_inputs(scenario: Scenario):

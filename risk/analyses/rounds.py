@@ -87,3 +87,14 @@ def next_round_releases(done: int, n_releases: int, rule: StopRule) -> int:
     if done <= 0:
         return min(n_releases, rule.min_releases)
     return min(n_releases, 2 * done)
+
+
+def chunks_at_most(n_releases: int, batch: int, rule: StopRule) -> int:
+    """The most chunks one scenario can plan: one batch of ``batch`` releases per chunk (the
+    planner's smallest, ``risk.pipeline.planning``), every round cut at its own end."""
+    done, chunks = 0, 0
+    while done < n_releases:
+        end = next_round_releases(done, n_releases, rule)
+        chunks += -(-(end - done) // batch)
+        done = end
+    return chunks

@@ -15,10 +15,15 @@ from django.core.exceptions import ValidationError
 from django.db import transaction
 
 from risk.analyses.fingerprints import scenario_fingerprint, site_inputs, vulnerability_version
-from risk.analyses.inputs import harm_thresholds
 from risk.analyses.models import Analysis, Scenario
-from risk.analyses.rounds import StopRule
+from risk.analyses.rounds import StopRule, chunks_at_most
 from risk.core import validators
+from risk.core.parameters import (
+    DEFAULT_CHUNK_SIZE,
+    DEFAULT_N_RELEASES,
+    MATRIX_KEYS,
+    harm_thresholds,
+)
 from risk.core.services import validated_save
 from risk.core.status import Status
 from risk.sites.models import Site, VolumeClass
@@ -40,12 +45,6 @@ BUSY = (Status.QUEUED, Status.RUNNING)
 
 class AnalysisBusy(ValidationError):
     """Another analysis of the site is queued or running."""
-
-
-DEFAULT_N_RELEASES = 1000  # releases per scenario
-DEFAULT_CHUNK_SIZE = 100  # releases per batch, the unit of the statistics
-#: Keys of Site.parameters that configure the scenario matrix, not the simulator.
-MATRIX_KEYS = ("n_releases", "chunk_size", "seed")
 
 
 def scenario_seed(*, site: Site, volume_class: VolumeClass, base_seed: int = 0) -> int:
@@ -80,9 +79,15 @@ def scenario_matrix(*, site: Site) -> list[Scenario]:
     simulation = {k: v for k, v in parameters.items() if k not in MATRIX_KEYS}
     harm_volume, harm_energy = harm_thresholds(simulation)
     try:
-        stop_rule = StopRule.from_dict(simulation.get("stop_rule")).to_dict()
+        rule = StopRule.from_dict(simulation.get("stop_rule"))
     except (TypeError, ValueError) as exc:
         raise ValidationError({"parameters": f"stop_rule: {exc}"}) from None
+    stop_rule = rule.to_dict()
+    validators.chunks_limit_check(
+        4 * len(classes) * chunks_at_most(n_releases, chunk_size, rule),
+        what=f"n_releases = {n_releases} in batches of chunk_size = {chunk_size} for the "
+        f"{4 * len(classes)} scenarios of {len(classes)} volume classes",
+    )
     inputs = site_inputs(site)
     scenarios = []
     for vc in classes:

@@ -10,9 +10,12 @@ import math
 from collections.abc import Iterable, Sequence
 from typing import Protocol
 
+from django.conf import settings
 from django.contrib.gis.gdal import GDALException
 from django.contrib.gis.geos import GEOSException, GEOSGeometry, Polygon
 from django.core.exceptions import ValidationError
+
+from risk.core import parameters as sim
 
 
 class SiteGrid(Protocol):
@@ -229,28 +232,69 @@ def site_geometry(
     return geom
 
 
-def site_parameters(parameters) -> None:
-    """The site's parameter JSON: a dict; counts positive integers; sections are dicts."""
+def _count_check(parameters: dict, key: str) -> None:
+    """A positive integer count of releases; ``n_releases`` not above ROCKRISK_MAX_RELEASES."""
+    value = parameters[key]
+    limit = int(settings.ROCKRISK_MAX_RELEASES)
+    number = isinstance(value, int | float) and not isinstance(value, bool)
+    if key == "n_releases" and number and math.isfinite(value) and value > limit:
+        raise ValidationError(
+            {
+                "parameters": f"parameters[{key!r}] = {value!r} releases is above the limit of "
+                f"{limit} releases per scenario (ROCKRISK_MAX_RELEASES)."
+            }
+        )
+    if not isinstance(value, int) or isinstance(value, bool) or value <= 0:
+        raise ValidationError(
+            {
+                "parameters": f"parameters[{key!r}] must be a positive integer (releases), "
+                f"got {value!r}."
+            }
+        )
+
+
+def chunks_limit_check(chunks: int, *, what: str) -> None:
+    """``chunks`` (planned at most) within ROCKRISK_MAX_CHUNKS_PER_ANALYSIS; ``what`` says
+    where they come from, for the message."""
+    limit = int(settings.ROCKRISK_MAX_CHUNKS_PER_ANALYSIS)
+    if chunks > limit:
+        raise ValidationError(
+            {
+                "parameters": f"parameters: {what} is up to {chunks} chunks, above the limit of "
+                f"{limit} chunks per analysis (ROCKRISK_MAX_CHUNKS_PER_ANALYSIS): raise "
+                f"chunk_size or lower n_releases."
+            }
+        )
+
+
+def site_parameters(parameters, *, scenarios: int = 4) -> None:
+    """The site's parameter JSON, checked as a worker would use it (``risk.core.parameters``).
+
+    A JSON object; ``n_releases`` and ``chunk_size`` positive integers, ``n_releases`` within
+    ``ROCKRISK_MAX_RELEASES``; ``seed`` an integer >= 0; the chunks of ``scenarios`` scenarios
+    (4: one volume class, fragmentation x fences) within ``ROCKRISK_MAX_CHUNKS_PER_ANALYSIS``
+    (one batch of ``chunk_size`` releases per chunk, the planner's smallest); every other key
+    through the simulator's own checks, unknown keys refused. Raises ``ValidationError`` of the
+    field ``parameters`` naming the key and its unit or the limit.
+    """
     if parameters in (None, ""):
         return
     if not isinstance(parameters, dict):
         raise ValidationError({"parameters": "parameters must be a JSON object."})
     for key in ("n_releases", "chunk_size"):
         if key in parameters:
-            value = parameters[key]
-            if not isinstance(value, int) or isinstance(value, bool) or value <= 0:
-                raise ValidationError(
-                    {
-                        "parameters": f"parameters[{key!r}] must be a positive integer (releases), "
-                        f"got {value!r}."
-                    }
-                )
+            _count_check(parameters, key)
     if "seed" in parameters:
         seed = parameters["seed"]
         if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
             raise ValidationError(
                 {"parameters": f"parameters['seed'] must be an integer >= 0, got {seed!r}."}
             )
-    for key in ("releases", "materials", "default_material"):
-        if key in parameters and not isinstance(parameters[key], dict):
-            raise ValidationError({"parameters": f"parameters[{key!r}] must be a JSON object."})
+    n_releases = int(parameters.get("n_releases", sim.DEFAULT_N_RELEASES))
+    chunk_size = min(int(parameters.get("chunk_size", sim.DEFAULT_CHUNK_SIZE)), n_releases)
+    chunks_limit_check(
+        scenarios * math.ceil(n_releases / chunk_size),
+        what=f"n_releases = {n_releases} in batches of chunk_size = {chunk_size} for "
+        f"{scenarios} scenarios",
+    )
+    sim.parameters_check(parameters)

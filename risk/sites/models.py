@@ -102,7 +102,9 @@ class Site(models.Model):
         return self.name
 
     def clean(self) -> None:
-        validators.site_parameters(self.parameters)
+        # the chunk limit counts the scenarios of the classes the site has (one at least)
+        classes = self.volume_classes.count() if self.pk else 0
+        validators.site_parameters(self.parameters, scenarios=4 * max(1, classes))
 
 
 class SourceArea(models.Model):

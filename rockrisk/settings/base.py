@@ -5,9 +5,12 @@ Variables (all optional here; production requires SECRET_KEY and ALLOWED_HOSTS):
 ``SECRET_KEY``, ``DEBUG``, ``ALLOWED_HOSTS``, ``MEDIA_ROOT``, ``STATIC_ROOT``,
 ``ROCKRISK_TILE_URL`` (an optional base-map tile URL; off by default), the file limits
 ``ROCKRISK_MAX_RASTER_BYTES``, ``ROCKRISK_MAX_RASTER_PIXELS``, ``ROCKRISK_MAX_VECTOR_BYTES``,
-``ROCKRISK_MAX_INVENTORY_BYTES``, ``ROCKRISK_UPLOAD_RETENTION_S`` and
-``ROCKRISK_RERUN_INTERVAL_S``. The code reads every setting as ``settings.X``: each is declared
-here (or in the environment's module), none has a default elsewhere.
+``ROCKRISK_MAX_INVENTORY_BYTES``, ``ROCKRISK_UPLOAD_RETENTION_S``, the DEM checks
+``ROCKRISK_DEM_MIN_ELEVATION_M``, ``ROCKRISK_DEM_MAX_ELEVATION_M``,
+``ROCKRISK_DEM_MIN_VALID_CELLS``, the analysis limits ``ROCKRISK_MAX_RELEASES``,
+``ROCKRISK_MAX_CHUNKS_PER_ANALYSIS``, and ``ROCKRISK_RERUN_INTERVAL_S``. The code reads every
+setting as ``settings.X``: each is declared here (or in the environment's module), none has a
+default elsewhere.
 """
 
 from pathlib import Path
@@ -242,6 +245,11 @@ ROCKRISK_ESTIMATE_WORKERS = env_int("ROCKRISK_ESTIMATE_WORKERS", 2)
 ROCKRISK_ESTIMATE_CONFIRM_S = env_int("ROCKRISK_ESTIMATE_CONFIRM_S", 3600)
 #: ... and above this it is refused (s): reduce releases or classes, or raise the ceiling.
 ROCKRISK_ESTIMATE_MAX_S = env_int("ROCKRISK_ESTIMATE_MAX_S", 7 * 24 * 3600)
+#: Releases per scenario a site's parameters may ask for (n_releases), checked when saved.
+ROCKRISK_MAX_RELEASES = env_int("ROCKRISK_MAX_RELEASES", 1_000_000)
+#: Chunks an analysis may plan at most (one batch of chunk_size releases per chunk at worst),
+#: checked when the parameters are saved and when an analysis is requested.
+ROCKRISK_MAX_CHUNKS_PER_ANALYSIS = env_int("ROCKRISK_MAX_CHUNKS_PER_ANALYSIS", 250_000)
 
 # --- Logging -------------------------------------------------------------------------------
 LOGGING = {

@@ -22,8 +22,10 @@ import pytest
 from django.core.exceptions import ValidationError
 from django.core.files.uploadedfile import SimpleUploadedFile
 from django.core.management import CommandError, call_command
+from rest_framework.test import APIClient
 
-from risk.models import Site
+from risk.core import validators
+from risk.models import Analysis, Chunk, Site
 from risk.sites import rasters
 from tests.risk import factories as f
 
@@ -182,6 +184,112 @@ def test_a_bad_landcover_is_refused_naming_the_landcover(tmp_path, kind):
 
 
 # --------------------------------------------------------------------------------------------
+# Simulation parameters
+# --------------------------------------------------------------------------------------------
+
+PARAMETER_KINDS = {
+    "a negative time step": ({"dt": -0.01}, r"dt = -0\.01 s must be >= 1e-06 s"),
+    "an unknown key": ({"foo": 1}, "unknown parameter 'foo'"),
+    "1e9 releases": ({"n_releases": 1_000_000_000}, r"1000000000 .*ROCKRISK_MAX_RELEASES"),
+    "1e9 releases as a float": ({"n_releases": 1e9}, "ROCKRISK_MAX_RELEASES"),
+    "too many chunks": (
+        {"n_releases": 1_000_000, "chunk_size": 1},
+        "ROCKRISK_MAX_CHUNKS_PER_ANALYSIS",
+    ),
+    "a text where an integer goes": ({"max_impacts": "many"}, "max_impacts must be an integer"),
+    "an absurd density": ({"density": 1e9}, r"density = 1000000000\.0 kg/m3"),
+    "an unknown tracking mode": ({"tracking": "sometimes"}, "tracking must be one of"),
+    "a maximum step below the time step": ({"max_step": 0.001}, r"max_step = 0\.001 s"),
+    "a negative stop speed": ({"stop_speed": -1}, r"stop_speed = -1\.0 m/s"),
+    "zero gravity": ({"gravity": 0}, r"gravity = 0\.0 m/s2"),
+    "a fractional settle_hops": ({"settle_hops": 0.5}, "settle_hops must be a"),
+    "harm_split out of range": ({"harm_split": 9}, r"harm_split must be an integer in \[1, 8\]"),
+    "a text where a boolean goes": ({"adaptive": "yes"}, "adaptive must be true or false"),
+    "a material out of range": ({"materials": {"1": {"kna": -1}}}, r"class 1.*kna = -1\.0"),
+    "an unknown material field": ({"materials": {"1": {"grip": 1}}}, "grip"),
+    "a land-cover class that is not an integer": (
+        {"materials": {"rock": {"kna": 19.5}}},
+        "land-cover class 'rock'",
+    ),
+    "a default material out of range": (
+        {"default_material": {"cone_deg": 500}},
+        r"cone_deg = 500\.0 deg",
+    ),
+    "a negative release height": ({"releases": {"height": -1}}, r"height = -1\.0 m"),
+    "release points in the parameters": (
+        {"releases": {"points": [[0, 0]]}},
+        "unknown release parameter 'points'",
+    ),
+    "a velocity of two components": ({"releases": {"velocity": [1, 2]}}, "velocity must be 3"),
+    "releases that are not an object": ({"releases": []}, "releases must be an object"),
+    "materials that are not an object": ({"materials": []}, "materials must be an object"),
+    "a stop rule that is not an object": ({"stop_rule": 3}, "stop_rule must be an object"),
+    "a negative harm volume": ({"harm_volume_m3": -1}, r"harm_volume_m3 .*m3"),
+    "a text harm energy": ({"harm_energy_kj": "lots"}, r"harm_energy_kj .*kJ"),
+    "zero chunk seconds": ({"chunk_seconds": 0}, r"chunk_seconds .*> 0 s"),
+    "a fragment fraction above 1": ({"min_fragment_fraction": 1.5}, "min_fragment_fraction"),
+    # kinds refused before this issue, kept here so the count is in one place
+    "zero releases": ({"n_releases": 0}, "n_releases"),
+    "a text chunk size": ({"chunk_size": "10"}, "chunk_size"),
+    "a negative seed": ({"seed": -1}, "seed"),
+    "parameters that are not an object": ([1, 2], "JSON object"),
+}
+
+
+@pytest.mark.parametrize("kind", PARAMETER_KINDS)
+def test_bad_parameters_are_refused_naming_the_parameter(kind):
+    parameters, message = PARAMETER_KINDS[kind]
+    with pytest.raises(ValidationError, match=message) as caught:
+        validators.site_parameters(parameters)
+    assert list(caught.value.message_dict) == ["parameters"]
+
+
+def test_good_parameters_pass_and_the_limits_come_from_the_settings(settings):
+    from risk.management.commands.demo_site import DEMO_PARAMETERS
+
+    validators.site_parameters(DEMO_PARAMETERS)
+    validators.site_parameters(
+        {
+            "n_releases": 1_000_000,
+            "chunk_size": 1000,
+            "harm_volume_m3": 0.01,
+            "stop_rule": {"relative": 0.2},
+            "materials": {"1": {"kna": 10.0}, "2": {}},
+            "releases": {"height": 2.0, "velocity": [0, 0, -1]},
+            "tracking": "full",
+            "adaptive": False,
+            "max_impacts": 500,
+        }
+    )
+    settings.ROCKRISK_MAX_RELEASES = 999
+    with pytest.raises(ValidationError, match="above the limit of 999 .*ROCKRISK_MAX_RELEASES"):
+        validators.site_parameters({"n_releases": 1000})
+    settings.ROCKRISK_MAX_CHUNKS_PER_ANALYSIS = 39
+    with pytest.raises(ValidationError, match="40 chunks.*limit of 39.*CHUNKS_PER_ANALYSIS"):
+        validators.site_parameters({"n_releases": 100, "chunk_size": 10})
+
+
+def test_the_chunk_bound_is_the_planners_worst_case():
+    """One batch per chunk, every round cut at its end: 1000, then 2000, then 2500 releases in
+    batches of 300 are 4 + 4 + 2 chunks; without the stop rule one round of 9."""
+    from risk.analyses.rounds import StopRule, chunks_at_most
+
+    assert chunks_at_most(2500, 300, StopRule(min_releases=1000)) == 10
+    assert chunks_at_most(2500, 300, StopRule(enabled=False)) == 9
+    assert chunks_at_most(30, 10, StopRule()) == 3
+
+
+def test_the_analysis_inputs_use_the_checked_conversion():
+    """The worker's conversion is the validator's: what passes here builds the same params."""
+    from risk.analyses.inputs import simulation_params
+    from risk.core.parameters import simulation_params as checked
+
+    assert simulation_params is checked
+    params, releases = simulation_params({"dt": 0.005, "releases": {"height": 2.0}}, [1.0])
+    assert params.dt == 0.005 and releases == {"height": 2.0}
+
+
+# --------------------------------------------------------------------------------------------
 # Entry points: site_import, the admin, the API
 # --------------------------------------------------------------------------------------------
 
@@ -190,7 +298,19 @@ def _files(folder: Path) -> list[Path]:
     return [p for p in folder.rglob("*") if p.is_file()]
 
 
+def _write_parameters(folder: Path, parameters) -> Path:
+    path = folder / "parameters.json"
+    path.write_text(json.dumps(parameters))
+    return path
+
+
 ENTRY_DEMS = ["truncated", "all NaN", "an elevation of 1e30"]
+ENTRY_PARAMETERS = [
+    "a negative time step",
+    "an unknown key",
+    "1e9 releases",
+    "a material out of range",
+]
 
 
 @pytest.mark.django_db
@@ -201,6 +321,22 @@ def test_site_import_refuses_a_bad_dem_and_writes_nothing(tmp_path, media_root, 
     folder.mkdir()
     with pytest.raises(CommandError, match=message):
         call_command("site_import", name="Bad", dem=write(folder))
+    assert not Site.objects.exists() and _files(media_root) == []
+
+
+@pytest.mark.django_db
+@pytest.mark.parametrize("kind", ENTRY_PARAMETERS)
+def test_site_import_refuses_bad_parameters_and_writes_nothing(
+    tmp_path, media_root, dem_path, kind
+):
+    parameters, message = PARAMETER_KINDS[kind]
+    with pytest.raises(CommandError, match=message):
+        call_command(
+            "site_import",
+            name="Bad",
+            dem=dem_path,
+            parameters=_write_parameters(tmp_path, parameters),
+        )
     assert not Site.objects.exists() and _files(media_root) == []
 
 
@@ -221,3 +357,85 @@ def test_the_admin_refuses_a_bad_dem_upload(admin_client, tmp_path, media_root, 
     page = _admin_add(admin_client, write(tmp_path), {})
     assert "errornote" in page and re.search(message, page), page[:3000]
     assert not Site.objects.exists() and _files(media_root) == []
+
+
+@pytest.mark.django_db
+@pytest.mark.parametrize("kind", ENTRY_PARAMETERS)
+def test_the_admin_refuses_bad_parameters_on_add(admin_client, dem_path, media_root, kind):
+    parameters, message = PARAMETER_KINDS[kind]
+    page = _admin_add(admin_client, dem_path, parameters)
+    assert re.search(message, page), page[:3000]
+    assert not Site.objects.exists() and _files(media_root) == []
+
+
+@pytest.mark.django_db
+@pytest.mark.parametrize("kind", ENTRY_PARAMETERS)
+def test_the_admin_refuses_bad_parameters_on_change(admin_client, site, kind):
+    parameters, message = PARAMETER_KINDS[kind]
+    before = dict(site.parameters)
+    response = admin_client.post(
+        f"/admin/risk/site/{site.pk}/change/",
+        {
+            "name": site.name,
+            "slug": site.slug,
+            "description": "",
+            "parameters": json.dumps(parameters),
+            "volume_classes-TOTAL_FORMS": "0",
+            "volume_classes-INITIAL_FORMS": "0",
+            "volume_classes-MIN_NUM_FORMS": "0",
+            "volume_classes-MAX_NUM_FORMS": "1000",
+        },
+    )
+    assert response.status_code == 200
+    assert re.search(message, html.unescape(response.content.decode()))
+    site.refresh_from_db()
+    assert site.parameters == before
+
+
+def _api(user) -> APIClient:
+    client = APIClient()
+    client.force_authenticate(user)
+    return client
+
+
+def _analysable(site):
+    f.thesis_site(site)
+    f.SourceAreaFactory(site=site)
+    return site
+
+
+@pytest.mark.django_db
+@pytest.mark.parametrize(
+    ("stored", "message"),
+    [
+        ({"n_releases": 1_000_000_000, "chunk_size": 10}, "ROCKRISK_MAX_RELEASES"),
+        ({"n_releases": 30, "chunk_size": 10, "foo": 1}, "unknown parameter 'foo'"),
+        ({"n_releases": 30, "chunk_size": 10, "dt": -0.01}, r"dt = -0\.01 s"),
+    ],
+)
+def test_the_api_refuses_to_analyse_parameters_stored_before_the_checks(
+    admin_user, site, stored, message
+):
+    """A row written before these checks (or by SQL) is refused at the analysis request: 400
+    naming the parameter, no analysis, no chunk."""
+    _analysable(site)
+    Site.objects.filter(pk=site.pk).update(parameters=stored)
+    for action in ("estimate", "analyse"):
+        response = _api(admin_user).post(f"/api/sites/{site.pk}/{action}/", format="json")
+        assert response.status_code == 400, (action, response.content)
+        assert re.search(message, json.dumps(response.json())), response.json()
+    assert not Analysis.objects.exists() and not Chunk.objects.exists()
+
+
+@pytest.mark.django_db
+def test_the_api_refuses_an_analysis_of_too_many_chunks_naming_the_setting(
+    admin_user, site, settings
+):
+    """Saved with one volume class the bound held; six classes are 24 scenarios."""
+    _analysable(site)
+    settings.ROCKRISK_MAX_CHUNKS_PER_ANALYSIS = 24 * 3 - 1
+    response = _api(admin_user).post(f"/api/sites/{site.pk}/analyse/", format="json")
+    assert response.status_code == 400, response.content
+    text = json.dumps(response.json())
+    assert "72 chunks" in text and "ROCKRISK_MAX_CHUNKS_PER_ANALYSIS" in text
+    assert not Analysis.objects.exists() and not Chunk.objects.exists()

@@ -53,7 +53,11 @@ def test_above_the_ceilings_the_start_needs_a_confirmation_or_is_refused(ready, 
     assert Analysis.objects.count() == 1
 
 
-def test_an_absurd_release_count_is_refused_by_the_estimate(ready):
+def test_an_absurd_release_count_is_refused_by_the_estimate(ready, settings):
+    # above the default ROCKRISK_MAX_RELEASES the request itself is refused (tests/risk/
+    # test_door.py); with the limits raised, the estimate's ceiling still holds
+    settings.ROCKRISK_MAX_RELEASES = 50_000_000
+    settings.ROCKRISK_MAX_CHUNKS_PER_ANALYSIS = 10**7
     ready.parameters = {**ready.parameters, "n_releases": 50_000_000, "chunk_size": 1000}
     ready.save()
     with pytest.raises(control.EstimateNeedsConfirmation) as caught:

@@ -1,0 +1,247 @@
+"""A site's (or a scenario's) parameter JSON, and what the simulator is given from it.
+
+One conversion, :func:`simulation_params`, serves both sides of the door: the check when the
+parameters are saved (``risk.core.validators.site_parameters``, so the model's ``clean()``, the
+services, the admin and ``site_import``) and every chunk a worker runs
+(``risk.analyses.inputs.scenario_inputs``). What is saved is therefore exactly what a worker
+will build, through the simulator's own checks (``SimulationParams``, ``Material``,
+``Releases``); every error is a ``simulator.ParameterError`` naming the key and its unit.
+The simulator is imported inside the functions: a web process that only reads never loads it.
+
+The JSON holds (docs/deployment.md):
+
+- the scenario matrix, ``MATRIX_KEYS``: ``n_releases``, ``chunk_size``, ``seed`` (checked by
+  ``risk.core.validators.site_parameters``; not the simulator's);
+- the risk-level keys, ``RISK_KEYS``: ``min_fragment_fraction`` (m3/m3), ``harm_volume_m3``
+  (m3), ``harm_energy_kj`` (kJ), ``stop_rule`` (an object, checked by
+  ``risk.analyses.rounds.StopRule`` when an analysis is requested), ``chunk_seconds`` (s);
+- every scalar field of ``SimulationParams`` at the top level (``dt`` s, ``density`` kg/m3,
+  ``tracking``, ...), ``default_material`` (Material fields), ``materials`` ({land-cover class:
+  Material fields}) and ``releases`` (Releases keyword arguments but ``points`` and
+  ``volumes``).
+
+Any other key is refused, naming it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from typing import Any
+
+from django.core.exceptions import ValidationError
+
+__all__ = [
+    "DEFAULT_CHUNK_SIZE",
+    "DEFAULT_HARM_VOLUME_M3",
+    "DEFAULT_N_RELEASES",
+    "MATRIX_KEYS",
+    "MIN_FRAGMENT_FRACTION_KEY",
+    "RELEASE_KEYS",
+    "RISK_KEYS",
+    "harm_thresholds",
+    "parameters_check",
+    "simulation_params",
+]
+
+DEFAULT_N_RELEASES = 1000  # releases per scenario
+DEFAULT_CHUNK_SIZE = 100  # releases per batch, the unit of the statistics
+#: Keys that configure the scenario matrix, not the simulator.
+MATRIX_KEYS = ("n_releases", "chunk_size", "seed")
+#: Risk-level keys of a site's parameters that are not SimulationParams fields.
+MIN_FRAGMENT_FRACTION_KEY = "min_fragment_fraction"
+#: Every risk-level key a scenario's parameters may hold besides the simulator's: the harm
+#: thresholds (ADR 0010), the stop rule (ADR 0011), the chunk length (s).
+RISK_KEYS = (
+    MIN_FRAGMENT_FRACTION_KEY,
+    "harm_volume_m3",
+    "harm_energy_kj",
+    "stop_rule",
+    "chunk_seconds",
+)
+#: m3; a fragment smaller than this cannot harm a person (a 2.7 kg stone): the default of the
+#: site parameter harm_volume_m3.
+DEFAULT_HARM_VOLUME_M3 = 1e-3
+#: ``releases`` keys: the simulator's Releases keyword arguments, the site gives the points and
+#: the volume class the volumes.
+RELEASE_KEYS = ("height", "velocity", "spin", "jitter", "speed_jitter", "spin_jitter")
+#: (key, unit, lowest, lowest allowed) of the risk-level numbers.
+_RISK_NUMBERS = (
+    (MIN_FRAGMENT_FRACTION_KEY, "m3/m3", 0.0, True),
+    ("harm_volume_m3", "m3", 0.0, True),
+    ("harm_energy_kj", "kJ", 0.0, True),
+    ("chunk_seconds", "s", 0.0, False),
+)
+
+
+def harm_thresholds(parameters: dict) -> tuple[float, float]:
+    """(harm volume m3, harm energy kJ) of a site's or scenario's parameters."""
+    parameters = parameters or {}
+    return (
+        float(parameters.get("harm_volume_m3", DEFAULT_HARM_VOLUME_M3)),
+        float(parameters.get("harm_energy_kj", 0.0)),
+    )
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def _risk_numbers(parameters: Mapping[str, Any]) -> None:
+    from simulator import ParameterError
+
+    for key, unit, lowest, inclusive in _RISK_NUMBERS:
+        if key not in parameters:
+            continue
+        value = parameters[key]
+        if not _is_number(value) or not math.isfinite(value):
+            raise ParameterError(f"{key} must be a finite number ({unit}), got {value!r}")
+        if value < lowest or (value == lowest and not inclusive):
+            raise ParameterError(
+                f"{key} = {value} {unit} must be {'>=' if inclusive else '>'} {lowest:g} {unit}"
+            )
+    fraction = parameters.get(MIN_FRAGMENT_FRACTION_KEY)
+    if fraction is not None and fraction >= 1:
+        raise ParameterError(f"{MIN_FRAGMENT_FRACTION_KEY} = {fraction} must be < 1 (m3/m3)")
+    if "stop_rule" in parameters and not isinstance(parameters["stop_rule"], dict | type(None)):
+        raise ParameterError(f"stop_rule must be an object, got {parameters['stop_rule']!r}")
+
+
+def _scalar_fields() -> dict[str, type]:
+    """SimulationParams' scalar fields -> the type of their default (float, int, bool, str)."""
+    from simulator import SimulationParams
+
+    defaults = SimulationParams.__dataclass_fields__
+    return {
+        name: type(f.default)
+        for name, f in defaults.items()
+        if f.default is not dataclasses.MISSING and name not in ("materials", "default_material")
+    }
+
+
+def _scalar_types(parameters: Mapping[str, Any], fields: Mapping[str, type]) -> None:
+    """The JSON type of each SimulationParams scalar; the simulator checks the values."""
+    from simulator import ParameterError
+
+    for name, kind in fields.items():
+        if name not in parameters:
+            continue
+        value = parameters[name]
+        if kind is bool and not isinstance(value, bool):
+            raise ParameterError(f"{name} must be true or false, got {value!r}")
+        if kind is int and not _is_number(value):
+            raise ParameterError(f"{name} must be an integer, got {value!r}")
+        if kind is float and not _is_number(value):
+            raise ParameterError(f"{name} must be a number, got {value!r}")
+        if kind is str and not isinstance(value, str):
+            raise ParameterError(f"{name} must be a text, got {value!r}")
+
+
+def _class_code(key) -> int:
+    from simulator import ParameterError
+
+    try:
+        code = int(str(key).strip())
+    except ValueError:
+        raise ParameterError(
+            f"materials: land-cover class {key!r} is not an integer code"
+        ) from None
+    return code
+
+
+def _material(where: str, fields):
+    """A Material from an entry of ``materials`` (or ``default_material``): Material fields."""
+    from simulator import Material, ParameterError
+
+    if not isinstance(fields, dict):
+        raise ParameterError(f"{where} must be an object of Material fields, got {fields!r}")
+    known = {f.name for f in dataclasses.fields(Material)}
+    unknown = sorted(set(fields) - known)
+    if unknown:
+        raise ParameterError(
+            f"{where}: unknown Material field(s) {unknown}; known: {', '.join(sorted(known))}"
+        )
+    try:
+        return Material(**fields)
+    except ParameterError as exc:
+        raise ParameterError(f"{where}: {exc}") from None
+
+
+def simulation_params(parameters: dict, volumes: list[float]):
+    """SimulationParams and Releases keyword arguments from a scenario's parameter JSON.
+
+    The JSON holds SimulationParams' scalar fields at the top level, ``default_material`` and
+    ``materials`` ({land-cover class: Material fields}) as objects, ``releases`` (Releases
+    keyword arguments except points and volumes), and ``min_fragment_fraction``: fragments
+    smaller than this fraction of the class's largest released block (m3/m3) are not
+    tracked, so the fragment count per release stays bounded for large volume classes; the
+    simulator's ``min_fragment_volume`` (m3) is the larger of the two.
+
+    The harm volume (``harm_volume_m3``, default 1e-3 m3) is also the simulator's
+    ``track_volume`` (every harmful fragment flies one by one, ADR 0010) and ``raster_volume``
+    (the reach, energy and height rasters show harmful fragments) unless those are given.
+    The other risk-level keys (``RISK_KEYS``) and the matrix keys (``MATRIX_KEYS``) are not
+    the simulator's. Raises ``simulator.ParameterError`` naming the key (and its unit) of any
+    unknown key, wrong type or value out of range.
+    """
+    from simulator import ParameterError, SimulationParams
+
+    parameters = dict(parameters or {})
+    fields = _scalar_fields()
+    known = set(fields) | {"materials", "default_material", "releases"}
+    known |= set(RISK_KEYS) | set(MATRIX_KEYS)
+    unknown = sorted(set(parameters) - known)
+    if unknown:
+        raise ParameterError(f"unknown parameter {unknown[0]!r}; known: {', '.join(sorted(known))}")
+    _risk_numbers(parameters)
+    _scalar_types(parameters, fields)
+    release_kwargs = parameters.pop("releases", None)
+    release_kwargs = {} if release_kwargs is None else release_kwargs
+    if not isinstance(release_kwargs, dict):
+        raise ParameterError(f"releases must be an object, got {release_kwargs!r}")
+    for key in release_kwargs:
+        if key not in RELEASE_KEYS:
+            raise ParameterError(
+                f"unknown release parameter {key!r}; known: {', '.join(RELEASE_KEYS)}"
+            )
+    release_kwargs = dict(release_kwargs)
+    harm_volume, _harm_energy = harm_thresholds(parameters)
+    parameters.setdefault("track_volume", harm_volume)
+    parameters.setdefault("raster_volume", harm_volume)
+    fraction = parameters.pop(MIN_FRAGMENT_FRACTION_KEY, None)
+    for key in (*RISK_KEYS, *MATRIX_KEYS):
+        parameters.pop(key, None)
+    default_material = parameters.pop("default_material", None)
+    materials = parameters.pop("materials", None)
+    kwargs = dict(parameters)
+    if default_material is not None:
+        kwargs["default_material"] = _material("default_material", default_material)
+    if materials is not None:
+        if not isinstance(materials, dict):
+            raise ParameterError(
+                f"materials must be an object {{land-cover class: Material fields}}, got "
+                f"{materials!r}"
+            )
+        kwargs["materials"] = {
+            _class_code(k): _material(f"materials: class {k}", v) for k, v in materials.items()
+        }
+    if fraction is not None:
+        floor = float(fraction) * max(volumes)
+        kwargs["min_fragment_volume"] = max(
+            float(kwargs.get("min_fragment_volume", SimulationParams().min_fragment_volume)), floor
+        )
+    return SimulationParams(**kwargs), release_kwargs
+
+
+def parameters_check(parameters: dict) -> None:
+    """Build what a worker would build from ``parameters`` (one block of 1 m3 from one point);
+    a ``ValidationError`` of the field ``parameters`` naming the key and unit of the first bad
+    value."""
+    from simulator import ParameterError, Releases
+
+    try:
+        _params, release_kwargs = simulation_params(parameters, [1.0])
+        Releases(points=[[0.0, 0.0]], volumes=[1.0], **release_kwargs)
+    except ParameterError as exc:
+        raise ValidationError({"parameters": f"parameters: {exc}."}) from None
