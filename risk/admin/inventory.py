@@ -30,7 +30,7 @@ from risk.inventory.models import (
     InventoryEvent,
     MagnitudeFrequencyFit,
 )
-from risk.inventory.parsing import COLUMNS, SUFFIXES, template_csv
+from risk.inventory.parsing import COLUMNS, SUFFIXES, csv_text, template_csv
 from risk.inventory.preview import inventory_preview
 from risk.sites.selectors import active_table_frequencies
 
@@ -99,6 +99,9 @@ class InventoryUploadForm(forms.Form):
         suffix = Path(upload.name).suffix.lower()
         if suffix not in SUFFIXES:
             raise ValidationError(f"Unsupported file type {suffix!r}: use .csv, .geojson, .gpkg.")
+        if suffix == ".csv":  # at most ROCKRISK_MAX_INVENTORY_BYTES, checked above
+            csv_text(b"".join(upload.chunks()), Path(upload.name).name)
+            upload.seek(0)
         return upload
 
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import os
 
-from django.contrib.gis.gdal import DataSource, GDALException, SpatialReference
+from django.contrib.gis.gdal import DataSource, GDALException, OGRGeometry, SpatialReference
 from django.contrib.gis.gdal.layer import Layer
 from django.core.exceptions import ValidationError
 
@@ -52,3 +52,13 @@ def layer_srs(layer: Layer) -> SpatialReference | None:
 def no_crs_message(layer: Layer) -> str:
     """The message of a layer without a CRS."""
     return f"the layer {layer.name!r} has no CRS; the coordinates cannot be placed on the site"
+
+
+def feature_geometry(feature) -> OGRGeometry | None:
+    """The feature's geometry, or None when it has none (GeoJSON ``"geometry": null``, an
+    empty GeoPackage geometry): OGR then returns a null pointer, which Django's
+    ``Feature.geom`` reports as a ``GDALException``."""
+    try:
+        return feature.geom
+    except GDALException:
+        return None

@@ -36,6 +36,7 @@ Dates: ISO ``YYYY-MM-DD`` or a year ``YYYY`` (the whole year, for old events); n
 
 from __future__ import annotations
 
+import codecs
 import csv
 import datetime as dt
 import io
@@ -51,7 +52,7 @@ from django.contrib.gis.geos import GEOSException, GEOSGeometry, Point
 from django.core.exceptions import ValidationError
 
 from risk.core.files import local_file
-from risk.core.ogr import layer_srs, no_crs_message, open_layer
+from risk.core.ogr import feature_geometry, layer_srs, no_crs_message, open_layer
 
 KINDS = ("events", "fragments", "fences")
 SUFFIXES = {".csv", ".geojson", ".json", ".gpkg"}
@@ -199,8 +200,23 @@ def _epsg_text(value) -> int:
         raise RowError("crs", f"{value!r} is not an EPSG code (e.g. 'EPSG:2056')") from None
 
 
+def csv_text(data: bytes, name: str) -> str:
+    """The text of a CSV file's bytes: UTF-8, with or without the byte-order mark Excel
+    writes; else a ``ValidationError`` naming the file, the line and the encoding expected."""
+    body = data.removeprefix(codecs.BOM_UTF8)
+    try:
+        return body.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = body.count(b"\n", 0, exc.start) + 1
+        raise ValidationError(
+            f"{name} is not UTF-8 text (line {line}: byte 0x{body[exc.start]:02x} is not "
+            f"UTF-8; a Windows or Latin-1 export?): save it as CSV UTF-8 and upload it again"
+        ) from None
+
+
 def _read_csv(path: Path, epsg: int | None) -> tuple[list[str], list[RawRow]]:
-    with path.open(newline="", encoding="utf-8-sig") as handle:
+    text = csv_text(path.read_bytes(), path.name)  # within ROCKRISK_MAX_INVENTORY_BYTES
+    with io.StringIO(text, newline="") as handle:
         reader = csv.reader(handle)
         try:
             header = next(reader)
@@ -272,7 +288,7 @@ def _read_ogr(path: Path, epsg: int | None, layer) -> tuple[list[str], list[RawR
         for index, name in enumerate(columns):
             values[name] = feature[index].value
         geom, error = None, None
-        ogr = feature.geom
+        ogr = feature_geometry(feature)  # None: a feature without geometry, as a CSV row
         if ogr is not None:
             try:
                 if epsg is not None and srs is None:

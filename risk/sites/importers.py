@@ -41,7 +41,7 @@ from django.db import transaction
 
 from risk.core import validators
 from risk.core.files import local_file
-from risk.core.ogr import layer_srs, no_crs_message, open_layer
+from risk.core.ogr import feature_geometry, layer_srs, no_crs_message, open_layer
 from risk.sites import services
 from risk.sites.models import Fence, Site, SourceArea, TrailSection
 
@@ -191,9 +191,14 @@ def features_read(
             names_seen[name] = index
             if name in existing:
                 raise ValidationError(f"site {site.name!r} already has a {spec.label} of that name")
-            geom_ogr = feature.geom
+            geom_ogr = feature_geometry(feature)
             if geom_ogr is None:
-                raise ValidationError("no geometry")
+                raise ValidationError(
+                    {
+                        "geometry": f"no geometry (null); a {' or '.join(spec.geometry_kinds)} "
+                        f"is required"
+                    }
+                )
             if geom_ogr.srs is None:
                 geom_ogr.srs = lyr.srs
             geom = _geometry(geom_ogr, spec)

@@ -14,6 +14,7 @@ import html
 import json
 import math
 import re
+import subprocess
 import tracemalloc
 from pathlib import Path
 
@@ -25,8 +26,10 @@ from django.core.management import CommandError, call_command
 from rest_framework.test import APIClient
 
 from risk.core import validators
-from risk.models import Analysis, Chunk, Site
-from risk.sites import rasters
+from risk.inventory import accepting
+from risk.inventory.preview import inventory_preview
+from risk.models import Analysis, Chunk, InventoryEvent, Site, TrailSection
+from risk.sites import importers, rasters
 from tests.risk import factories as f
 
 # --------------------------------------------------------------------------------------------
@@ -290,6 +293,114 @@ def test_the_analysis_inputs_use_the_checked_conversion():
 
 
 # --------------------------------------------------------------------------------------------
+# Vector files and inventory uploads
+# --------------------------------------------------------------------------------------------
+
+LV95 = {"type": "name", "properties": {"name": "urn:ogc:def:crs:EPSG::2056"}}
+
+
+def _line(x0=10, x1=110, y=20):
+    return [list(f.line((x0, y), (x1, y)).coords[0]), list(f.line((x0, y), (x1, y)).coords[1])]
+
+
+def null_geometry_geojson(folder: Path) -> Path:
+    path = folder / "sections.geojson"
+    features = [
+        {
+            "type": "Feature",
+            "properties": {"name": "upper", "visitors_per_day": 100},
+            "geometry": {"type": "LineString", "coordinates": _line()},
+        },
+        {
+            "type": "Feature",
+            "properties": {"name": "lost", "visitors_per_day": 100},
+            "geometry": None,
+        },
+    ]
+    path.write_text(json.dumps({"type": "FeatureCollection", "crs": LV95, "features": features}))
+    return path
+
+
+def null_geometry_geopackage(folder: Path) -> Path:
+    source = null_geometry_geojson(folder)
+    target = folder / "sections.gpkg"
+    subprocess.run(
+        ["ogr2ogr", "-f", "GPKG", str(target), str(source), "-nlt", "LINESTRING"],
+        check=True,
+        capture_output=True,
+    )
+    return target
+
+
+VECTOR_KINDS = {
+    "a GeoJSON feature without geometry": null_geometry_geojson,
+    "a GeoPackage feature without geometry": null_geometry_geopackage,
+}
+
+
+@pytest.mark.django_db
+@pytest.mark.parametrize("kind", VECTOR_KINDS)
+def test_a_feature_without_geometry_is_refused_naming_file_and_feature(site, tmp_path, kind):
+    path = VECTOR_KINDS[kind](tmp_path)
+    with pytest.raises(importers.ImportErrors) as caught:
+        importers.trail_sections_import(site=site, path=path)
+    assert caught.value.messages == [
+        f"{path.name}: feature 2 ('lost'): geometry: no geometry (null); a LineString is required"
+    ]
+    assert not TrailSection.objects.exists()
+
+
+@pytest.fixture
+def inventory(site):
+    import datetime as dt
+
+    return accepting.inventory_create(
+        site=site,
+        name="Cliff record",
+        observation_start=dt.date(2000, 1, 1),
+        observation_end=dt.date(2019, 12, 31),
+    )
+
+
+def _event_csv(label: str) -> str:
+    p = f.point(60, 90)
+    return f"label,date,volume_m3,x,y,crs\n{label},2010-05-01,1.5,{p.x},{p.y},EPSG:2056\n"
+
+
+@pytest.mark.django_db
+def test_an_inventory_feature_without_geometry_is_an_event_without_position(
+    site, inventory, tmp_path
+):
+    """As a CSV row without x/y: an event's source point is optional; no GDALException."""
+    p = f.point(60, 90)
+    properties = {"date": "2010-05-01", "volume_m3": 1}
+    features = [
+        {
+            "type": "Feature",
+            "properties": {"label": "placed", **properties},
+            "geometry": {"type": "Point", "coordinates": [p.x, p.y]},
+        },
+        {"type": "Feature", "properties": {"label": "unplaced", **properties}, "geometry": None},
+    ]
+    path = tmp_path / "events.geojson"
+    path.write_text(json.dumps({"type": "FeatureCollection", "crs": LV95, "features": features}))
+    preview = inventory_preview(site=site, inventory=inventory, path=path, kind="events")
+    assert not preview.file_errors and [r.errors for r in preview.rows] == [[], []]
+    assert preview.rows[0].values["source_point"].startswith("POINT")
+    assert preview.rows[1].values["source_point"] == ""
+
+
+@pytest.mark.django_db
+def test_a_non_utf8_csv_is_a_file_error_naming_the_encoding(site, inventory, tmp_path):
+    path = tmp_path / "events.csv"
+    path.write_bytes(_event_csv("Éboulement du Saut").encode("latin-1"))
+    preview = inventory_preview(site=site, inventory=inventory, path=path, kind="events")
+    assert preview.file_errors and "UTF-8" in preview.file_errors[0], preview.file_errors
+    assert "line 2" in preview.file_errors[0]
+    assert not preview.rows
+
+
+# --------------------------------------------------------------------------------------------
 # Entry points: site_import, the admin, the API
 # --------------------------------------------------------------------------------------------
 
@@ -338,6 +449,19 @@ def test_site_import_refuses_bad_parameters_and_writes_nothing(
             parameters=_write_parameters(tmp_path, parameters),
         )
     assert not Site.objects.exists() and _files(media_root) == []
+
+
+@pytest.mark.django_db
+def test_site_import_refuses_a_feature_without_geometry_and_writes_nothing(
+    tmp_path, media_root, dem_path
+):
+    sections = null_geometry_geojson(tmp_path)
+    with pytest.raises(CommandError, match=r"feature 2 \('lost'\): geometry: no geometry"):
+        call_command(
+            "site_import", name="Bad", dem=dem_path, sections=sections, visitors_per_day=10
+        )
+    assert not Site.objects.exists() and not TrailSection.objects.exists()
+    assert _files(media_root) == []
 
 
 def _admin_add(client, dem: Path, parameters) -> str:
@@ -390,6 +514,24 @@ def test_the_admin_refuses_bad_parameters_on_change(admin_client, site, kind):
     assert re.search(message, html.unescape(response.content.decode()))
     site.refresh_from_db()
     assert site.parameters == before
+
+
+@pytest.mark.django_db
+def test_the_admin_refuses_a_non_utf8_inventory_upload(admin_client, inventory):
+    content = _event_csv("Éboulement du Saut").encode("cp1252")
+    response = admin_client.post(
+        f"/admin/risk/inventory/{inventory.pk}/upload/",
+        {
+            "file": SimpleUploadedFile("events.csv", content, content_type="text/csv"),
+            "kind": "events",
+            "area_coefficient": "0.453",
+            "area_exponent": "1.494",
+        },
+    )
+    assert response.status_code == 200, "the upload form was expected to show its error"
+    page = html.unescape(response.content.decode())
+    assert "events.csv is not UTF-8 text" in page and "save it as CSV UTF-8" in page
+    assert not InventoryEvent.objects.exists()
 
 
 def _api(user) -> APIClient:
