@@ -267,20 +267,42 @@ def chunks_limit_check(chunks: int, *, what: str) -> None:
         )
 
 
+def _storable(value, path: str) -> None:
+    """Every number of a JSON value finite and no text with a NUL character: what PostgreSQL's
+    jsonb stores (Python's json reads NaN, Infinity and 1e999; jsonb refuses them)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        raise ValidationError(
+            {"parameters": f"parameters: {path} must be a finite number, got {value!r}."}
+        )
+    if isinstance(value, str) and "\x00" in value:
+        raise ValidationError(
+            {"parameters": f"parameters: {path} holds a NUL character (\\u0000)."}
+        )
+    if isinstance(value, dict):
+        for key, item in value.items():
+            _storable(key, f"the key {key!r}" + (f" of {path}" if path else ""))
+            _storable(item, f"{path}.{key}" if path else str(key))
+    elif isinstance(value, list):
+        for index, item in enumerate(value):
+            _storable(item, f"{path}[{index}]")
+
+
 def site_parameters(parameters, *, scenarios: int = 4) -> None:
     """The site's parameter JSON, checked as a worker would use it (``risk.core.parameters``).
 
-    A JSON object; ``n_releases`` and ``chunk_size`` positive integers, ``n_releases`` within
-    ``ROCKRISK_MAX_RELEASES``; ``seed`` an integer >= 0; the chunks of ``scenarios`` scenarios
-    (4: one volume class, fragmentation x fences) within ``ROCKRISK_MAX_CHUNKS_PER_ANALYSIS``
-    (one batch of ``chunk_size`` releases per chunk, the planner's smallest); every other key
-    through the simulator's own checks, unknown keys refused. Raises ``ValidationError`` of the
-    field ``parameters`` naming the key and its unit or the limit.
+    A JSON object that PostgreSQL stores (finite numbers, no NUL character); ``n_releases`` and
+    ``chunk_size`` positive integers, ``n_releases`` within ``ROCKRISK_MAX_RELEASES``; ``seed``
+    an integer >= 0; the chunks of ``scenarios`` scenarios (4: one volume class, fragmentation
+    x fences) within ``ROCKRISK_MAX_CHUNKS_PER_ANALYSIS`` (one batch of ``chunk_size`` releases
+    per chunk, the planner's smallest); every other key through the simulator's own checks,
+    unknown keys refused. Raises ``ValidationError`` of the field ``parameters`` naming the key
+    and its unit or the limit.
     """
     if parameters in (None, ""):
         return
     if not isinstance(parameters, dict):
         raise ValidationError({"parameters": "parameters must be a JSON object."})
+    _storable(parameters, "")
     for key in ("n_releases", "chunk_size"):
         if key in parameters:
             _count_check(parameters, key)

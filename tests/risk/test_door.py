@@ -227,6 +227,13 @@ PARAMETER_KINDS = {
     "releases that are not an object": ({"releases": []}, "releases must be an object"),
     "materials that are not an object": ({"materials": []}, "materials must be an object"),
     "a stop rule that is not an object": ({"stop_rule": 3}, "stop_rule must be an object"),
+    # Python's json reads NaN, Infinity and 1e999; PostgreSQL's jsonb refuses them (a 500)
+    "an infinite number in the stop rule": (
+        {"stop_rule": {"absolute": math.inf}},
+        r"stop_rule\.absolute must be a finite number, got inf",
+    ),
+    "a NaN in the stop rule": ({"stop_rule": {"relative": math.nan}}, "stop_rule.relative"),
+    "a NUL character in a text": ({"stop_rule": {"x\x00": 1}}, "NUL character"),
     "a negative harm volume": ({"harm_volume_m3": -1}, r"harm_volume_m3 .*m3"),
     "a text harm energy": ({"harm_energy_kj": "lots"}, r"harm_energy_kj .*kJ"),
     "zero chunk seconds": ({"chunk_seconds": 0}, r"chunk_seconds .*> 0 s"),
@@ -421,6 +428,7 @@ ENTRY_PARAMETERS = [
     "an unknown key",
     "1e9 releases",
     "a material out of range",
+    "a NaN in the stop rule",
 ]
 
 
