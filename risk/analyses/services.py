@@ -16,7 +16,6 @@ from django.db import transaction
 
 from risk.analyses.fingerprints import scenario_fingerprint, site_inputs, vulnerability_version
 from risk.analyses.models import Analysis, Scenario
-from risk.analyses.rounds import StopRule, chunks_at_most
 from risk.core import validators
 from risk.core.parameters import (
     DEFAULT_CHUNK_SIZE,
@@ -24,6 +23,7 @@ from risk.core.parameters import (
     MATRIX_KEYS,
     harm_thresholds,
 )
+from risk.core.rounds import StopRule, chunks_at_most
 from risk.core.services import validated_save
 from risk.core.status import Status
 from risk.sites.models import Site, VolumeClass
@@ -78,10 +78,7 @@ def scenario_matrix(*, site: Site) -> list[Scenario]:
     base_seed = int(parameters.get("seed", 0))
     simulation = {k: v for k, v in parameters.items() if k not in MATRIX_KEYS}
     harm_volume, harm_energy = harm_thresholds(simulation)
-    try:
-        rule = StopRule.from_dict(simulation.get("stop_rule"))
-    except (TypeError, ValueError) as exc:
-        raise ValidationError({"parameters": f"stop_rule: {exc}"}) from None
+    rule = StopRule.from_dict(simulation.get("stop_rule"))  # checked by site_parameters
     stop_rule = rule.to_dict()
     validators.chunks_limit_check(
         4 * len(classes) * chunks_at_most(n_releases, chunk_size, rule),

@@ -13,8 +13,8 @@ The JSON holds (docs/deployment.md):
 - the scenario matrix, ``MATRIX_KEYS``: ``n_releases``, ``chunk_size``, ``seed`` (checked by
   ``risk.core.validators.site_parameters``; not the simulator's);
 - the risk-level keys, ``RISK_KEYS``: ``min_fragment_fraction`` (m3/m3), ``harm_volume_m3``
-  (m3), ``harm_energy_kj`` (kJ), ``stop_rule`` (an object, checked by
-  ``risk.analyses.rounds.StopRule`` when an analysis is requested), ``chunk_seconds`` (s);
+  (m3), ``harm_energy_kj`` (kJ), ``stop_rule`` (the fields of ``risk.core.rounds.StopRule``),
+  ``chunk_seconds`` (s);
 - every scalar field of ``SimulationParams`` at the top level (``dt`` s, ``density`` kg/m3,
   ``tracking``, ...), ``default_material`` (Material fields), ``materials`` ({land-cover class:
   Material fields}) and ``releases`` (Releases keyword arguments but ``points`` and
@@ -31,6 +31,8 @@ from collections.abc import Mapping
 from typing import Any
 
 from django.core.exceptions import ValidationError
+
+from risk.core.rounds import StopRule
 
 __all__ = [
     "DEFAULT_CHUNK_SIZE",
@@ -104,8 +106,13 @@ def _risk_numbers(parameters: Mapping[str, Any]) -> None:
     fraction = parameters.get(MIN_FRAGMENT_FRACTION_KEY)
     if fraction is not None and fraction >= 1:
         raise ParameterError(f"{MIN_FRAGMENT_FRACTION_KEY} = {fraction} must be < 1 (m3/m3)")
-    if "stop_rule" in parameters and not isinstance(parameters["stop_rule"], dict | type(None)):
-        raise ParameterError(f"stop_rule must be an object, got {parameters['stop_rule']!r}")
+    rule = parameters.get("stop_rule")
+    if not isinstance(rule, dict | type(None)):
+        raise ParameterError(f"stop_rule must be an object, got {rule!r}")
+    try:
+        StopRule.from_dict(rule)
+    except (TypeError, ValueError) as exc:
+        raise ParameterError(str(exc)) from None
 
 
 def _scalar_fields() -> dict[str, type]:

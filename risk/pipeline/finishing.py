@@ -18,7 +18,7 @@ from django.utils import timezone
 
 from risk.analyses import results
 from risk.analyses.models import Analysis, Chunk, Scenario
-from risk.analyses.rounds import StopRule
+from risk.core.rounds import StopRule
 from risk.core.status import FINISHED, Status
 from risk.pipeline.planning import round_chunks_create
 from risk.qra.assessment import vulnerability_function

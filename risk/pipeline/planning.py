@@ -1,6 +1,6 @@
 """Planning a scenario's next round: its chunks, sized by their expected cost (ADR 0011).
 
-A round ends at ``risk.analyses.rounds.next_round_releases`` releases (the first
+A round ends at ``risk.core.rounds.next_round_releases`` releases (the first
 ``min_releases``, then doubling). Its releases are cut into chunks of whole batches of
 ``scenario.chunk_size`` releases, each about ``ROCKRISK_CHUNK_SECONDS`` of compute at the
 scenario's cost per release (the pilot's, then the done chunks' mean), so that no task comes
@@ -15,7 +15,7 @@ import math
 from django.conf import settings
 
 from risk.analyses.models import Chunk, Scenario
-from risk.analyses.rounds import StopRule, next_round_releases
+from risk.core.rounds import StopRule, next_round_releases
 from risk.core.status import Status
 
 __all__ = ["chunk_releases", "round_chunks_create"]

@@ -1,6 +1,6 @@
 """The stop rule's verdict: stop simulating a scenario once its risk is known well enough.
 
-Pure functions, no Django (ADR 0011; the rule's parameters and rounds: ``risk.analyses.rounds``).
+Pure functions, no Django (ADR 0011; the rule's parameters and rounds: ``risk.core.rounds``).
 A scenario runs in rounds of releases (the first ``min_releases``, then doubling up to
 ``n_releases``). After each round, for every trail
 section, its contribution to the section's risk, ``R = N_i sum_f P_f(X/D) P_f(T/X) V_f``
@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from risk.analyses.reach import combine_counts, int_keys, reach_distribution
-from risk.analyses.rounds import StopRule
+from risk.core.rounds import StopRule
 from risk.qra.engine import ClassInput, Vulnerability, class_risk, vulnerability_of
 from risk.qra.exposure import SectionLike, exposure
 from risk.qra.uncertainty import bootstrap_ci

@@ -227,6 +227,8 @@ PARAMETER_KINDS = {
     "releases that are not an object": ({"releases": []}, "releases must be an object"),
     "materials that are not an object": ({"materials": []}, "materials must be an object"),
     "a stop rule that is not an object": ({"stop_rule": 3}, "stop_rule must be an object"),
+    "a stop rule out of range": ({"stop_rule": {"relative": -1}}, "stop_rule.relative must be > 0"),
+    "an unknown stop rule key": ({"stop_rule": {"patience": 3}}, r"stop_rule has unknown key"),
     # Python's json reads NaN, Infinity and 1e999; PostgreSQL's jsonb refuses them (a 500)
     "an infinite number in the stop rule": (
         {"stop_rule": {"absolute": math.inf}},
@@ -282,7 +284,7 @@ def test_good_parameters_pass_and_the_limits_come_from_the_settings(settings):
 def test_the_chunk_bound_is_the_planners_worst_case():
     """One batch per chunk, every round cut at its end: 1000, then 2000, then 2500 releases in
     batches of 300 are 4 + 4 + 2 chunks; without the stop rule one round of 9."""
-    from risk.analyses.rounds import StopRule, chunks_at_most
+    from risk.core.rounds import StopRule, chunks_at_most
 
     assert chunks_at_most(2500, 300, StopRule(min_releases=1000)) == 10
     assert chunks_at_most(2500, 300, StopRule(enabled=False)) == 9

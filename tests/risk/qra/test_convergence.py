@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from risk.analyses.rounds import StopRule, next_round_releases
+from risk.core.rounds import StopRule, next_round_releases
 from risk.qra.convergence import stop_verdict
 from risk.qra.exposure import ExposedSection
 

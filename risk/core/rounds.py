@@ -3,7 +3,8 @@
 Pure, no Django. A scenario simulates its first ``min_releases`` releases, then doubles the
 releases done after every round until the stop rule's verdict (``risk.qra.convergence``) says
 its risk is known well enough, or ``n_releases`` are done. Rounds are fixed sets of releases,
-the same whatever the workers, so where a scenario stops does not depend on them.
+the same whatever the workers, so where a scenario stops does not depend on them. In core:
+the stop rule is a site parameter, checked when the site is saved (``risk.core.parameters``).
 """
 
 from __future__ import annotations
