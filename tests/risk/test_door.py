@@ -446,6 +446,17 @@ def test_site_import_refuses_a_bad_dem_and_writes_nothing(tmp_path, media_root, 
 
 
 @pytest.mark.django_db
+def test_site_import_refuses_a_truncated_landcover_and_writes_nothing(tmp_path, media_root):
+    folder = tmp_path / "in"
+    folder.mkdir()
+    dem = f.write_geotiff(folder / "dem.tif", width=600, height=500, data=f.dem_array(600, 500))
+    landcover = LANDCOVER_KINDS["truncated"][0](folder)
+    with pytest.raises(CommandError, match="landcover: the file cannot be read in full"):
+        call_command("site_import", name="Bad", dem=dem, landcover=landcover)
+    assert not Site.objects.exists() and _files(media_root) == []
+
+
+@pytest.mark.django_db
 @pytest.mark.parametrize("kind", ENTRY_PARAMETERS)
 def test_site_import_refuses_bad_parameters_and_writes_nothing(
     tmp_path, media_root, dem_path, kind
