@@ -109,40 +109,46 @@ def _risk_numbers(parameters: Mapping[str, Any]) -> None:
     rule = parameters.get("stop_rule")
     if not isinstance(rule, dict | type(None)):
         raise ParameterError(f"stop_rule must be an object, got {rule!r}")
+    if rule:
+        _json_types(rule, _defaults(StopRule), prefix="stop_rule.")
     try:
         StopRule.from_dict(rule)
     except (TypeError, ValueError) as exc:
         raise ParameterError(str(exc)) from None
 
 
-def _scalar_fields() -> dict[str, type]:
-    """SimulationParams' scalar fields -> the type of their default (float, int, bool, str)."""
-    from simulator import SimulationParams
-
-    defaults = SimulationParams.__dataclass_fields__
+def _defaults(cls, skip=()) -> dict[str, type]:
+    """A dataclass's fields -> the type of their default (float, int, bool, str)."""
     return {
         name: type(f.default)
-        for name, f in defaults.items()
-        if f.default is not dataclasses.MISSING and name not in ("materials", "default_material")
+        for name, f in cls.__dataclass_fields__.items()
+        if f.default is not dataclasses.MISSING and name not in skip
     }
 
 
-def _scalar_types(parameters: Mapping[str, Any], fields: Mapping[str, type]) -> None:
-    """The JSON type of each SimulationParams scalar; the simulator checks the values."""
+def _scalar_fields() -> dict[str, type]:
+    """SimulationParams' scalar fields -> the type of their default."""
+    from simulator import SimulationParams
+
+    return _defaults(SimulationParams, skip=("materials", "default_material"))
+
+
+def _json_types(values: Mapping[str, Any], fields: Mapping[str, type], prefix: str = "") -> None:
+    """The JSON type of each of ``fields`` in ``values``; the dataclass checks the values."""
     from simulator import ParameterError
 
     for name, kind in fields.items():
-        if name not in parameters:
+        if name not in values:
             continue
-        value = parameters[name]
+        value, where = values[name], f"{prefix}{name}"
         if kind is bool and not isinstance(value, bool):
-            raise ParameterError(f"{name} must be true or false, got {value!r}")
+            raise ParameterError(f"{where} must be true or false, got {value!r}")
         if kind is int and not _is_number(value):
-            raise ParameterError(f"{name} must be an integer, got {value!r}")
+            raise ParameterError(f"{where} must be an integer, got {value!r}")
         if kind is float and not _is_number(value):
-            raise ParameterError(f"{name} must be a number, got {value!r}")
+            raise ParameterError(f"{where} must be a number, got {value!r}")
         if kind is str and not isinstance(value, str):
-            raise ParameterError(f"{name} must be a text, got {value!r}")
+            raise ParameterError(f"{where} must be a text, got {value!r}")
 
 
 def _class_code(key) -> int:
@@ -202,7 +208,7 @@ def simulation_params(parameters: dict, volumes: list[float]):
     if unknown:
         raise ParameterError(f"unknown parameter {unknown[0]!r}; known: {', '.join(sorted(known))}")
     _risk_numbers(parameters)
-    _scalar_types(parameters, fields)
+    _json_types(parameters, fields)
     release_kwargs = parameters.pop("releases", None)
     release_kwargs = {} if release_kwargs is None else release_kwargs
     if not isinstance(release_kwargs, dict):

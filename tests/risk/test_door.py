@@ -229,6 +229,10 @@ PARAMETER_KINDS = {
     "a stop rule that is not an object": ({"stop_rule": 3}, "stop_rule must be an object"),
     "a stop rule out of range": ({"stop_rule": {"relative": -1}}, "stop_rule.relative must be > 0"),
     "an unknown stop rule key": ({"stop_rule": {"patience": 3}}, r"stop_rule has unknown key"),
+    "a text in the stop rule": (
+        {"stop_rule": {"resamples": "many"}},
+        "stop_rule.resamples must be an integer",
+    ),
     # Python's json reads NaN, Infinity and 1e999; PostgreSQL's jsonb refuses them (a 500)
     "an infinite number in the stop rule": (
         {"stop_rule": {"absolute": math.inf}},
