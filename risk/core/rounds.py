@@ -3,7 +3,8 @@
 Pure, no Django. A scenario simulates its first ``min_releases`` releases, then doubles the
 releases done after every round until the stop rule's verdict (``risk.qra.convergence``) says
 its risk is known well enough, or ``n_releases`` are done. Rounds are fixed sets of releases,
-the same whatever the workers, so where a scenario stops does not depend on them.
+the same whatever the workers, so where a scenario stops does not depend on them. In core:
+the stop rule is a site parameter, checked when the site is saved (``risk.core.parameters``).
 """
 
 from __future__ import annotations
@@ -87,3 +88,14 @@ def next_round_releases(done: int, n_releases: int, rule: StopRule) -> int:
     if done <= 0:
         return min(n_releases, rule.min_releases)
     return min(n_releases, 2 * done)
+
+
+def chunks_at_most(n_releases: int, batch: int, rule: StopRule) -> int:
+    """The most chunks one scenario can plan: one batch of ``batch`` releases per chunk (the
+    planner's smallest, ``risk.pipeline.planning``), every round cut at its own end."""
+    done, chunks = 0, 0
+    while done < n_releases:
+        end = next_round_releases(done, n_releases, rule)
+        chunks += -(-(end - done) // batch)
+        done = end
+    return chunks
