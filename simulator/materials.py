@@ -57,7 +57,9 @@ A land-cover mapping file (YAML or JSON)::
       3: {material: rockyfor3d-soil4}
 
 :func:`load_mapping` validates it and raises :class:`simulator.ParameterError` naming the class
-and the field at fault.
+and the field at fault. An entry may also be a mapping of Material fields (``{kna: 20.0}``):
+the form a site's ``parameters['materials']`` had before the library, so
+:func:`mapping_from_dict` resolves a site's materials too (``risk.analyses.inputs``).
 """
 
 from __future__ import annotations
@@ -73,7 +75,7 @@ from simulator.errors import ParameterError
 from simulator.params import Material, SimulationParams
 
 __all__ = ["Preset", "LandCoverMapping", "DEFAULT", "names", "get", "preset", "families",
-           "library_json", "load_mapping", "mapping_from_dict", "markdown"]
+           "library_json", "load_mapping", "mapping_from_dict", "read_mapping_file", "markdown"]
 
 #: The recommended material of an uncalibrated run (docs/adr/0009).
 DEFAULT = "rockrisk-default"
@@ -364,12 +366,33 @@ class LandCoverMapping:
                             for k, m in sorted(self.classes.items())}}
 
 
+def _material_kwargs(where: str, value: dict) -> tuple[Material, str]:
+    """A mapping of Material fields (no ``material`` key): the material those fields give."""
+    bad = sorted(set(map(str, value)) - _FIELDS)
+    if bad:
+        raise ParameterError(f"{where}: unknown Material field(s) {bad} (give a preset name, "
+                             f"{{material: name, overrides: {{...}}}} or Material fields: "
+                             f"{', '.join(sorted(_FIELDS))})")
+    try:
+        mat = Material(**{str(k): v for k, v in value.items()})
+    except ParameterError as exc:
+        raise ParameterError(f"{where}: {exc}") from None
+    except TypeError as exc:
+        raise ParameterError(f"{where}: bad Material field: {exc}") from None
+    label = "Material(" + ", ".join(f"{k}={value[k]!r}" for k in sorted(value)) + ")"
+    return mat, label
+
+
 def _entry(where: str, value) -> tuple[Material, str]:
     if isinstance(value, str):
         return _get_for(where, value), value
+    if isinstance(value, Material):
+        return value, "Material"
     if not isinstance(value, dict):
         raise ParameterError(f"{where}: expected a material name or a mapping "
                              f"{{material: name, overrides: {{field: value}}}}, got {value!r}")
+    if "material" not in value and "overrides" not in value:
+        return _material_kwargs(where, value)
     unknown = set(value) - {"material", "overrides"}
     if unknown:
         raise ParameterError(f"{where}: unknown key(s) {sorted(unknown)} (expected 'material' "
@@ -421,8 +444,29 @@ def _class_code(key) -> int:
     raise ParameterError(f"land-cover class {key!r} is not an integer code")
 
 
-def mapping_from_dict(d, *, where: str = "mapping") -> LandCoverMapping:
-    """Validate a mapping (the parsed file) and build the materials."""
+def mapping_from_dict(d, *, where: str = "mapping", require_classes: bool = True,
+                      known_classes=None) -> LandCoverMapping:
+    """Validate a mapping (the parsed file, or a site's parameters) and build the materials.
+
+    The one resolution of materials: a mapping file (:func:`load_mapping`), a site's
+    ``parameters['materials']`` and ``['default_material']`` (``risk.analyses.inputs``) and
+    the admin's material form all go through it. Every entry (a class or the default) is a
+    preset name, ``{material: name, overrides: {field: value}}`` or a mapping of Material
+    fields (``{}`` is ``Material()``).
+
+    Parameters
+    ----------
+    d : dict
+        ``{classes: {code: entry}, default: entry}`` (``default`` optional: the library's
+        :data:`DEFAULT`).
+    where : str
+        Named first in every error (a file name, ``parameters['materials']``).
+    require_classes : bool
+        A mapping file must list classes; a site's parameters may list none.
+    known_classes : iterable of int, optional
+        The codes present in the land-cover raster: a listed class outside them is an error
+        (a typo would otherwise silently leave its cells on the default).
+    """
     if not isinstance(d, dict):
         raise ParameterError(f"{where}: a land-cover mapping must be a mapping with 'classes' "
                              f"(and optionally 'default'), got {type(d).__name__}")
@@ -431,7 +475,9 @@ def mapping_from_dict(d, *, where: str = "mapping") -> LandCoverMapping:
         raise ParameterError(f"{where}: unknown key(s) {sorted(map(str, unknown))} (expected "
                              f"'classes' and optionally 'default')")
     classes = d.get("classes")
-    if not isinstance(classes, dict) or not classes:
+    if classes is None and not require_classes:
+        classes = {}
+    if not isinstance(classes, dict) or (require_classes and not classes):
         raise ParameterError(f"{where}: 'classes' must be a non-empty mapping of land-cover "
                              f"class code -> material")
     out, labels = {}, {}
@@ -439,6 +485,9 @@ def mapping_from_dict(d, *, where: str = "mapping") -> LandCoverMapping:
         code = _class_code(key)
         if code in out:
             raise ParameterError(f"{where}: land-cover class {code} is listed twice")
+        if known_classes is not None and code not in set(known_classes):
+            raise ParameterError(f"{where}: class {code} is not in the land-cover raster "
+                                 f"(its classes: {sorted(int(c) for c in known_classes)})")
         out[code], labels[code] = _entry(f"{where}: class {code}", value)
     if "default" in d and d["default"] is not None:
         default, default_label = _entry(f"{where}: default", d["default"])
@@ -448,24 +497,30 @@ def mapping_from_dict(d, *, where: str = "mapping") -> LandCoverMapping:
                             default_label=default_label)
 
 
-def load_mapping(source) -> LandCoverMapping:
-    """Read a land-cover mapping: a YAML or JSON file path, or an already parsed dict."""
-    if not isinstance(source, (str, Path)):
-        return mapping_from_dict(source)
-    path = Path(source)
+def read_mapping_file(path) -> dict:
+    """The parsed content of a mapping file (YAML, or JSON by its ``.json`` suffix), not yet
+    checked (:func:`mapping_from_dict` does that)."""
+    path = Path(path)
     if not path.exists():
         raise ParameterError(f"land-cover mapping file not found: {path}")
     text = path.read_text()
     try:
         if path.suffix.lower() == ".json":
-            d = json.loads(text)
-        else:
-            import yaml
+            return json.loads(text)
+        import yaml
 
-            d = yaml.safe_load(text)
+        return yaml.safe_load(text)
     except Exception as exc:  # yaml.YAMLError, json.JSONDecodeError
         raise ParameterError(f"{path}: cannot parse the land-cover mapping: {exc}") from None
-    return mapping_from_dict(d, where=str(path))
+
+
+def load_mapping(source, *, known_classes=None) -> LandCoverMapping:
+    """Read a land-cover mapping: a YAML or JSON file path, or an already parsed dict
+    (``known_classes``: as :func:`mapping_from_dict`'s)."""
+    if not isinstance(source, (str, Path)):
+        return mapping_from_dict(source, known_classes=known_classes)
+    return mapping_from_dict(read_mapping_file(source), where=str(source),
+                             known_classes=known_classes)
 
 
 # --------------------------------------------------------------------------------------------

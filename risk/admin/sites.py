@@ -3,6 +3,7 @@ frequency tables, vulnerability, trail sections, fences, source areas."""
 
 from __future__ import annotations
 
+import json
 import os
 import tempfile
 from pathlib import Path
@@ -11,11 +12,14 @@ from django import forms
 from django.conf import settings
 from django.contrib import admin, messages
 from django.core.exceptions import ValidationError
+from django.http import Http404, HttpResponseRedirect
 from django.template.response import TemplateResponse
+from django.urls import path as url_path
 from django.urls import reverse
 from django.utils.html import format_html
 
 from risk.admin.base import GeometryTextAdmin
+from risk.analyses import services as analysis_services
 from risk.core import validators
 from risk.pipeline import control
 from risk.sites import rasters
@@ -30,6 +34,7 @@ from risk.sites.models import (
     VolumeClass,
     Vulnerability,
 )
+from risk.sites.selectors import site_landcover_classes
 
 
 def _save_upload(upload, field: str) -> Path:
@@ -87,6 +92,149 @@ class SiteAddForm(forms.ModelForm):
             path.unlink(missing_ok=True)
 
 
+# --------------------------------------------------------------------------------------------
+# Materials per land-cover class (docs/materials.md)
+# --------------------------------------------------------------------------------------------
+#: The select value that keeps a class's current custom Material fields (not a preset).
+KEEP_CUSTOM = "__custom__"
+
+
+def _entry_parts(entry) -> tuple[str, str]:
+    """(select value, overrides JSON text) of a stored material entry."""
+    if entry is None:
+        return "", ""
+    if isinstance(entry, str):
+        return entry, ""
+    if isinstance(entry, dict) and "material" in entry:
+        overrides = entry.get("overrides") or {}
+        return str(entry["material"]), json.dumps(overrides) if overrides else ""
+    return KEEP_CUSTOM, ""
+
+
+class SiteMaterialsForm(forms.Form):
+    """One library material per land-cover class of the site's raster (blank: the default
+    material), optional overrides of Material fields as JSON, and the default material.
+    Built per site by :func:`site_materials_form`; saved all or nothing by
+    ``risk.analyses.services.site_materials_set``."""
+
+    classes: list[int] = []
+    current: dict = {}
+
+    def _overrides(self, name: str, where: str) -> dict:
+        text = (self.cleaned_data.get(name) or "").strip()
+        if not text:
+            return {}
+        try:
+            value = json.loads(text)
+        except ValueError as exc:
+            raise ValidationError({name: f"{where}: the overrides are not JSON: {exc}."}) from None
+        if not isinstance(value, dict):
+            raise ValidationError(
+                {name: f"{where}: the overrides must be a JSON object {{field: value}}."}
+            )
+        return value
+
+    def _entry(self, select: str, overrides: str, where: str, current):
+        name = self.cleaned_data.get(select) or ""
+        extra = self._overrides(overrides, where)
+        if name == KEEP_CUSTOM:
+            if extra:
+                raise ValidationError(
+                    {overrides: f"{where}: overrides apply to a library material; pick one."}
+                )
+            return current
+        if not name:
+            if extra:
+                raise ValidationError({overrides: f"{where}: pick a material to override."})
+            return None
+        return {"material": name, "overrides": extra} if extra else name
+
+    def clean(self):
+        cleaned = super().clean()
+        if self.errors:
+            return cleaned
+        materials = {}
+        for code in self.classes:
+            entry = self._entry(
+                f"class_{code}",
+                f"overrides_{code}",
+                f"class {code}",
+                (self.current.get("materials") or {}).get(str(code)),
+            )
+            if entry is not None:
+                materials[str(code)] = entry
+        from simulator import materials as library
+
+        default = self._entry(
+            "default", "default_overrides", "default", self.current.get("default_material")
+        )
+        if default == library.DEFAULT:
+            default = None  # the library's default: nothing stored
+        self.materials, self.default_material = materials, default
+        return cleaned
+
+
+def site_materials_form(site: Site, classes: list[int]) -> type:
+    """The materials form of ``site``: a select and an overrides field per class present in
+    its land-cover raster (``classes``), then the default material; initial values from the
+    site's parameters."""
+    from simulator import materials as library
+
+    parameters = site.parameters or {}
+    stored = {str(k): v for k, v in (parameters.get("materials") or {}).items()}
+    presets = [(name, name) for name in library.names()]
+    declared = {}
+
+    def select(label, value, blank, help_text):
+        choices = ([("", blank)] if blank else []) + presets
+        if value == KEEP_CUSTOM:
+            choices = [(KEEP_CUSTOM, "keep the current custom Material fields")] + choices
+        return forms.ChoiceField(
+            label=label, choices=choices, required=False, initial=value, help_text=help_text
+        )
+
+    def overrides(label, value):
+        return forms.CharField(
+            label=label,
+            required=False,
+            initial=value,
+            widget=forms.TextInput(attrs={"size": 60}),
+            help_text='Optional JSON of Material fields, e.g. {"rolling_friction": 0.25}.',
+        )
+
+    for code in classes:
+        value, extra = _entry_parts(stored.get(str(code)))
+        current = stored.get(str(code))
+        declared[f"class_{code}"] = select(
+            f"Class {code}",
+            value,
+            "(the default material)",
+            f"Now: {json.dumps(current) if current is not None else 'the default material'}.",
+        )
+        declared[f"overrides_{code}"] = overrides(f"Class {code} overrides", extra)
+    value, extra = _entry_parts(parameters.get("default_material"))
+    declared["default"] = select(
+        "Default material",
+        value or library.DEFAULT,
+        None,
+        "Cells of classes without a material, and the whole site without land cover "
+        f"(library default: {library.DEFAULT}).",
+    )
+    declared["default_overrides"] = overrides("Default overrides", extra)
+    return type(
+        "SiteMaterialsForm",
+        (SiteMaterialsForm,),
+        {
+            **declared,
+            "classes": list(classes),
+            "current": {
+                "materials": stored,
+                "default_material": parameters.get("default_material"),
+            },
+        },
+    )
+
+
 class VolumeClassInlineFormSet(forms.BaseInlineFormSet):
     """The site's classes together: contiguous, non-overlapping (the services' rule)."""
 
@@ -142,6 +290,7 @@ class SiteAdmin(GeometryTextAdmin):
         "height",
         "transform",
         "stale",
+        "materials",
         "magnitude_frequency",
         "created",
         "updated",
@@ -187,6 +336,61 @@ class SiteAdmin(GeometryTextAdmin):
             sites.site_update(
                 site=obj, **{f: getattr(obj, f) for f in form.changed_data if f in editable}
             )
+
+    def get_urls(self):
+        return [
+            url_path(
+                "<path:object_id>/materials/",
+                self.admin_site.admin_view(self.materials_view),
+                name="risk_site_materials",
+            ),
+            *super().get_urls(),
+        ]
+
+    def materials_view(self, request, object_id):
+        """``<id>/materials/``: a library material per land-cover class of the site's raster
+        and the default material, saved all or nothing."""
+        site = self.get_object(request, object_id)
+        if site is None or not self.has_change_permission(request, site):
+            raise Http404("No such site.")
+        classes = site_landcover_classes(site)
+        form_class = site_materials_form(site, classes)
+        form = form_class(request.POST or None)
+        if request.method == "POST" and form.is_valid():
+            try:
+                analysis_services.site_materials_set(
+                    site=site, materials=form.materials, default_material=form.default_material
+                )
+            except ValidationError as exc:
+                form.add_error(None, exc.messages)
+            else:
+                self.message_user(request, f"Materials of {site} saved.", messages.SUCCESS)
+                return HttpResponseRedirect(reverse("admin:risk_site_change", args=[site.pk]))
+        return TemplateResponse(
+            request,
+            "admin/risk/site/materials.html",
+            {
+                **self.admin_site.each_context(request),
+                "opts": self.model._meta,
+                "site": site,
+                "form": form,
+                "classes": classes,
+                "title": f"Materials of {site}",
+            },
+        )
+
+    @admin.display(description="materials")
+    def materials(self, obj):
+        parameters = obj.parameters or {}
+        stored = parameters.get("materials") or {}
+        default = parameters.get("default_material") or "rockrisk-default"
+        summary = "; ".join(f"class {k}: {json.dumps(v)}" for k, v in sorted(stored.items()))
+        return format_html(
+            '{} default: {} <a href="{}">Choose materials per land-cover class</a>',
+            f"{summary};" if summary else "",
+            json.dumps(default) if not isinstance(default, str) else default,
+            reverse("admin:risk_site_materials", args=[obj.pk]),
+        )
 
     @admin.display(description="extent (m)")
     def extent_text(self, obj):

@@ -25,6 +25,7 @@ __all__ = [
     "harm_thresholds",
     "scenario_inputs",
     "simulation_params",
+    "site_materials",
     "site_terrain",
     "source_points",
 ]
@@ -110,7 +111,8 @@ def simulation_params(parameters: dict, volumes: list[float]):
     """SimulationParams and Releases keyword arguments from a scenario's parameter JSON.
 
     The JSON holds SimulationParams' scalar fields at the top level, ``default_material`` and
-    ``materials`` ({land-cover class: Material fields}) as objects, ``releases`` (Releases
+    ``materials`` ({land-cover class: entry}, resolved by :func:`site_materials`: a library
+    preset name, {material, overrides} or Material fields), ``releases`` (Releases
     keyword arguments except points and volumes), and ``min_fragment_fraction``: fragments
     smaller than this fraction of the class's largest released block (m3/m3) are not
     tracked, so the fragment count per release stays bounded for large volume classes; the
@@ -121,7 +123,7 @@ def simulation_params(parameters: dict, volumes: list[float]):
     (the reach, energy and height rasters show harmful fragments) unless those are given.
     The other risk-level keys (``RISK_KEYS``) are not the simulator's.
     """
-    from simulator import Material, SimulationParams
+    from simulator import SimulationParams
 
     parameters = dict(parameters or {})
     release_kwargs = dict(parameters.pop("releases", {}) or {})
@@ -131,19 +133,42 @@ def simulation_params(parameters: dict, volumes: list[float]):
     fraction = parameters.pop(MIN_FRAGMENT_FRACTION_KEY, None)
     for key in RISK_KEYS:
         parameters.pop(key, None)
-    default_material = parameters.pop("default_material", None)
-    materials = parameters.pop("materials", None)
+    mapping = site_materials(parameters)
+    parameters.pop("default_material", None)
+    parameters.pop("materials", None)
     kwargs = dict(parameters)
-    if default_material is not None:
-        kwargs["default_material"] = Material(**default_material)
-    if materials:
-        kwargs["materials"] = {int(k): Material(**v) for k, v in materials.items()}
+    kwargs["default_material"] = mapping.default
+    if mapping.classes:
+        kwargs["materials"] = dict(mapping.classes)
     if fraction is not None:
         floor = float(fraction) * max(volumes)
         kwargs["min_fragment_volume"] = max(
             float(kwargs.get("min_fragment_volume", SimulationParams().min_fragment_volume)), floor
         )
     return SimulationParams(**kwargs), release_kwargs
+
+
+def site_materials(parameters: dict, *, known_classes=None):
+    """The materials of a site's (or scenario's) parameters: a
+    ``simulator.materials.LandCoverMapping`` from ``parameters['materials']`` ({land-cover
+    class: entry}) and ``parameters['default_material']`` (an entry; absent: the library's
+    default, ``rockrisk-default``). An entry is a preset name (``"rockyfor3d-soil5"``),
+    ``{"material": name, "overrides": {field: value}}`` or Material fields; the one resolution
+    is ``simulator.materials.mapping_from_dict``. Raises ``simulator.ParameterError`` naming
+    the class and the field; ``known_classes`` (the raster's codes) refuses a class not in it.
+    """
+    from simulator.materials import mapping_from_dict
+
+    parameters = parameters or {}
+    mapping = {"classes": parameters.get("materials") or {}}
+    if parameters.get("default_material") is not None:
+        mapping["default"] = parameters["default_material"]
+    return mapping_from_dict(
+        mapping,
+        where="parameters['materials']",
+        require_classes=False,
+        known_classes=known_classes,
+    )
 
 
 def scenario_inputs(scenario: Scenario):

@@ -9,19 +9,23 @@ their chunks are planned round by round and sent by the pipeline (``risk.pipelin
 
 from __future__ import annotations
 
+import copy
 import hashlib
 
 from django.core.exceptions import ValidationError
 from django.db import transaction
 
 from risk.analyses.fingerprints import scenario_fingerprint, site_inputs, vulnerability_version
-from risk.analyses.inputs import harm_thresholds
+from risk.analyses.inputs import harm_thresholds, site_materials
 from risk.analyses.models import Analysis, Scenario
 from risk.analyses.rounds import StopRule
 from risk.core import validators
 from risk.core.services import validated_save
 from risk.core.status import Status
+from risk.core.stored import local_copy
+from risk.sites import rasters
 from risk.sites.models import Site, VolumeClass
+from risk.sites.services import site_update
 
 __all__ = [
     "BUSY",
@@ -32,6 +36,7 @@ __all__ = [
     "analysis_request",
     "scenario_matrix",
     "scenario_seed",
+    "site_materials_set",
 ]
 
 #: States of an analysis that block a new one of the same site.
@@ -158,3 +163,48 @@ def analysis_request(
     Site.objects.filter(pk=site.pk).update(stale=False, stale_reasons=[])
     site.stale, site.stale_reasons = False, []
     return analysis
+
+
+def site_materials_set(
+    *, site: Site, materials: dict | None, default_material=None, where: str = "parameters"
+) -> Site:
+    """Set a site's materials per land-cover class, all or nothing.
+
+    ``materials``: {land-cover code: entry}, ``default_material``: an entry or None (the
+    library's default, ``rockrisk-default``); an entry is a library preset name,
+    ``{"material": name, "overrides": {field: value}}`` or Material fields. Checked by the
+    conversion every simulation uses (``risk.analyses.inputs.site_materials``, i.e.
+    ``simulator.materials.mapping_from_dict``) and against the codes present in the site's
+    land-cover raster; stored as given (preset names, not their values) in
+    ``parameters['materials']`` and ``parameters['default_material']``. The site becomes stale
+    when they change. Raises ``ValidationError`` naming ``where``, the class and the field.
+    """
+    from simulator.errors import ParameterError
+
+    materials = {str(k): v for k, v in (materials or {}).items()}
+    if materials and not site.landcover:
+        raise ValidationError(
+            {
+                "parameters": f"{where}: materials per class need a land-cover raster; the site "
+                f"has none (only the default material applies)."
+            }
+        )
+    known = rasters.landcover_classes(local_copy(site.landcover)) if site.landcover else None
+    try:
+        site_materials(
+            {"materials": materials, "default_material": default_material},
+            known_classes=known,
+        )
+    except ParameterError as exc:
+        message = str(exc).replace("parameters['materials']", where, 1)
+        raise ValidationError({"parameters": message}) from None
+    parameters = copy.deepcopy(site.parameters or {})
+    if materials:
+        parameters["materials"] = materials
+    else:
+        parameters.pop("materials", None)
+    if default_material is None:
+        parameters.pop("default_material", None)
+    else:
+        parameters["default_material"] = default_material
+    return site_update(site=site, parameters=parameters)

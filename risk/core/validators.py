@@ -251,6 +251,15 @@ def site_parameters(parameters) -> None:
             raise ValidationError(
                 {"parameters": f"parameters['seed'] must be an integer >= 0, got {seed!r}."}
             )
-    for key in ("releases", "materials", "default_material"):
+    for key in ("releases", "materials"):
         if key in parameters and not isinstance(parameters[key], dict):
             raise ValidationError({"parameters": f"parameters[{key!r}] must be a JSON object."})
+    if "default_material" in parameters and not isinstance(
+        parameters["default_material"], (dict, str)
+    ):
+        raise ValidationError(
+            {
+                "parameters": "parameters['default_material'] must be a library material name "
+                "or a JSON object (docs/materials.md)."
+            }
+        )

@@ -216,3 +216,18 @@ def read_landcover_metadata(path, dem: DemMetadata) -> LandcoverMetadata:
                 }
             )
         return LandcoverMetadata(dtype=str(dtype), nodata=src.nodata)
+
+
+def landcover_classes(path) -> list[int]:
+    """The land-cover codes present in a (checked) land-cover GeoTIFF, sorted; its nodata
+    value is not a class."""
+    import numpy as np
+
+    field = "landcover"
+    file_path = raster_file(path, field)
+    with _open(file_path, field) as src:
+        band = src.read(1)
+        codes = np.unique(band)
+        if src.nodata is not None:
+            codes = codes[codes != src.nodata]
+    return [int(c) for c in codes]

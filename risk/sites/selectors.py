@@ -4,9 +4,18 @@ from __future__ import annotations
 
 from typing import Any
 
+from risk.core.stored import local_copy
+from risk.sites import rasters
 from risk.sites.models import Site
 
-__all__ = ["active_table_frequencies"]
+__all__ = ["active_table_frequencies", "site_landcover_classes"]
+
+
+def site_landcover_classes(site: Site) -> list[int]:
+    """The codes present in the site's land-cover raster (sorted; [] without one)."""
+    if not site.landcover:
+        return []
+    return rasters.landcover_classes(local_copy(site.landcover))
 
 
 def active_table_frequencies(site: Site) -> list[dict[str, Any]]:

@@ -1,13 +1,17 @@
 """Load a real DEM GeoTIFF (and optional land cover, trail sections, fences, sources) as a site.
 
     python manage.py site_import --name "Monasterio de Piedra" --dem dem.tif \\
-        [--landcover lc.tif] [--sections trail.geojson] [--fences fences.gpkg] \\
+        [--landcover lc.tif [--materials mapping.yaml]] [--sections trail.geojson] \\
+        [--fences fences.gpkg] \\
         [--sources cliffs.shp] [--parameters params.json] [--visitors-per-day 1400] \\
         [--fence-height 3] [--fence-capacity 1000] [--slug SLUG] [--description TEXT]
 
 The DEM must be a one-band GeoTIFF in a projected CRS in metres (EPSG code), north-up with
 square cells and a nodata value. Vector files (GeoJSON, GeoPackage, Shapefile) in any CRS are
-reprojected to the DEM's. All or nothing: on any error the command stops with a message naming
+reprojected to the DEM's. ``--materials`` is a land-cover mapping file (YAML or JSON, the format
+of ``simulator/landcover/authume.yaml``, docs/materials.md): land-cover class -> library preset,
+optionally with overrides, and the default material; every class it lists must be present in
+the land-cover raster. All or nothing: on any error the command stops with a message naming
 the file and feature, and no site, feature or stored file is left behind.
 """
 
@@ -20,8 +24,10 @@ from django.core.exceptions import ValidationError
 from django.core.management.base import BaseCommand, CommandError
 from django.db import transaction
 
+from risk.analyses import services as analysis_services
 from risk.sites import importers
 from risk.sites import services as site_services
+from risk.sites.selectors import site_landcover_classes
 
 
 class Command(BaseCommand):
@@ -34,6 +40,12 @@ class Command(BaseCommand):
         parser.add_argument("--name", required=True, help="name of the new site")
         parser.add_argument("--dem", required=True, type=Path, help="DEM GeoTIFF (elevations, m)")
         parser.add_argument("--landcover", type=Path, help="land-cover GeoTIFF on the DEM grid")
+        parser.add_argument(
+            "--materials",
+            type=Path,
+            help="land-cover mapping file (YAML/JSON): class -> library material "
+            "(docs/materials.md)",
+        )
         parser.add_argument("--sections", type=Path, help="trail sections (LineStrings)")
         parser.add_argument("--fences", type=Path, help="rockfall fences (LineStrings)")
         parser.add_argument("--sources", type=Path, help="source areas (Polygons or Points)")
@@ -74,6 +86,7 @@ class Command(BaseCommand):
 
     def handle(self, *args, **options):
         parameters = self._parameters(options["parameters"])
+        mapping = self._mapping(options["materials"], options["landcover"], parameters)
         defaults = {
             "sections": {
                 "visitors_per_day": options["visitors_per_day"],
@@ -98,6 +111,8 @@ class Command(BaseCommand):
                     description=options["description"],
                     is_synthetic=options["synthetic"],
                 )
+                if mapping is not None:
+                    self._materials_set(site, options["materials"], mapping)
                 counts = {}
                 for kind in ("sections", "fences", "sources"):
                     path = options[kind]
@@ -132,6 +147,42 @@ class Command(BaseCommand):
                 "Next: add volume classes, a magnitude-frequency table and vulnerabilities in the "
                 "admin, then 'Analyse site'."
             )
+
+    def _mapping(self, path: Path | None, landcover: Path | None, parameters: dict):
+        """The mapping file parsed and checked (presets, fields) before anything is written."""
+        if path is None:
+            return None
+        from simulator import materials
+        from simulator.errors import ParameterError
+
+        if landcover is None:
+            raise CommandError(f"--materials {path}: maps land-cover classes; give --landcover.")
+        if "materials" in parameters or "default_material" in parameters:
+            raise CommandError(
+                f"--materials {path}: the --parameters file has 'materials' or "
+                f"'default_material' too; give the materials in one place."
+            )
+        try:
+            materials.load_mapping(path)
+            return materials.read_mapping_file(path)
+        except ParameterError as exc:
+            raise CommandError(f"Nothing was imported: {exc}") from exc
+
+    def _materials_set(self, site, path: Path, mapping: dict) -> None:
+        """The mapping's classes against the stored raster's, then into the parameters."""
+        from simulator import materials
+        from simulator.errors import ParameterError
+
+        try:
+            materials.load_mapping(path, known_classes=site_landcover_classes(site))
+        except ParameterError as exc:
+            raise ValidationError(str(exc)) from exc
+        analysis_services.site_materials_set(
+            site=site,
+            materials=mapping.get("classes"),
+            default_material=mapping.get("default"),
+            where=str(path),
+        )
 
     def _parameters(self, path: Path | None) -> dict:
         if path is None:
