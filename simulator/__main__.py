@@ -89,7 +89,8 @@ def _authume(args) -> int:
         return 0
     r = authume_report(data, events=args.events, seed=args.seed, mapping=args.mapping,
                        density=args.density, out=args.out, figures=not args.no_figures,
-                       progress=Progress("Authume", True if args.progress else None))
+                       progress=Progress("Authume", True if args.progress else None),
+                       calibrated=args.calibrated)
     print(format_report(r))
     return 0
 
@@ -125,6 +126,10 @@ def main(argv=None) -> int:
     a.add_argument("--mapping", help="land-cover mapping file (YAML/JSON) for the library run "
                                      "(default: simulator/landcover/authume.yaml)")
     a.add_argument("--density", type=float, default=2650.0, help="kg/m3")
+    a.add_argument("--calibrated", help="a calibrated mapping (scripts/calibrate_authume.py's "
+                                        "calibrated_mapping.yaml): a third run, judged "
+                                        "against the calibrated targets; writes "
+                                        "report_calibrated.* and *_calibrated.png")
     a.add_argument("--no-figures", action="store_true")
     a.add_argument("--progress", action="store_true")
     a.set_defaults(func=_authume)

@@ -48,13 +48,16 @@ from simulator.terrain import Terrain
 
 __all__ = ["AuthumeData", "load_authume", "default_data_dir", "authume_report",
            "format_report", "AUTHUME_DIR", "DEFAULT_MAPPING", "FIELD_SUMMARY", "TARGETS",
-           "DATA_FILES"]
+           "CALIBRATED_TARGETS", "DATA_FILES", "calibration_scene", "calibration_target",
+           "calibrated_mapping", "RUNOUT_WEIGHTS"]
 
 DATA_FILES = ("authume_dem_0p5m.tif", "authume_zones_0p5m.tif", "authume_P1_blocks.csv")
 #: The data set's own summary of P1 (README): m.
 FIELD_SUMMARY = dict(p10=36.4, p50=40.7, p90=61.8, min=3.5, max=70.5)
 #: Issue 13's uncalibrated targets: relative tolerances on the median and the percentiles.
 TARGETS = dict(p50=0.20, p10=0.30, p90=0.30)
+#: Issue 13's calibrated targets: epsilon (Eq. 4.21, runout curve) and the median's tolerance.
+CALIBRATED_TARGETS = dict(epsilon=0.05, p50=0.10)
 #: The library's Authume mapping (class -> preset).
 DEFAULT_MAPPING = Path(__file__).parent / "landcover" / "authume.yaml"
 ZONE_NAMES = {1: "vegetated slope", 2: "hard ground (rock wall, compacted floor)",
@@ -238,8 +241,9 @@ def _run(data: AuthumeData, params: SimulationParams, terrain: Terrain, *, event
 
 def authume_report(data=None, *, events: int = 40, seed: int = 1, mapping=None,
                    density: float = DENSITY, out=None, figures: bool = True,
-                   progress=None) -> dict:
-    """Run P1 uncalibrated with today's defaults and with the material library.
+                   progress=None, calibrated=None) -> dict:
+    """Run P1 uncalibrated with today's defaults and with the material library (and, with
+    ``calibrated``, with a calibrated mapping too).
 
     Parameters
     ----------
@@ -256,6 +260,10 @@ def authume_report(data=None, *, events: int = 40, seed: int = 1, mapping=None,
         Folder for ``report.json``, ``report.txt`` and the PNG figures.
     figures : bool
         Write the figures (needs matplotlib).
+    calibrated : path or dict, optional
+        A calibrated land-cover mapping (``scripts/calibrate_authume.py`` writes one): a third
+        run, ``calibrated``, judged against the calibrated targets
+        (:data:`CALIBRATED_TARGETS`: epsilon <= 0.05, median within +-10 %).
 
     Returns
     -------
@@ -282,6 +290,12 @@ def authume_report(data=None, *, events: int = 40, seed: int = 1, mapping=None,
                         for k, v in sorted(lib.labels.items())},
                      "other cells": lib.default_label}),
     }
+    if calibrated is not None:
+        cal_map = materials.load_mapping(calibrated)
+        runs["calibrated"] = (cal_map.apply(base), t,
+                              {**{f"class {k} ({ZONE_NAMES.get(k, '?')})": v
+                                  for k, v in sorted(cal_map.labels.items())},
+                               "other cells": cal_map.default_label})
     field_r = data.field_runout
     fieldp = _percentiles(field_r)
     report = dict(
@@ -298,6 +312,8 @@ def authume_report(data=None, *, events: int = 40, seed: int = 1, mapping=None,
         report["runs"][label] = dict(
             materials=mats, percentiles=r["percentiles"], epsilon_runout=r["epsilon_runout"],
             within_targets=_within(r["percentiles"], fieldp), status=r["status"],
+            **({"calibrated_targets": _within_calibrated(r, fieldp)}
+               if label == "calibrated" else {}),
             stops_by_zone=r["stops_by_zone"], rolling_stops=r["rolling_stops"],
             blocks=r["blocks"], seconds=r["seconds"])
     if out is not None:
@@ -305,18 +321,26 @@ def authume_report(data=None, *, events: int = 40, seed: int = 1, mapping=None,
         out.mkdir(parents=True, exist_ok=True)
         files = []
         if figures:
-            files += _figures(data, raw, out)
-        report["files"] = [str(f) for f in files] + [str(out / "report.json"),
-                                                      str(out / "report.txt")]
-        (out / "report.json").write_text(json.dumps(report, indent=2))
-        (out / "report.txt").write_text(format_report(report) + "\n")
+            files += _figures(data, raw, out, suffix="_calibrated" if calibrated else "")
+        stem = "report_calibrated" if calibrated is not None else "report"
+        report["files"] = [str(f) for f in files] + [str(out / f"{stem}.json"),
+                                                      str(out / f"{stem}.txt")]
+        (out / f"{stem}.json").write_text(json.dumps(report, indent=2))
+        (out / f"{stem}.txt").write_text(format_report(report) + "\n")
     return report
+
+
+def _within_calibrated(run: dict, fieldp: dict) -> dict:
+    return {"epsilon": run["epsilon_runout"] <= CALIBRATED_TARGETS["epsilon"],
+            "p50": abs(run["percentiles"]["p50"] / fieldp["p50"] - 1.0)
+            <= CALIBRATED_TARGETS["p50"]}
 
 
 def format_report(r: dict) -> str:
     f = r["field"]
+    title = "calibrated" if "calibrated" in r["runs"] else "uncalibrated"
     lines = [
-        f"Authume P1, uncalibrated: {r['blocks']} blocks x {r['events']} events, density "
+        f"Authume P1, {title}: {r['blocks']} blocks x {r['events']} events, density "
         f"{r['density']:g} kg/m3, no fragmentation (data: {r['data']})",
         "",
         f"{'runout (m)':<22}{'p10':>8}{'p50':>8}{'p90':>8}{'epsilon':>10}  targets "
@@ -327,6 +351,12 @@ def format_report(r: dict) -> str:
     for label, run in r["runs"].items():
         p, ok = run["percentiles"], run["within_targets"]
         verdict = ", ".join(f"{k} {'ok' if ok[k] else 'OUT'}" for k in ("p10", "p50", "p90"))
+        if "calibrated_targets" in run:
+            ok = run["calibrated_targets"]
+            verdict += (f"; calibrated targets: epsilon <= {CALIBRATED_TARGETS['epsilon']} "
+                        f"{'ok' if ok['epsilon'] else 'OUT'}, p50 +-"
+                        f"{int(CALIBRATED_TARGETS['p50'] * 100)} % "
+                        f"{'ok' if ok['p50'] else 'OUT'}")
         lines.append(f"{label:<22}{p['p10']:>8.1f}{p['p50']:>8.1f}{p['p90']:>8.1f}"
                      f"{run['epsilon_runout']:>10.4f}  {verdict}")
     lines.append("")
@@ -341,6 +371,89 @@ def format_report(r: dict) -> str:
     return "\n".join(lines)
 
 
+# --------------------------------------------------------------------------------------------
+# The calibration on P1 (scripts/calibrate_authume.py; docs/adr/0009 "Calibrated on P1")
+# --------------------------------------------------------------------------------------------
+#: The objective of the P1 calibration: epsilon of Eq. 4.21 on the runout curve alone (the
+#: blocks do not break: the RBSD is the released one, and the volume curve repeats the runout).
+RUNOUT_WEIGHTS = {"rbsd": 0.0, "runout": 1.0, "cumulative_volume": 0.0, "cog_m": 0.0,
+                  "fragments_rel": 0.0}
+
+
+def calibration_scene(data: AuthumeData, dem, landcover, *, mapping=None,
+                      density: float = DENSITY, jitter: float = JITTER) -> dict:
+    """The P1 experiment as a scene mapping (``simulator.scene``) for the calibration
+    machinery, in-process or on Celery (``CalibrationRun.scene``): the DEM and zones rasters
+    by their paths on this server, the four drop corners, the blocks (volume = mass /
+    density, m3), the mapping's materials (resolved to Material fields), no fragmentation,
+    runouts from the release point (``run.runout_from``) as the data set measures them."""
+    from simulator import materials
+
+    lib = materials.load_mapping(DEFAULT_MAPPING if mapping is None else mapping)
+    return {
+        "name": "authume-p1",
+        "terrain": {"dem": str(dem), "landcover": str(landcover)},
+        "releases": {"points": data.drop_corners().tolist(),
+                     "volumes": data.volumes(density).tolist(),
+                     "height": data.release_height, "velocity": [0.0, 0.0, 0.0],
+                     "jitter": jitter},
+        "params": {"density": density,
+                   "default_material": dataclasses.asdict(lib.default),
+                   "materials": {str(k): dataclasses.asdict(m)
+                                 for k, m in sorted(lib.classes.items())}},
+        "run": {"fragmentation": False, "runout_from": list(data.release_point)},
+    }
+
+
+def calibration_target(data: AuthumeData, density: float = DENSITY):
+    """The 41 measured stops as a calibration target (runouts from the release point)."""
+    return cal.Target.from_fragments(data.stops[:, 0], data.stops[:, 1], data.volumes(density),
+                                     data.release_point,
+                                     description=f"Authume P1, {data.n_blocks} measured stops")
+
+
+def calibrated_mapping(best: dict, mapping=None) -> dict:
+    """The land-cover mapping (file format) of a calibrated set: the mapping's presets with
+    the calibrated ``field@code`` values as overrides of class ``code`` (a class the mapping
+    does not list starts from its default), Material fields for every class and the default.
+    """
+    from simulator import materials
+
+    src = DEFAULT_MAPPING if mapping is None else mapping
+    d = materials.read_mapping_file(src) if isinstance(src, (str, Path)) else dict(src)
+    d = json.loads(json.dumps(d))  # a deep copy with string keys
+    classes = {str(k): v for k, v in (d.get("classes") or {}).items()}
+    default = d.get("default", materials.DEFAULT)
+
+    def with_overrides(entry, fields):
+        if isinstance(entry, str):
+            return {"material": entry, "overrides": dict(fields)}
+        entry = dict(entry)
+        if "material" in entry:
+            return {**entry, "overrides": {**(entry.get("overrides") or {}), **fields}}
+        return {**entry, **fields}
+
+    common = {k: float(v) for k, v in best.items() if k in cal.MATERIAL_FIELDS}
+    per_class: dict[str, dict] = {}
+    for k, v in best.items():
+        if cal.CLASS_SEPARATOR in k:
+            name, code = cal.split_parameter(k)
+            per_class.setdefault(str(code), {})[name] = float(v)
+    unknown = set(best) - set(common) - {k for k in best if cal.CLASS_SEPARATOR in k}
+    if unknown:
+        raise ParameterError(f"calibrated_mapping: only Material fields map to materials, got "
+                             f"{sorted(unknown)}")
+    if common:
+        default = with_overrides(default, common)
+        classes = {k: with_overrides(v, common) for k, v in classes.items()}
+    for code, fields in per_class.items():
+        classes[code] = with_overrides(classes.get(code, default), fields)
+    out = {"default": default, "classes": {int(k): v for k, v in sorted(classes.items(),
+                                                                       key=lambda kv: int(kv[0]))}}
+    materials.mapping_from_dict(out)  # every value within its range
+    return out
+
+
 def _hillshade(z: np.ndarray, cs: float, azimuth=315.0, altitude=45.0) -> np.ndarray:
     gy, gx = np.gradient(z, cs)
     slope = np.arctan(np.hypot(gx, gy))
@@ -349,7 +462,10 @@ def _hillshade(z: np.ndarray, cs: float, azimuth=315.0, altitude=45.0) -> np.nda
     return np.sin(alt) * np.cos(slope) + np.cos(alt) * np.sin(slope) * np.cos(az - aspect)
 
 
-def _figures(data: AuthumeData, raw: dict, out: Path) -> list[Path]:
+_COLOURS = ("tab:blue", "tab:red", "tab:green", "tab:purple")
+
+
+def _figures(data: AuthumeData, raw: dict, out: Path, suffix: str = "") -> list[Path]:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -361,7 +477,7 @@ def _figures(data: AuthumeData, raw: dict, out: Path) -> list[Path]:
     fr = np.sort(data.field_runout)
     ax.step(fr, np.arange(1, len(fr) + 1) / len(fr) * 100, where="post", color="k", lw=2,
             label=f"field ({len(fr)} stops)")
-    for (label, r), c in zip(raw.items(), ("tab:blue", "tab:red", "tab:green"), strict=False):
+    for (label, r), c in zip(raw.items(), _COLOURS, strict=False):
         s = np.sort(r["runout"])
         ax.plot(s, np.arange(1, len(s) + 1) / len(s) * 100, color=c,
                 label=f"{label} (p50 {r['percentiles']['p50']:.1f} m, "
@@ -372,11 +488,12 @@ def _figures(data: AuthumeData, raw: dict, out: Path) -> list[Path]:
         ax.hlines(float(q[1:]), v * (1 - tol), v * (1 + tol), color="0.5", lw=6, alpha=0.35)
     ax.set_xlabel("horizontal runout from the release point (m)")
     ax.set_ylabel("blocks with runout <= r (%)")
-    ax.set_title("Authume P1: runout, uncalibrated (grey bars: the target bands)")
+    ax.set_title(f"Authume P1: runout, {'calibrated' if 'calibrated' in raw else 'uncalibrated'}"
+                 " (grey bars: the uncalibrated target bands)")
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right", fontsize=8)
     fig.tight_layout()
-    p = out / "runout_cdf.png"
+    p = out / f"runout_cdf{suffix}.png"
     fig.savefig(p, dpi=120)
     plt.close(fig)
     files.append(p)
@@ -389,7 +506,7 @@ def _figures(data: AuthumeData, raw: dict, out: Path) -> list[Path]:
     fig, ax = plt.subplots(figsize=(9, 5.5))
     ax.imshow(hs, extent=(xmin, xmax, ymin, ymax), cmap="gray", vmin=0, vmax=1,
               interpolation="nearest")
-    for (label, r), c in zip(raw.items(), ("tab:blue", "tab:red", "tab:green"), strict=False):
+    for (label, r), c in zip(raw.items(), _COLOURS, strict=False):
         k = np.random.default_rng(0).permutation(len(r["x"]))[:2000]
         ax.scatter(r["x"][k], r["y"][k], s=3, color=c, alpha=0.35, label=f"{label} (sim)")
     ax.scatter(data.stops[:, 0], data.stops[:, 1], s=30, marker="x", color="yellow",
@@ -403,7 +520,7 @@ def _figures(data: AuthumeData, raw: dict, out: Path) -> list[Path]:
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     fig.tight_layout()
-    p = out / "stops_hillshade.png"
+    p = out / f"stops_hillshade{suffix}.png"
     fig.savefig(p, dpi=120)
     plt.close(fig)
     files.append(p)

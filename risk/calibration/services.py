@@ -295,11 +295,25 @@ def evaluation_run(*, evaluation_id: int) -> str:
     return "stored"
 
 
+def _with_overrides(entry, fields: dict):
+    """A material entry of a site's parameters with ``fields`` set: a preset name becomes
+    {material, overrides}; {material, overrides} gets them among its overrides; Material
+    fields are updated."""
+    if isinstance(entry, str):
+        return {"material": entry, "overrides": dict(fields)}
+    entry = dict(entry or {})
+    if "material" in entry:
+        return {**entry, "overrides": {**(entry.get("overrides") or {}), **fields}}
+    return {**entry, **fields}
+
+
 def calibration_apply(*, run: CalibrationRun, site: Site | None = None) -> Site:
     """Copy the run's best set into ``site``'s parameters (default: the run's site) in one
     step: Material fields into ``default_material`` and every land-cover material,
-    SimulationParams scalars at the top level. The site becomes stale."""
-    from simulator.calibration import MATERIAL_FIELDS
+    ``field@code`` into the material of land-cover class ``code`` (as overrides of its
+    library preset; a class without one starts from the default material), SimulationParams
+    scalars at the top level. The site becomes stale."""
+    from simulator.calibration import CLASS_SEPARATOR, MATERIAL_FIELDS, split_parameter
 
     site = site or run.site
     if site is None:
@@ -308,11 +322,28 @@ def calibration_apply(*, run: CalibrationRun, site: Site | None = None) -> Site:
         raise ValidationError(f"Calibration {run.name!r} has no result to apply ({run.status}).")
     parameters = copy.deepcopy(site.parameters or {})
     material = {k: v for k, v in run.best_parameters.items() if k in MATERIAL_FIELDS}
-    top = {k: v for k, v in run.best_parameters.items() if k not in MATERIAL_FIELDS}
-    parameters["default_material"] = {**(parameters.get("default_material") or {}), **material}
-    if parameters.get("materials"):
+    per_class: dict[str, dict] = {}
+    for k, v in run.best_parameters.items():
+        if CLASS_SEPARATOR in k:
+            field_name, code = split_parameter(k)
+            per_class.setdefault(str(code), {})[field_name] = v
+    top = {
+        k: v
+        for k, v in run.best_parameters.items()
+        if k not in MATERIAL_FIELDS and CLASS_SEPARATOR not in k
+    }
+    default = parameters.get("default_material")
+    if material:
+        parameters["default_material"] = _with_overrides(default, material)
+    if parameters.get("materials") and material:
         parameters["materials"] = {
-            code: {**m, **material} for code, m in parameters["materials"].items()
+            code: _with_overrides(m, material) for code, m in parameters["materials"].items()
         }
+    if per_class:
+        materials = dict(parameters.get("materials") or {})
+        for code, fields in per_class.items():
+            start = materials.get(code, parameters.get("default_material"))
+            materials[code] = _with_overrides(start, fields)
+        parameters["materials"] = materials
     parameters.update(top)
     return site_update(site=site, parameters=parameters)

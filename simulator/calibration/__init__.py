@@ -30,7 +30,8 @@ Pure (NumPy only, no Django). The pieces:
 
 Parameters are named by :class:`simulator.Material` fields (``a1, a2, b1, b2, q1, q2, kna,
 knb, et05, cone_deg, break_ratio, ...``; applied to the default material and every land-cover
-material) or by scalar :class:`simulator.SimulationParams` fields (``stop_speed``, ...).
+material; ``field@code``, e.g. ``rolling_friction@2``, to land-cover class ``code`` only) or by
+scalar :class:`simulator.SimulationParams` fields (``stop_speed``, ...).
 
 The modules: ``objective`` (distributions, epsilon, target, score, parameter sets on a scene),
 ``search`` (parameter space, search settings and plan, sensitivity table, ``calibrate``) and
@@ -41,6 +42,7 @@ The modules: ``objective`` (distributions, epsilon, target, score, parameter set
 from simulator.calibration.figures import sensitivity_svg
 from simulator.calibration.objective import (
     CHECKPOINTS,
+    CLASS_SEPARATOR,
     COMBINE,
     CRITERIA,
     DEFAULT_WEIGHTS,
@@ -54,10 +56,12 @@ from simulator.calibration.objective import (
     deposit_distributions,
     ecdf_curve,
     epsilon,
+    is_parameter,
     mean_curve,
     scene_evaluator,
     score,
     split_events,
+    split_parameter,
     target_from_deposits,
 )
 from simulator.calibration.search import (
@@ -78,7 +82,7 @@ from simulator.calibration.search import (
 __all__ = [
     "CHECKPOINTS", "CRITERIA", "EPSILON_CRITERIA", "COMBINE", "REFINE", "RESTART_FROM",
     "LOG_FLOORS", "LAW_COORDINATES", "DEFAULT_REFERENCES", "DEFAULT_WEIGHTS", "MATERIAL_FIELDS",
-    "PARAM_FIELDS", "Target",
+    "PARAM_FIELDS", "CLASS_SEPARATOR", "Target", "split_parameter", "is_parameter",
     "ParameterSpace", "SearchSettings", "SearchPlan", "Batch",
     "epsilon", "ecdf_curve", "deposit_distributions", "mean_curve", "centre_of_gravity",
     "split_events", "target_from_deposits", "score", "apply_parameters", "law_coordinates",

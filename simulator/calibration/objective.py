@@ -33,13 +33,42 @@ LOG_FLOORS = {"rbsd": 1e-5, "runout": 1e-5, "cumulative_volume": 1e-5, "cog_m": 
               "fragments_rel": 0.01}
 
 #: Names of the Material fields: a searched parameter of one of these names applies to the
-#: default material and to every land-cover material.
+#: default material and to every land-cover material; ``field@code`` (``rolling_friction@2``)
+#: to the material of land-cover class ``code`` only (:func:`split_parameter`).
 MATERIAL_FIELDS = frozenset(f.name for f in dataclasses.fields(Material))
+#: Separates a Material field from the land-cover class it is searched for.
+CLASS_SEPARATOR = "@"
 #: Names of the scalar SimulationParams fields a calibration may set.
 PARAM_FIELDS = {f.name for f in dataclasses.fields(SimulationParams)} - {
     "materials", "default_material"}
 
 Curve = tuple  # (x: ndarray (m,), y: ndarray (m,)), x strictly increasing
+
+
+def split_parameter(name: str) -> tuple[str, int | None]:
+    """(field, land-cover class or None) of a calibration parameter name: ``"kna"`` ->
+    ("kna", None); ``"rolling_friction@2"`` -> ("rolling_friction", 2)."""
+    field_name, sep, code = str(name).partition(CLASS_SEPARATOR)
+    if not sep:
+        return field_name, None
+    if field_name not in MATERIAL_FIELDS:
+        raise ParameterError(f"{name}: only Material fields can be searched per land-cover "
+                             f"class, {field_name!r} is not one")
+    try:
+        return field_name, int(code)
+    except ValueError:
+        raise ParameterError(f"{name}: the land-cover class after {CLASS_SEPARATOR!r} must be an "
+                             f"integer code") from None
+
+
+def is_parameter(name: str) -> bool:
+    """A Material field (for every material or ``@code`` for one class) or a scalar
+    SimulationParams field."""
+    try:
+        field_name, code = split_parameter(name)
+    except ParameterError:
+        return False
+    return field_name in MATERIAL_FIELDS or (code is None and field_name in PARAM_FIELDS)
 
 
 
@@ -260,26 +289,52 @@ def score(deposits: np.ndarray, target: Target, weights: dict | None = None,
 # Parameter sets on a scene
 # --------------------------------------------------------------------------------------------
 def apply_parameters(params: SimulationParams, values: dict) -> SimulationParams:
-    """A copy of ``params`` with ``values`` set (Material fields on every material)."""
+    """A copy of ``params`` with ``values`` set: Material fields on every material,
+    ``field@code`` on the material of land-cover class ``code`` (a class without its own
+    material gets a copy of the default material first), then SimulationParams scalars."""
     mat = {k: float(v) for k, v in values.items() if k in MATERIAL_FIELDS}
     top = {k: v for k, v in values.items() if k in PARAM_FIELDS}
-    unknown = set(values) - set(mat) - set(top)
+    per_class: dict[int, dict] = {}
+    for k, v in values.items():
+        if CLASS_SEPARATOR in str(k):
+            field_name, code = split_parameter(k)
+            per_class.setdefault(code, {})[field_name] = float(v)
+    unknown = set(values) - set(mat) - set(top) - {k for k in values if CLASS_SEPARATOR in str(k)}
     if unknown:
         raise ParameterError(f"unknown calibration parameters {sorted(unknown)}: use Material "
-                             f"or SimulationParams field names")
-    return dataclasses.replace(
-        params, default_material=dataclasses.replace(params.default_material, **mat),
-        materials={k: dataclasses.replace(m, **mat) for k, m in params.materials.items()},
-        **top)
+                             f"fields (field@class for one land-cover class) or SimulationParams "
+                             f"field names")
+    default = dataclasses.replace(params.default_material, **mat)
+    materials = {k: dataclasses.replace(m, **mat) for k, m in params.materials.items()}
+    for code, fields in per_class.items():
+        materials[code] = dataclasses.replace(materials.get(code, default), **fields)
+    return dataclasses.replace(params, default_material=default, materials=materials, **top)
 
 
 def scene_evaluator(scene, target: Target, *, repetitions: int, seed: int,
                     weights: dict | None = None, n: int = CHECKPOINTS,
-                    fragmentation: bool = True, combine: str = "sum") -> Callable[[dict], dict]:
+                    fragmentation: bool | None = None,
+                    combine: str = "sum") -> Callable[[dict], dict]:
     """``evaluate(values) -> errors``: the scene run with ``values`` over ``repetitions``
     events (releases 0..repetitions-1 of ``seed``: every parameter set sees the same random
-    streams) and scored against ``target``."""
+    streams) and scored against ``target``.
+
+    The scene's ``run`` settings say how it is simulated and measured: ``fragmentation``
+    (default True; the argument, when given, wins) and ``runout_from`` ([x, y], m): runouts
+    measured from that point instead of each block's own release point, as a field data set
+    measures them from its drop point (Authume P1: the centre of the four drop positions).
+    """
     from simulator.core import simulate
+
+    run = getattr(scene, "run", None) or {}
+    if fragmentation is None:
+        fragmentation = bool(run.get("fragmentation", True))
+    origin = run.get("runout_from")
+    if origin is not None:
+        try:
+            origin = (float(origin[0]), float(origin[1]))
+        except (TypeError, ValueError, IndexError):
+            raise ParameterError(f"run.runout_from must be [x, y] (m), got {origin!r}") from None
 
     def evaluate(values: dict) -> dict:
         # calibration scores the full simulation: every fragment flown (docs/adr/0010)
@@ -287,6 +342,10 @@ def scene_evaluator(scene, target: Target, *, repetitions: int, seed: int,
         res = simulate(scene.terrain, scene.releases, params, fences=scene.fences,
                        control_lines=scene.control_lines, fragmentation=fragmentation,
                        seed=seed, release_start=0, n_releases=repetitions)
-        return score(res.deposits, target, weights, n, n_events=repetitions, combine=combine)
+        deposits = res.deposits
+        if origin is not None:
+            deposits = deposits.copy()
+            deposits["runout"] = np.hypot(deposits["x"] - origin[0], deposits["y"] - origin[1])
+        return score(deposits, target, weights, n, n_events=repetitions, combine=combine)
 
     return evaluate

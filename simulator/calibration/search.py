@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from simulator.calibration.objective import EPSILON_CRITERIA, MATERIAL_FIELDS, PARAM_FIELDS
+from simulator.calibration.objective import EPSILON_CRITERIA, is_parameter, split_parameter
 from simulator.errors import ParameterError
 
 #: How the search refines after the Latin hypercube (``SearchSettings.refine``).
@@ -72,7 +72,8 @@ def law_coordinates(values: dict, references: dict | None = None) -> dict:
 class ParameterSpace:
     """Named ranges ``{name: (low, high)}``, sorted by name (JSON objects keep no order).
 
-    Names are :class:`simulator.Material` fields, scalar :class:`SimulationParams` fields or
+    Names are :class:`simulator.Material` fields (``field@code``: for land-cover class
+    ``code`` only), scalar :class:`SimulationParams` fields or
     the law coordinates of :data:`LAW_COORDINATES` (with their partner among the names), at
     ``references`` ({r_ref, ek_ref (J)}, defaults :data:`DEFAULT_REFERENCES`).
     :meth:`values` always gives simulator parameters (a1, b2, q2, not the coordinates).
@@ -93,7 +94,9 @@ class ParameterSpace:
                 raise ParameterError(f"range of {k} must have low < high, got [{a}, {b}]")
             lo.append(a)
             hi.append(b)
-        bad = set(self.names) - MATERIAL_FIELDS - PARAM_FIELDS - set(LAW_COORDINATES)
+        for k in self.names:
+            split_parameter(k)  # a bad field@class names what is wrong with it
+        bad = {k for k in self.names if not is_parameter(k)} - set(LAW_COORDINATES)
         if bad:
             raise ParameterError(f"unknown calibration parameters {sorted(bad)}")
         for name, (replaces, partner) in LAW_COORDINATES.items():

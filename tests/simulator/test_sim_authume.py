@@ -3,6 +3,7 @@ Authume-like quarry built here: the real data are never needed (nor committed); 
 them is run by hand (``python -m simulator authume-report``, docs/adr/0009)."""
 
 import csv
+import dataclasses
 import json
 
 import numpy as np
@@ -311,3 +312,121 @@ def test_cli_runs_on_a_data_folder(data, tmp_path, capsys):
     r = json.loads((out / "report.json").read_text())
     assert r["events"] == 2 and r["seed"] == 4
     assert (out / "runout_cdf.png").exists() and (out / "stops_hillshade.png").exists()
+
+
+# ---- the calibration on P1 (scripts/calibrate_authume.py) ------------------------------------
+def _scene(data, tmp_path):
+    folder = tmp_path / "authume"
+    write_data_folder(folder, data)
+    return A.calibration_scene(data, folder / A.DATA_FILES[0], folder / A.DATA_FILES[1])
+
+
+def test_parameters_per_land_cover_class_reach_only_their_class():
+    from simulator import Material, SimulationParams, materials
+
+    params = materials.load_mapping(A.DEFAULT_MAPPING).apply(SimulationParams())
+    out = calibration.apply_parameters(
+        params, {"rolling_friction@2": 0.33, "kna@2": 25.0, "slope_var@7": 0.3, "et05": 20.0}
+    )
+    assert out.materials[2] == dataclasses.replace(
+        params.materials[2], rolling_friction=0.33, kna=25.0, et05=20.0
+    )
+    assert out.materials[1] == dataclasses.replace(params.materials[1], et05=20.0)
+    # a class without its own material starts from the default one
+    assert out.materials[7] == dataclasses.replace(
+        params.default_material, slope_var=0.3, et05=20.0
+    )
+    assert out.default_material == dataclasses.replace(params.default_material, et05=20.0)
+    assert params.materials[2].rolling_friction == 0.2  # the input is not changed
+    space = calibration.ParameterSpace({"rolling_friction@2": [0.0, 0.4], "kna": [10, 30]})
+    assert space.names == ["kna", "rolling_friction@2"]
+    for bad, message in [
+        ({"dt@2": [0.001, 0.01]}, "only Material fields"),
+        ({"kna@two": [10, 30]}, "integer code"),
+        ({"grip@2": [0, 1]}, "only Material fields"),
+    ]:
+        with pytest.raises(ParameterError, match=message):
+            calibration.ParameterSpace(bad)
+    with pytest.raises(ParameterError, match="unknown calibration parameters"):
+        calibration.apply_parameters(params, {"grip": 1.0})
+    with pytest.raises(ParameterError, match="rolling_friction = 3.0 must be <= 2"):
+        calibration.apply_parameters(params, {"rolling_friction@1": 3.0})
+    assert Material().rolling_friction == 0.2
+
+
+def test_the_calibration_scene_is_the_report_s_experiment(data, tmp_path):
+    """The evaluator on the calibration scene (no fragmentation, runouts from the release
+    point) gives the report's epsilon for the same events."""
+    from simulator.scene import scene_from_dict
+
+    scene_dict = _scene(data, tmp_path)
+    assert json.loads(json.dumps(scene_dict)) == scene_dict  # a CalibrationRun.scene
+    data = A.load_authume(tmp_path / "authume")  # the terrain as the scene reads it (float32)
+    scene = scene_from_dict(scene_dict)
+    target = A.calibration_target(data)
+    np.testing.assert_allclose(target.curves["runout"][0], np.unique(data.field_runout))
+    evaluate = calibration.scene_evaluator(
+        scene, target, repetitions=3, seed=5, weights=A.RUNOUT_WEIGHTS
+    )
+    errors = evaluate({})
+    report = A.authume_report(data, events=3, seed=5, figures=False)
+    assert errors["objective"] == errors["runout"]
+    assert errors["runout"] == pytest.approx(report["runs"]["library"]["epsilon_runout"], rel=1e-9)
+    # without runout_from, runouts are from each block's own (jittered) drop corner
+    del scene.run["runout_from"]
+    moved = calibration.scene_evaluator(
+        scene, target, repetitions=3, seed=5, weights=A.RUNOUT_WEIGHTS
+    )({})
+    assert moved["runout"] != pytest.approx(errors["runout"], rel=1e-6)
+    # fragmentation follows the scene's run settings: off, every block stays whole
+    assert errors["fragments"] == data.n_blocks
+
+
+def test_a_calibration_on_the_synthetic_quarry_writes_a_calibrated_mapping(data, tmp_path):
+    from simulator import materials
+    from simulator.scene import scene_from_dict
+
+    scene = scene_from_dict(_scene(data, tmp_path))
+    data = A.load_authume(tmp_path / "authume")
+    target = A.calibration_target(data)
+    ranges = {"rolling_friction@2": [0.0, 0.6], "kna@2": [12.0, 30.0]}
+    settings = calibration.SearchSettings(
+        n_lhs=4, refine_batches=1, population=4, sensitivity_points=0
+    )
+    evaluate = calibration.scene_evaluator(
+        scene, target, repetitions=3, seed=2, weights=A.RUNOUT_WEIGHTS
+    )
+    out = calibration.calibrate(evaluate, ranges, settings)
+    assert out["n_evaluations"] == 8 and set(out["best_parameters"]) == set(ranges)
+    best = out["best_parameters"]
+    assert out["best_epsilons"]["objective"] == min(h["objective"] for h in out["history"])
+    mapping = A.calibrated_mapping(best)
+    assert mapping["classes"][2] == {
+        "material": "rockyfor3d-soil5",
+        "overrides": {"rolling_friction": best["rolling_friction@2"], "kna": best["kna@2"]},
+    }
+    assert mapping["classes"][1] == "rockyfor3d-soil2" and mapping["default"] == "rockrisk-default"
+    path = tmp_path / "calibrated.yaml"
+    import yaml
+
+    path.write_text(yaml.safe_dump(mapping))
+    resolved = materials.load_mapping(path)
+    assert resolved.classes[2].rolling_friction == best["rolling_friction@2"]
+    assert (
+        resolved.classes[2].rolling_roughness == materials.get("rockyfor3d-soil5").rolling_roughness
+    )
+    # the calibrated set scores on the report what it scored in the search (same events)
+    out_dir = tmp_path / "report"
+    r = A.authume_report(data, events=3, seed=2, calibrated=path, out=out_dir)
+    run = r["runs"]["calibrated"]
+    assert run["epsilon_runout"] == pytest.approx(out["best_epsilons"]["runout"], rel=1e-9)
+    assert run["calibrated_targets"] == {
+        "epsilon": run["epsilon_runout"] <= 0.05,
+        "p50": abs(run["percentiles"]["p50"] / r["field"]["p50"] - 1) <= 0.10,
+    }
+    for name in ("runout_cdf_calibrated.png", "stops_hillshade_calibrated.png"):
+        assert (out_dir / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    text = (out_dir / "report_calibrated.txt").read_text()
+    assert text.startswith("Authume P1, calibrated") and "calibrated targets: epsilon" in text
+    with pytest.raises(ParameterError, match="only Material fields map"):
+        A.calibrated_mapping({"dt": 0.01})

@@ -239,3 +239,68 @@ def test_a_site_without_scene_is_simulated_from_its_dem_and_sources(site):
     run.refresh_from_db()
     assert run.status == Status.DONE, run.error
     assert set(run.best_epsilons) >= set(cal.CRITERIA)
+
+
+@pytest.mark.celery_worker
+@pytest.mark.django_db(transaction=True)
+def test_the_authume_calibration_runs_on_workers_as_in_process_and_applies_per_class(
+    start_worker, tmp_path
+):
+    """scripts/calibrate_authume.py's Celery path on a synthetic quarry: per-class parameters,
+    no fragmentation and runouts from the release point reach the workers through the scene;
+    the run finds the in-process search's best set; it is applied to the class's preset."""
+    from risk.analyses.inputs import site_materials
+    from simulator import authume as A
+    from tests.risk.factories import SiteFactory
+    from tests.simulator.test_sim_authume import synthetic_data, write_data_folder
+
+    folder = tmp_path / "authume"
+    write_data_folder(folder, synthetic_data())
+    data = A.load_authume(folder)
+    scene = A.calibration_scene(data, folder / A.DATA_FILES[0], folder / A.DATA_FILES[1])
+    target = A.calibration_target(data).to_json()
+    ranges = {"rolling_friction@2": [0.0, 0.6], "kna@2": [12.0, 30.0]}
+    settings = {"n_lhs": 4, "refine_batches": 1, "population": 4, "sensitivity_points": 0}
+    start_worker(concurrency=2)
+    run = _wait(
+        calibration.calibration_start(
+            name="authume synthetic",
+            target=target,
+            parameter_ranges=ranges,
+            scene=scene,
+            repetitions=3,
+            simulation_seed=2,
+            search={**settings, "weights": A.RUNOUT_WEIGHTS, "combine": "sum"},
+            seed=0,
+        )
+    )
+    evaluate = cal.scene_evaluator(
+        scene_from_dict(scene),
+        cal.Target.from_json(target),
+        repetitions=3,
+        seed=2,
+        weights=A.RUNOUT_WEIGHTS,
+    )
+    local = cal.calibrate(evaluate, ranges, cal.SearchSettings(**settings, seed=0))
+    assert run.n_evaluations == local["n_evaluations"] == 8
+    assert run.best_parameters == local["best_parameters"]
+    assert run.best_epsilons["runout"] == pytest.approx(local["best_epsilons"]["runout"], rel=1e-12)
+    assert run.best_objective == run.best_epsilons["runout"]  # the objective is epsilon alone
+    assert run.best_epsilons["fragments"] == data.n_blocks  # no fragmentation on the workers
+    stored = sorted(run.evaluations.values_list("index", "objective"))
+    assert [o for _, o in stored] == pytest.approx([h["objective"] for h in local["history"]])
+
+    site = SiteFactory(parameters={"materials": {"1": "rockyfor3d-soil2", "2": "rockyfor3d-soil5"}})
+    site = calibration.calibration_apply(run=run, site=site)
+    best = run.best_parameters
+    assert site.parameters["materials"] == {
+        "1": "rockyfor3d-soil2",
+        "2": {
+            "material": "rockyfor3d-soil5",
+            "overrides": {"rolling_friction": best["rolling_friction@2"], "kna": best["kna@2"]},
+        },
+    }
+    assert "default_material" not in site.parameters
+    resolved = site_materials(site.parameters)
+    assert resolved.classes[2].rolling_friction == best["rolling_friction@2"]
+    assert resolved.classes[2].rolling_roughness == 0.034  # the preset's own value kept
