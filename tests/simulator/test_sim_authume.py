@@ -430,3 +430,24 @@ def test_a_calibration_on_the_synthetic_quarry_writes_a_calibrated_mapping(data,
     assert text.startswith("Authume P1, calibrated") and "calibrated targets: epsilon" in text
     with pytest.raises(ParameterError, match="only Material fields map"):
         A.calibrated_mapping({"dt": 0.01})
+
+
+def test_cli_calibrated_mode(data, tmp_path, capsys):
+    write_data_folder(tmp_path / "authume", data)
+    mapping = tmp_path / "calibrated.yaml"
+    mapping.write_text(
+        "classes:\n  2: {material: rockyfor3d-soil5, overrides: {rolling_friction: 0.35}}\n"
+    )
+    out = tmp_path / "report"
+    args = ["authume-report", "--data", str(tmp_path / "authume"), "--out", str(out)]
+    assert main([*args, "--events", "2", "--calibrated", str(mapping)]) == 0
+    text = capsys.readouterr().out
+    assert "Authume P1, calibrated" in text and "calibrated targets: epsilon <= 0.05" in text
+    r = json.loads((out / "report_calibrated.json").read_text())
+    assert list(r["runs"]) == ["current defaults", "library", "calibrated"]
+    hard = "class 2 (hard ground (rock wall, compacted floor))"
+    assert (
+        r["runs"]["calibrated"]["materials"][hard]
+        == "rockyfor3d-soil5 + overrides (rolling_friction)"
+    )
+    assert (out / "runout_cdf_calibrated.png").exists() and not (out / "report.json").exists()
