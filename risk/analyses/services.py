@@ -160,3 +160,4 @@ def analysis_request(
     Site.objects.filter(pk=site.pk).update(stale=False, stale_reasons=[])
     site.stale, site.stale_reasons = False, []
     return analysis
+

@@ -16,9 +16,9 @@ The JSON holds (docs/deployment.md):
   (m3), ``harm_energy_kj`` (kJ), ``stop_rule`` (the fields of ``risk.core.rounds.StopRule``),
   ``chunk_seconds`` (s);
 - every scalar field of ``SimulationParams`` at the top level (``dt`` s, ``density`` kg/m3,
-  ``tracking``, ...), ``default_material`` (Material fields), ``materials`` ({land-cover class:
-  Material fields}) and ``releases`` (Releases keyword arguments but ``points`` and
-  ``volumes``).
+  ``tracking``, ...), ``default_material`` and ``materials`` ({land-cover class: a library preset
+  name, ``{material, overrides}`` or Material fields; :func:`site_materials`) and
+  ``releases`` (Releases keyword arguments but ``points`` and ``volumes``).
 
 Any other key is refused, naming it.
 """
@@ -45,6 +45,7 @@ __all__ = [
     "harm_thresholds",
     "parameters_check",
     "simulation_params",
+    "site_materials",
 ]
 
 DEFAULT_N_RELEASES = 1000  # releases per scenario
@@ -151,41 +152,41 @@ def _json_types(values: Mapping[str, Any], fields: Mapping[str, type], prefix: s
             raise ParameterError(f"{where} must be a text, got {value!r}")
 
 
-def _class_code(key) -> int:
+def site_materials(parameters: dict, *, known_classes=None):
+    """The materials of a site's (or scenario's) parameters: a
+    ``simulator.materials.LandCoverMapping`` from ``parameters['materials']`` ({land-cover
+    class: entry}) and ``parameters['default_material']`` (an entry; absent: the library's
+    default, ``rockrisk-default``). An entry is a preset name (``"rockyfor3d-soil5"``),
+    ``{"material": name, "overrides": {field: value}}`` or Material fields; the one resolution
+    is ``simulator.materials.mapping_from_dict``. Raises ``simulator.ParameterError`` naming
+    the class and the field; ``known_classes`` (the raster's codes) refuses a class not in it.
+    """
     from simulator import ParameterError
+    from simulator.materials import mapping_from_dict
 
-    try:
-        code = int(str(key).strip())
-    except ValueError:
+    parameters = parameters or {}
+    classes = parameters.get("materials")
+    if classes is not None and not isinstance(classes, dict):
         raise ParameterError(
-            f"materials: land-cover class {key!r} is not an integer code"
-        ) from None
-    return code
-
-
-def _material(where: str, fields):
-    """A Material from an entry of ``materials`` (or ``default_material``): Material fields."""
-    from simulator import Material, ParameterError
-
-    if not isinstance(fields, dict):
-        raise ParameterError(f"{where} must be an object of Material fields, got {fields!r}")
-    known = {f.name for f in dataclasses.fields(Material)}
-    unknown = sorted(set(fields) - known)
-    if unknown:
-        raise ParameterError(
-            f"{where}: unknown Material field(s) {unknown}; known: {', '.join(sorted(known))}"
+            f"materials must be an object {{land-cover class: material}}, got {classes!r}"
         )
-    try:
-        return Material(**fields)
-    except ParameterError as exc:
-        raise ParameterError(f"{where}: {exc}") from None
+    mapping = {"classes": classes or {}}
+    if parameters.get("default_material") is not None:
+        mapping["default"] = parameters["default_material"]
+    return mapping_from_dict(
+        mapping,
+        where="parameters['materials']",
+        require_classes=False,
+        known_classes=known_classes,
+    )
 
 
 def simulation_params(parameters: dict, volumes: list[float]):
     """SimulationParams and Releases keyword arguments from a scenario's parameter JSON.
 
     The JSON holds SimulationParams' scalar fields at the top level, ``default_material`` and
-    ``materials`` ({land-cover class: Material fields}) as objects, ``releases`` (Releases
+    ``materials`` ({land-cover class: entry}, resolved by :func:`site_materials`: a library
+    preset name, {material, overrides} or Material fields), ``releases`` (Releases
     keyword arguments except points and volumes), and ``min_fragment_fraction``: fragments
     smaller than this fraction of the class's largest released block (m3/m3) are not
     tracked, so the fragment count per release stays bounded for large volume classes; the
@@ -225,20 +226,13 @@ def simulation_params(parameters: dict, volumes: list[float]):
     fraction = parameters.pop(MIN_FRAGMENT_FRACTION_KEY, None)
     for key in (*RISK_KEYS, *MATRIX_KEYS):
         parameters.pop(key, None)
-    default_material = parameters.pop("default_material", None)
-    materials = parameters.pop("materials", None)
+    mapping = site_materials(parameters)
+    parameters.pop("default_material", None)
+    parameters.pop("materials", None)
     kwargs = dict(parameters)
-    if default_material is not None:
-        kwargs["default_material"] = _material("default_material", default_material)
-    if materials is not None:
-        if not isinstance(materials, dict):
-            raise ParameterError(
-                f"materials must be an object {{land-cover class: Material fields}}, got "
-                f"{materials!r}"
-            )
-        kwargs["materials"] = {
-            _class_code(k): _material(f"materials: class {k}", v) for k, v in materials.items()
-        }
+    kwargs["default_material"] = mapping.default
+    if mapping.classes:
+        kwargs["materials"] = dict(mapping.classes)
     if fraction is not None:
         floor = float(fraction) * max(volumes)
         kwargs["min_fragment_volume"] = max(

@@ -9,6 +9,7 @@ commands call these to write. Every change that calls for a re-run goes through
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -22,6 +23,7 @@ from django.utils import timezone
 from django.utils.text import slugify
 
 from risk.core import validators
+from risk.core.parameters import site_materials
 from risk.core.services import validated_save
 from risk.core.stored import StoredName, local_copy
 from risk.sites import rasters
@@ -491,3 +493,48 @@ def features_bulk_create(*, instances: Iterable[SourceArea | TrailSection | Fenc
         for site in {i.site for i in saved}:
             site_mark_stale(site, f"{len(saved)} features imported")
     return saved
+
+
+def site_materials_set(
+    *, site: Site, materials: dict | None, default_material=None, where: str = "parameters"
+) -> Site:
+    """Set a site's materials per land-cover class, all or nothing.
+
+    ``materials``: {land-cover code: entry}, ``default_material``: an entry or None (the
+    library's default, ``rockrisk-default``); an entry is a library preset name,
+    ``{"material": name, "overrides": {field: value}}`` or Material fields. Checked by the
+    conversion every simulation uses (``risk.core.parameters.site_materials``, i.e.
+    ``simulator.materials.mapping_from_dict``) and against the codes present in the site's
+    land-cover raster; stored as given (preset names, not their values) in
+    ``parameters['materials']`` and ``parameters['default_material']``. The site becomes stale
+    when they change. Raises ``ValidationError`` naming ``where``, the class and the field.
+    """
+    from simulator.errors import ParameterError
+
+    materials = {str(k): v for k, v in (materials or {}).items()}
+    if materials and not site.landcover:
+        raise ValidationError(
+            {
+                "parameters": f"{where}: materials per class need a land-cover raster; the site "
+                f"has none (only the default material applies)."
+            }
+        )
+    known = rasters.landcover_classes(local_copy(site.landcover)) if site.landcover else None
+    try:
+        site_materials(
+            {"materials": materials, "default_material": default_material},
+            known_classes=known,
+        )
+    except ParameterError as exc:
+        message = str(exc).replace("parameters['materials']", where, 1)
+        raise ValidationError({"parameters": message}) from None
+    parameters = copy.deepcopy(site.parameters or {})
+    if materials:
+        parameters["materials"] = materials
+    else:
+        parameters.pop("materials", None)
+    if default_material is None:
+        parameters.pop("default_material", None)
+    else:
+        parameters["default_material"] = default_material
+    return site_update(site=site, parameters=parameters)
