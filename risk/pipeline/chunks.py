@@ -28,6 +28,7 @@ from celery.exceptions import SoftTimeLimitExceeded
 from django.conf import settings
 from django.db import InterfaceError, OperationalError, transaction
 from django.db.models import F
+from django.db.models.functions import Now
 from django.utils import timezone
 
 from risk.analyses import results, storage
@@ -48,16 +49,17 @@ TRANSIENT_ERRORS = (OperationalError, InterfaceError)
 
 def _claim(chunk: Chunk, worker: str) -> int | None:
     """Mark the chunk running (one more attempt, a fresh heartbeat); its attempts so far, or
-    None when it is not to run (done, failed, cancelled meanwhile)."""
-    now = timezone.now()
+    None when it is not to run (done, failed, cancelled meanwhile). Its times are the
+    database's clock (``Now()``), which the watchdog compares them with: a worker host's own
+    clock may be off (ADR 0012)."""
     claimed = Chunk.objects.filter(
         pk=chunk.pk, status__in=[Status.QUEUED, Status.SENT, Status.RUNNING]
     ).update(
         status=Status.RUNNING,
         attempts=F("attempts") + 1,
         worker=(worker or socket.gethostname())[:200],
-        started=now,
-        heartbeat=now,
+        started=Now(),
+        heartbeat=Now(),
     )
     if not claimed:
         return None

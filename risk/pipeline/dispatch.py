@@ -20,7 +20,7 @@ from collections import deque
 from django.conf import settings
 from django.db import connection, transaction
 from django.db.models import Count, Q
-from django.utils import timezone
+from django.db.models.functions import Now
 
 from risk.analyses.models import Analysis, Chunk
 from risk.core import queue
@@ -77,7 +77,8 @@ def dispatch() -> int:
         if not chosen:
             return 0
         Chunk.objects.filter(pk__in=chosen, status=Status.QUEUED).update(
-            status=Status.SENT, sent=timezone.now()
+            status=Status.SENT,
+            sent=Now(),  # the database's clock, as the watchdog's
         )
         queue.send_each(queue.RUN_CHUNK, chosen)
     return len(chosen)

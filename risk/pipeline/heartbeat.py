@@ -4,7 +4,9 @@ While a chunk simulates (the kernel runs without the GIL and writes nothing), a 
 the worker process stamps ``Chunk.heartbeat`` every ``ROCKRISK_HEARTBEAT_S`` seconds. When the
 worker dies (SIGKILL, a lost host) the stamps stop and the watchdog sends the chunk again
 after ``ROCKRISK_STALE_AFTER_S``, instead of waiting for the broker's visibility timeout. A
-failed stamp (the database away for a while) is skipped, not fatal.
+failed stamp (the database away for a while) is skipped, not fatal. The stamp is the
+database's clock (``Now()``), the one the watchdog compares it with, so a worker host whose
+clock is off is neither taken for dead nor kept alive by it.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ from contextlib import contextmanager
 
 from django.conf import settings
 from django.db import connections
-from django.utils import timezone
+from django.db.models.functions import Now
 
 from risk.analyses.models import Chunk
 from risk.core.status import Status
@@ -29,9 +31,7 @@ def _beat(chunk_id: int, stop: threading.Event, period: float) -> None:
     try:
         while not stop.wait(period):
             try:
-                Chunk.objects.filter(pk=chunk_id, status=Status.RUNNING).update(
-                    heartbeat=timezone.now()
-                )
+                Chunk.objects.filter(pk=chunk_id, status=Status.RUNNING).update(heartbeat=Now())
             except Exception:  # the database away for a while: try again next beat
                 logger.warning("heartbeat of chunk %s not written", chunk_id, exc_info=True)
                 connections.close_all()

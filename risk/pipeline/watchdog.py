@@ -12,7 +12,9 @@ Each sweep:
   scenarios' rounds checked again, which finishes them or plans their next round;
 - then it dispatches.
 
-Every action is idempotent: a chunk sent twice counts once (ADR 0001).
+Every action is idempotent: a chunk sent twice counts once (ADR 0001). Ages are measured on
+the database's clock, which also stamped the heartbeats and the sends (``Now()``): the hosts
+of the workers, of the dispatchers and of the beat need not agree on the time.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from datetime import timedelta
 from django.conf import settings
 from django.db import transaction
 from django.db.models import Q
-from django.utils import timezone
+from django.db.models.functions import Now
 
 from risk.analyses.models import Chunk, Scenario
 from risk.core.status import FINISHED, Status
@@ -38,9 +40,8 @@ logger = logging.getLogger(__name__)
 
 def sweep() -> dict:
     """One round of the watchdog; returns what it did (JSON-able)."""
-    now = timezone.now()
-    stale = now - timedelta(seconds=int(settings.ROCKRISK_STALE_AFTER_S))
-    unsent = now - timedelta(seconds=int(settings.ROCKRISK_RESEND_AFTER_S))
+    stale = Now() - timedelta(seconds=int(settings.ROCKRISK_STALE_AFTER_S))
+    unsent = Now() - timedelta(seconds=int(settings.ROCKRISK_RESEND_AFTER_S))
     limit = int(settings.ROCKRISK_CHUNK_MAX_ATTEMPTS)
     report = {"lost": 0, "resent": 0, "failed": 0, "rechecked": 0, "dispatched": 0}
 

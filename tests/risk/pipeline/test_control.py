@@ -8,6 +8,8 @@ from datetime import timedelta
 
 import pytest
 from django.core.exceptions import ValidationError
+from django.db import connection
+from django.db.models.functions import Now
 from django.utils import timezone
 
 from risk.analyses import services as analysis_services
@@ -177,6 +179,43 @@ def test_the_watchdog_sends_again_what_a_dead_worker_held(ready, settings):
     assert spent.status == Status.FAILED
     analysis.refresh_from_db()
     assert analysis.status == Status.FAILED and "went silent" in analysis.error
+
+
+def _database_now():
+    with connection.cursor() as cursor:
+        cursor.execute("SELECT statement_timestamp()")
+        return cursor.fetchone()[0]
+
+
+def test_hosts_with_skewed_clocks_agree_through_the_database_clock(ready, settings, monkeypatch):
+    """The sends and heartbeats are stamped, and their ages measured, on the database's
+    clock: a worker host 20 minutes behind is not taken for dead by a watchdog on a host 20
+    minutes ahead, and a really silent worker is still found."""
+    real_now = timezone.now
+    skew = timedelta(minutes=20)
+    monkeypatch.setattr(timezone, "now", lambda: real_now() - skew)  # dispatcher, worker host
+    analysis = _start(ready)
+    sent = Chunk.objects.filter(scenario__analysis=analysis, status=Status.SENT).order_by("id")
+    running, silent, waiting = list(sent[:3])
+    assert chunks._claim(running, "behind@host") == 1
+    assert chunks._claim(silent, "dead@host") == 1
+    Chunk.objects.filter(pk=silent.pk).update(
+        heartbeat=Now() - timedelta(seconds=settings.ROCKRISK_STALE_AFTER_S + 5)
+    )
+    now = _database_now()
+    for chunk in (running, waiting):
+        chunk.refresh_from_db()
+    assert abs(running.heartbeat - now) < timedelta(seconds=30)
+    assert abs(running.started - now) < timedelta(seconds=30)
+    assert abs(waiting.sent - now) < timedelta(seconds=30)
+
+    monkeypatch.setattr(timezone, "now", lambda: real_now() + skew)  # the beat's host
+    report = watchdog.sweep()
+    assert report["lost"] == 1 and report["resent"] == 0
+    for chunk in (running, silent, waiting):
+        chunk.refresh_from_db()
+    assert running.status == Status.RUNNING and waiting.status == Status.SENT
+    assert silent.status in (Status.QUEUED, Status.SENT) and "went silent" in silent.error
 
 
 def test_unchanged_scenarios_are_reused_and_a_full_rerun_simulates_them(ready):
