@@ -12,8 +12,9 @@ Faults (docs/adr/0012-faults-and-recovery.md): every start counts an attempt; pa
 ``ROCKRISK_CHUNK_MAX_ATTEMPTS`` (a worker killed again and again, or a chunk that fails) the
 chunk fails its analysis with a message, never an endless redelivery. A database or storage
 outage is not the chunk's fault: those errors propagate, and the task retries them with
-backoff. A cancelled analysis's chunks do not run, and a run that finishes after the cancel
-discards its result.
+backoff; a retry that finds the chunk already stored checks its scenario's round and
+dispatches again, in case the outage came between the store and those steps. A cancelled
+analysis's chunks do not run, and a run that finishes after the cancel discards its result.
 
 Functions here are services; ``risk.tasks`` only calls them with ids.
 """
@@ -77,6 +78,12 @@ def chunk_run(*, chunk_id: int, worker: str = "") -> str:
     scenario = chunk.scenario
     analysis = scenario.analysis
     if chunk.status in FINISHED:
+        if chunk.status == Status.DONE:
+            # a retry or a duplicate of a chunk an earlier run stored: the steps after the
+            # store may have been cut short (the database away right after the commit), so
+            # take them again; both are idempotent
+            scenario_round_check(scenario_id=scenario.pk)
+            dispatch()
         return f"already {chunk.status}"
     if analysis.status in FINISHED or analysis.cancel_requested:
         Chunk.objects.filter(pk=chunk.pk).exclude(status=Status.DONE).update(

@@ -8,7 +8,7 @@ from datetime import timedelta
 
 import pytest
 from django.core.exceptions import ValidationError
-from django.db import connection
+from django.db import OperationalError, connection
 from django.db.models.functions import Now
 from django.utils import timezone
 
@@ -179,6 +179,33 @@ def test_the_watchdog_sends_again_what_a_dead_worker_held(ready, settings):
     assert spent.status == Status.FAILED
     analysis.refresh_from_db()
     assert analysis.status == Status.FAILED and "went silent" in analysis.error
+
+
+def test_a_retry_after_the_store_takes_the_steps_an_outage_cut_short(ready, monkeypatch):
+    """The database goes away after a chunk's result is committed, before its scenario's
+    round is checked: the task's retry finds the chunk done and checks the round itself
+    (otherwise the scenario waits, complete, for the watchdog)."""
+    analysis = _start(ready)
+    scenario = analysis.scenarios.order_by("id").first()
+    *others, last = list(scenario.chunks.order_by("release_start"))
+    for chunk in others:
+        assert chunks.chunk_run(chunk_id=chunk.pk) == "stored"
+
+    def outage(**kwargs):
+        raise OperationalError("server closed the connection unexpectedly")
+
+    with monkeypatch.context() as patch:
+        patch.setattr(chunks, "scenario_round_check", outage)
+        with pytest.raises(OperationalError):
+            chunks.chunk_run(chunk_id=last.pk)
+    last.refresh_from_db()
+    scenario.refresh_from_db()
+    assert last.status == Status.DONE and scenario.status == Status.RUNNING
+
+    assert chunks.chunk_run(chunk_id=last.pk) == "already done"  # the retry
+    scenario.refresh_from_db()
+    planned = scenario.chunks.exclude(status=Status.DONE).exists()
+    assert scenario.status == Status.DONE or planned, "the round was checked"
 
 
 def _database_now():
