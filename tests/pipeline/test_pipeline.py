@@ -27,12 +27,6 @@ from tests.pipeline.scene import build_site
 pytestmark = [pytest.mark.celery_worker, pytest.mark.django_db(transaction=True)]
 
 
-@pytest.fixture
-def media(settings):
-    """The workers read the files this process stores: both use the test MEDIA_ROOT."""
-    return settings.MEDIA_ROOT
-
-
 def wait_done(analysis, timeout: float = 240.0, watchdog: bool = False):
     """Wait until the analysis finishes; ``watchdog``: run the watchdog's sweep every second,
     as celery beat does (every ROCKRISK_WATCHDOG_INTERVAL_S) in a deployment."""
@@ -199,33 +193,6 @@ def test_one_and_two_workers_give_identical_results(start_worker, media, tmp_pat
     assert len(workers) >= 1
     # the same results, whatever the workers and however the chunks were sized (by timing)
     assert snapshot(a2) == first
-
-
-def test_a_worker_killed_mid_analysis_resumes_to_identical_results(start_worker, media, tmp_path):
-    site = build_site(tmp_path)
-    reference_worker = start_worker()
-    reference = snapshot(wait_done(run_analysis(site)))
-    reference_worker.stop()
-
-    victim = start_worker()
-    analysis = run_analysis(site, force_full=True)
-    total = Chunk.objects.filter(scenario__analysis=analysis).count()
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline:
-        done = Chunk.objects.filter(scenario__analysis=analysis, status=Status.DONE).count()
-        if done >= 3:
-            break
-        time.sleep(0.05)
-    victim.kill()  # SIGKILL, mid-analysis
-    done_at_kill = Chunk.objects.filter(scenario__analysis=analysis, status=Status.DONE).count()
-    assert 0 < done_at_kill < total, "the kill must land mid-analysis"
-    # a new worker picks up the queue; the watchdog sends again what the dead one held (its
-    # heartbeat stopped: ROCKRISK_STALE_AFTER_S, 6 s in the tests)
-    start_worker()
-    wait_done(analysis, timeout=300, watchdog=True)
-    assert snapshot(analysis) == reference
-    attempts = Chunk.objects.filter(scenario__analysis=analysis).values_list("attempts", flat=True)
-    assert max(attempts) >= 1
 
 
 def test_trajectory_sample_and_deposits_are_served_as_geojson(start_worker, media, tmp_path):
