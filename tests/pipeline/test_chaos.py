@@ -316,6 +316,7 @@ def test_a_database_outage_mid_analysis_is_retried_not_lost(start_worker, site, 
     recovery = recovered(analysis, fault_at, "database outage", watchdog_sweeps=False)
     print(f"chaos database outage: done {time.monotonic() - back_at:.1f} s after it ended")
     assert recovery["seconds"] > OUTAGE_S
+    assert worker.process.poll() is None, "the worker lived through the outage"
     log = worker.log_path.read_text()
     assert "OperationalError" in log and "Retry in" in log, "chunks met the outage and retried"
     assert results_of(analysis) == reference
@@ -345,7 +346,19 @@ class RedisServer:
 
     def start(self) -> None:
         ARTIFACTS.mkdir(exist_ok=True)
-        self.process = subprocess.Popen(
+        with open(self.log_path, "a") as log:  # the child keeps its own descriptor
+            self.process = self._spawn(log)
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline:
+            try:
+                with socket.create_connection(("127.0.0.1", self.port), timeout=0.2):
+                    return
+            except OSError:
+                time.sleep(0.05)
+        raise RuntimeError(f"redis-server did not listen on {self.port}: see {self.log_path}")
+
+    def _spawn(self, log) -> subprocess.Popen:
+        return subprocess.Popen(
             [
                 shutil.which("redis-server") or "redis-server",
                 "--port",
@@ -357,17 +370,9 @@ class RedisServer:
                 "--appendonly",
                 "no",
             ],
-            stdout=open(self.log_path, "a"),  # noqa: SIM115 - the child keeps it
+            stdout=log,
             stderr=subprocess.STDOUT,
         )
-        deadline = time.monotonic() + 10
-        while time.monotonic() < deadline:
-            try:
-                with socket.create_connection(("127.0.0.1", self.port), timeout=0.2):
-                    return
-            except OSError:
-                time.sleep(0.05)
-        raise RuntimeError(f"redis-server did not listen on {self.port}: see {self.log_path}")
 
     def kill(self) -> None:
         self.process.send_signal(signal.SIGKILL)
@@ -439,6 +444,7 @@ def test_a_redis_restart_loses_messages_and_the_watchdog_sends_them_again(
     assert chunks_left(analysis) > 1, "the restart must land mid-analysis"
     assert sent >= 1, "messages were waiting in Redis when it died"
     recovery = recovered(analysis, fault_at, "Redis restart")
+    assert worker.process.poll() is None, "the worker reconnected by itself"
     assert recovery["resent"] >= 1, "the lost messages came back through the watchdog"
     assert results_of(analysis) == reference
     assert_counted_once(analysis, first)
