@@ -7,16 +7,18 @@ exponential backoff instead of being acknowledged as failed (docs/adr/0012).
 """
 
 from celery import shared_task
+from django.conf import settings
 
 from risk.calibration import services as calibration
 from risk.core import queue
 from risk.pipeline import chunks, reruns, watchdog
 
-#: Backoff of the retries after a transient error: 2, 4, 8, ... s, at most 60 s, about 10 min.
+#: Backoff of the retries after a transient error: 2, 4, 8, ... s (each a random fraction of
+#: it), at most ROCKRISK_RETRY_BACKOFF_MAX_S (60 s) apart, 15 times: about 10 minutes.
 RETRY = dict(
     autoretry_for=chunks.TRANSIENT_ERRORS,
     retry_backoff=2,
-    retry_backoff_max=60,
+    retry_backoff_max=int(settings.ROCKRISK_RETRY_BACKOFF_MAX_S),
     retry_jitter=True,
     max_retries=15,
 )

@@ -228,6 +228,9 @@ ROCKRISK_HEARTBEAT_S = env_int("ROCKRISK_HEARTBEAT_S", 15)
 ROCKRISK_STALE_AFTER_S = env_int("ROCKRISK_STALE_AFTER_S", 90)
 #: A chunk sent and not started after this (s) is sent again (a lost message: Redis restarted).
 ROCKRISK_RESEND_AFTER_S = env_int("ROCKRISK_RESEND_AFTER_S", 10 * 60)
+#: A chunk that meets a database or storage outage is retried after 2, 4, 8, ... s (jittered),
+#: at most this long apart (s), 15 times (risk.tasks.RETRY; below the visibility timeout).
+ROCKRISK_RETRY_BACKOFF_MAX_S = env_int("ROCKRISK_RETRY_BACKOFF_MAX_S", 60)
 #: Releases per scenario of the cost pilot (run before an analysis starts).
 ROCKRISK_PILOT_RELEASES = env_int("ROCKRISK_PILOT_RELEASES", 2)
 #: Workers the estimate's wall time assumes.

@@ -13,12 +13,13 @@ counted twice, and within ``RECOVERY_S`` of the fault. The cases:
 - the test database refusing connections for a while: chunks that meet ``OperationalError``
   are retried with backoff (``risk.tasks.RETRY``), not acknowledged as lost;
 - a Redis of the test's own killed (-9) and started again empty: the lost messages are sent
-  again by the watchdog.
+  again by the watchdog, which a real ``celery beat`` sends to the worker.
 
-The watchdog's sweep runs from this process every second, as celery beat runs the task in a
-deployment (not at all in the database case: the retries alone must do). Recovery settings
-are the test settings' (a heartbeat every 1 s, stale after 6 s, a sent chunk re-sent after
-15 s, 8 s in the Redis case: ``rockrisk/settings/test.py``); docs/adr/0012.
+In the kill cases the watchdog's sweep runs from this process every second, as the beat
+would; in the database case not at all (the retries alone must do); in the Redis case a real
+beat (every second) and the worker reconnect by themselves. Recovery settings are the test
+settings' (a heartbeat every 1 s, stale after 6 s, a sent chunk re-sent after 15 s, 8 s in
+the Redis case: ``rockrisk/settings/test.py``); docs/adr/0012.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ import shutil
 import signal
 import socket
 import subprocess
+import sys
 import time
 import uuid
 from contextlib import contextmanager
@@ -42,7 +44,7 @@ from risk.core.status import Status
 from risk.models import Chunk, Scenario, SectionChunkResult
 from risk.pipeline import watchdog
 from risk.qra.models import RiskSnapshot
-from tests.conftest import ARTIFACTS, WorkerProcess
+from tests.conftest import ARTIFACTS, ROOT, WorkerProcess
 from tests.pipeline.scene import build_site
 from tests.pipeline.test_pipeline import run_analysis, snapshot, wait_done
 
@@ -240,6 +242,7 @@ def test_production_settings_bring_a_dead_workers_chunk_back_in_under_3_minutes(
     assert base.ROCKRISK_HEARTBEAT_S * 3 <= base.ROCKRISK_STALE_AFTER_S
     visibility = base.CELERY_BROKER_TRANSPORT_OPTIONS["visibility_timeout"]
     assert visibility > base.CELERY_TASK_TIME_LIMIT
+    assert visibility > base.ROCKRISK_RETRY_BACKOFF_MAX_S  # a retry waiting is not redelivered
 
 
 # --------------------------------------------------------------------------------------------
@@ -408,29 +411,63 @@ def broker(app, url: str):
         app._after_fork()
 
 
+class BeatProcess:
+    """``celery beat`` (the database scheduler of the settings), as deployed: one process."""
+
+    def __init__(self, env: dict):
+        ARTIFACTS.mkdir(exist_ok=True)
+        self.log_path = ARTIFACTS / f"beat-{uuid.uuid4().hex[:8]}.log"
+        with open(self.log_path, "w") as log:
+            self.process = subprocess.Popen(
+                [sys.executable, "-m", "celery", "-A", "rockrisk", "beat", "-l", "info"],
+                cwd=ROOT,
+                env=env,
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                start_new_session=True,
+            )
+
+    def stop(self) -> None:
+        if self.process.poll() is None:
+            os.killpg(self.process.pid, signal.SIGTERM)
+            try:
+                self.process.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.process.pid, signal.SIGKILL)
+                self.process.wait(timeout=10)
+
+
 @pytest.fixture
 def own_redis(worker_env, celery_app):
-    """A Redis of the test's own, this process's app and one worker using it."""
+    """A Redis of the test's own; this process's app, one worker and a real beat using it.
+    The beat sends the watchdog every second; the sweep, on the worker, takes a chunk sent
+    and not started after 8 s for lost (every chunk of the scene starts within a second or
+    two of its send on this worker)."""
     redis = RedisServer()
     redis.start()
-    env = dict(worker_env, CELERY_BROKER_URL=redis.url, CELERY_RESULT_BACKEND=redis.url)
+    env = dict(
+        worker_env,
+        CELERY_BROKER_URL=redis.url,
+        CELERY_RESULT_BACKEND=redis.url,
+        ROCKRISK_WATCHDOG_INTERVAL_S="1",
+        ROCKRISK_RESEND_AFTER_S="8",
+    )
     with broker(celery_app, redis.url):
         worker = WorkerProcess(f"redis{uuid.uuid4().hex[:6]}", env, 1, "prefork")
+        beat = None
         try:
             worker.wait_ready(celery_app)
-            yield redis, worker
+            beat = BeatProcess(env)
+            yield redis, worker, beat
         finally:
+            if beat is not None:
+                beat.stop()
             worker.stop()
             redis.stop()
 
 
-def test_a_redis_restart_loses_messages_and_the_watchdog_sends_them_again(
-    own_redis, site, settings
-):
-    redis, worker = own_redis
-    # the sweeps run here: a sent chunk not started after 8 s is taken for lost (every chunk
-    # of the scene starts within a second or two of its send on this worker)
-    settings.ROCKRISK_RESEND_AFTER_S = 8
+def test_a_redis_restart_loses_messages_and_the_watchdog_sends_them_again(own_redis, site):
+    redis, worker, beat = own_redis
     first = wait_done(run_analysis(site))
     reference = results_of(first)
 
@@ -438,13 +475,21 @@ def test_a_redis_restart_loses_messages_and_the_watchdog_sends_them_again(
     wait_chunks_done(analysis, DONE_BEFORE_FAULT)
     redis.kill()  # -9: every queued and reserved message is gone with it
     fault_at = time.monotonic()
-    sent = Chunk.objects.filter(scenario__analysis=analysis, status=Status.SENT).count()
+    sent = dict(
+        Chunk.objects.filter(scenario__analysis=analysis, status=Status.SENT).values_list(
+            "pk", "sent"
+        )
+    )
     time.sleep(2)
     redis.start()  # the same port, empty
+    log_at_restart = len(worker.log_path.read_text())
     assert chunks_left(analysis) > 1, "the restart must land mid-analysis"
-    assert sent >= 1, "messages were waiting in Redis when it died"
-    recovery = recovered(analysis, fault_at, "Redis restart")
-    assert worker.process.poll() is None, "the worker reconnected by itself"
-    assert recovery["resent"] >= 1, "the lost messages came back through the watchdog"
+    assert sent, "messages were waiting in Redis when it died"
+    # the beat and the worker reconnect by themselves; the beat's watchdog re-sends
+    recovered(analysis, fault_at, "Redis restart (a real beat)", watchdog_sweeps=False)
+    assert worker.process.poll() is None and beat.process.poll() is None
+    assert "risk.pipeline_watchdog" in worker.log_path.read_text()[log_at_restart:]
+    resent = Chunk.objects.filter(pk__in=sent).values_list("pk", "sent")
+    assert any(at > sent[pk] for pk, at in resent), "the lost messages were sent again"
     assert results_of(analysis) == reference
     assert_counted_once(analysis, first)
