@@ -148,7 +148,8 @@ def recovered(analysis, fault_at: float, label: str, watchdog_sweeps: bool = Tru
         time.sleep(1.0 if watchdog_sweeps else 0.2)
     seconds = time.monotonic() - fault_at
     assert analysis.status == Status.DONE, f"analysis {analysis.status}: {analysis.error}"
-    print(f"\nchaos {label}: done {seconds:.1f} s after the fault; watchdog {totals}")
+    swept = f"; this process's sweeps {totals}" if watchdog_sweeps else ""
+    print(f"\nchaos {label}: done {seconds:.1f} s after the fault{swept}")
     assert seconds < RECOVERY_S, f"{label}: {seconds:.0f} s from the fault to done"
     return {"seconds": seconds, **totals}
 
