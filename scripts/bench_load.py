@@ -58,17 +58,18 @@ def analysed_site() -> Site:
     if done is not None:
         return done.site
     import bench_pipeline
+    from celery_workers import start_workers, stop_workers
 
     print("    no analysed demo site: loading it and analysing 50 releases per scenario")
     call_command("demo_site", n_releases=50, verbosity=0)
     site = Site.objects.get(slug="demo")
     site.parameters = dict(site.parameters, n_releases=50, chunk_size=25)
     site.save(update_fields=["parameters"])
-    workers = bench_pipeline.start_workers(2)
+    workers = start_workers(2)
     try:
         bench_pipeline.analyse(site)
     finally:
-        bench_pipeline.stop_workers(workers)
+        stop_workers(workers)
     return site
 
 

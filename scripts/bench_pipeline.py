@@ -8,9 +8,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import signal
 import statistics
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -23,6 +21,7 @@ import django  # noqa: E402
 
 django.setup()
 
+from celery_workers import start_workers, stop_workers  # noqa: E402
 from django.core.management import call_command  # noqa: E402
 from django.test import Client  # noqa: E402
 
@@ -32,45 +31,6 @@ from risk.pipeline import control  # noqa: E402
 from risk.sites import services as site_services  # noqa: E402
 from risk.sites.models import Site  # noqa: E402
 from rockrisk.celery import app  # noqa: E402
-
-
-def start_workers(n: int) -> list[subprocess.Popen]:
-    procs = []
-    for i in range(n):
-        procs.append(
-            subprocess.Popen(
-                [
-                    sys.executable,
-                    "-m",
-                    "celery",
-                    "-A",
-                    "rockrisk",
-                    "worker",
-                    "--concurrency=1",
-                    "-n",
-                    f"bench{i}@%h",
-                    "--without-mingle",
-                    "--without-gossip",
-                    "-l",
-                    "warning",
-                ],
-                cwd=ROOT,
-                start_new_session=True,
-            )
-        )
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:
-        replies = app.control.ping(timeout=1.0)
-        if len(replies) >= n:
-            return procs
-    raise RuntimeError("workers did not start")
-
-
-def stop_workers(procs) -> None:
-    for p in procs:
-        os.kill(p.pid, signal.SIGTERM)  # warm shutdown: the running task finishes
-    for p in procs:
-        p.wait(timeout=60)
 
 
 def analyse(site: Site) -> tuple[float, Analysis]:

@@ -209,7 +209,8 @@ def main() -> None:
     if not dem:
         print("    ROCKRISK_REAL_DEM is not set: no real-site matrix (see scripts/bench.sh)")
         return
-    from bench_pipeline import analyse, start_workers, stop_workers
+    from bench_pipeline import analyse
+    from celery_workers import start_workers, stop_workers
     from django.core.management import call_command
 
     from risk.sites import demo_terrain

@@ -40,7 +40,6 @@ import argparse
 import dataclasses
 import json
 import os
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -115,40 +114,15 @@ def _celery(args, scene_dict, target, settings):
     import django
 
     django.setup()
+    from celery_workers import start_workers, stop_workers
+
     from risk.calibration import services as calibration
     from risk.core.status import Status
-    from rockrisk.celery import app
 
     search = {k: v for k, v in dataclasses.asdict(settings).items() if k != "seed"}
     search.update(weights=A.RUNOUT_WEIGHTS, combine="sum")
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
-    workers = [
-        subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "celery",
-                "-A",
-                "rockrisk",
-                "worker",
-                "--concurrency=1",
-                "-n",
-                f"authume{i}-{os.getpid()}@%h",
-                "--without-mingle",
-                "--without-gossip",
-                "-l",
-                "warning",
-            ],
-            cwd=ROOT,
-            env=env,
-        )
-        for i in range(args.workers)
-    ]
+    workers = start_workers(args.workers, prefix=f"authume{os.getpid()}-")
     try:
-        deadline = time.monotonic() + 120
-        while len(app.control.ping(timeout=1.0) or []) < args.workers:
-            if time.monotonic() > deadline:
-                raise SystemExit("the Celery workers did not answer in 120 s")
         t0 = time.perf_counter()
         run = calibration.calibration_start(
             name=f"Authume P1 {time.strftime('%Y-%m-%d %H:%M')}",
@@ -167,10 +141,7 @@ def _celery(args, scene_dict, target, settings):
             time.sleep(1.0)
         wall = time.perf_counter() - t0
     finally:
-        for w in workers:
-            w.terminate()
-        for w in workers:
-            w.wait(timeout=60)
+        stop_workers(workers)
     if run.status != Status.DONE:
         raise SystemExit(f"calibration run {run.pk} failed: {run.error}")
     history = calibration.run_history(run)

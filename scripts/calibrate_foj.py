@@ -31,7 +31,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -180,40 +179,15 @@ def _celery(args, target, weights, settings, ranges, references):
     import django
 
     django.setup()
+    from celery_workers import start_workers, stop_workers
+
     from risk.calibration import services as calibration
     from risk.core.status import Status
-    from rockrisk.celery import app
 
     search = {k: v for k, v in dataclasses.asdict(settings).items() if k != "seed"}
     search.update(weights=weights, combine=args.combine, references=references)
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
-    workers = [
-        subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "celery",
-                "-A",
-                "rockrisk",
-                "worker",
-                "--concurrency=1",
-                "-n",
-                f"foj{i}-{os.getpid()}@%h",
-                "--without-mingle",
-                "--without-gossip",
-                "-l",
-                "warning",
-            ],
-            cwd=ROOT,
-            env=env,
-        )
-        for i in range(args.workers)
-    ]
+    workers = start_workers(args.workers, prefix=f"foj{os.getpid()}-")
     try:
-        deadline = time.monotonic() + 120
-        while len(app.control.ping(timeout=1.0) or []) < args.workers:
-            if time.monotonic() > deadline:
-                raise SystemExit("the Celery workers did not answer in 120 s")
         t0 = time.perf_counter()
         run = calibration.calibration_start(
             name=f"Foj validation {time.strftime('%Y-%m-%d %H:%M')}",
@@ -236,10 +210,7 @@ def _celery(args, target, weights, settings, ranges, references):
             time.sleep(2.0)
         wall = time.perf_counter() - t0
     finally:
-        for w in workers:
-            w.terminate()
-        for w in workers:
-            w.wait(timeout=60)
+        stop_workers(workers)
     if run.status != Status.DONE:
         raise SystemExit(f"calibration run {run.pk} failed: {run.error}")
     history = calibration.run_history(run)
