@@ -114,36 +114,24 @@ def _celery(args, scene_dict, target, settings):
     import django
 
     django.setup()
-    from celery_workers import start_workers, stop_workers
+    from celery_workers import calibration_on_workers
 
     from risk.calibration import services as calibration
-    from risk.core.status import Status
 
     search = {k: v for k, v in dataclasses.asdict(settings).items() if k != "seed"}
     search.update(weights=A.RUNOUT_WEIGHTS, combine="sum")
-    workers = start_workers(args.workers, prefix=f"authume{os.getpid()}-")
-    try:
-        t0 = time.perf_counter()
-        run = calibration.calibration_start(
-            name=f"Authume P1 {time.strftime('%Y-%m-%d %H:%M')}",
-            target=target.to_json(),
-            parameter_ranges=RANGES,
-            scene=scene_dict,
-            repetitions=args.repetitions,
-            simulation_seed=args.eval_seed,
-            search=search,
-            seed=args.seed,
-        )
-        while True:
-            run.refresh_from_db()
-            if run.status in (Status.DONE, Status.FAILED):
-                break
-            time.sleep(1.0)
-        wall = time.perf_counter() - t0
-    finally:
-        stop_workers(workers)
-    if run.status != Status.DONE:
-        raise SystemExit(f"calibration run {run.pk} failed: {run.error}")
+    run, wall = calibration_on_workers(
+        args.workers,
+        prefix="authume",
+        name=f"Authume P1 {time.strftime('%Y-%m-%d %H:%M')}",
+        target=target.to_json(),
+        parameter_ranges=RANGES,
+        scene=scene_dict,
+        repetitions=args.repetitions,
+        simulation_seed=args.eval_seed,
+        search=search,
+        seed=args.seed,
+    )
     history = calibration.run_history(run)
     elapsed = [e for e in run.evaluations.values_list("elapsed_s", flat=True) if e is not None]
     out = dict(

@@ -179,40 +179,24 @@ def _celery(args, target, weights, settings, ranges, references):
     import django
 
     django.setup()
-    from celery_workers import start_workers, stop_workers
+    from celery_workers import calibration_on_workers
 
     from risk.calibration import services as calibration
-    from risk.core.status import Status
 
     search = {k: v for k, v in dataclasses.asdict(settings).items() if k != "seed"}
     search.update(weights=weights, combine=args.combine, references=references)
-    workers = start_workers(args.workers, prefix=f"foj{os.getpid()}-")
-    try:
-        t0 = time.perf_counter()
-        run = calibration.calibration_start(
-            name=f"Foj validation {time.strftime('%Y-%m-%d %H:%M')}",
-            target=target.to_json(),
-            parameter_ranges=ranges,
-            scene=foj_scene_dict(),
-            repetitions=args.repetitions,
-            simulation_seed=args.eval_seed,
-            search=search,
-            seed=args.seed,
-        )
-        while True:
-            run.refresh_from_db()
-            if run.status in (Status.DONE, Status.FAILED):
-                break
-            if sys.stderr.isatty():
-                sys.stderr.write(
-                    f"\r{run.evaluations.filter(status=Status.DONE).count()} evaluations done"
-                )
-            time.sleep(2.0)
-        wall = time.perf_counter() - t0
-    finally:
-        stop_workers(workers)
-    if run.status != Status.DONE:
-        raise SystemExit(f"calibration run {run.pk} failed: {run.error}")
+    run, wall = calibration_on_workers(
+        args.workers,
+        prefix="foj",
+        name=f"Foj validation {time.strftime('%Y-%m-%d %H:%M')}",
+        target=target.to_json(),
+        parameter_ranges=ranges,
+        scene=foj_scene_dict(),
+        repetitions=args.repetitions,
+        simulation_seed=args.eval_seed,
+        search=search,
+        seed=args.seed,
+    )
     history = calibration.run_history(run)
     best_index = cal.SearchPlan(len(ranges), settings).best(history)["index"]
     out = dict(

@@ -51,3 +51,31 @@ def stop_workers(procs) -> None:
             os.kill(p.pid, signal.SIGTERM)
     for p in procs:
         p.wait(timeout=60)
+
+
+def calibration_on_workers(n: int, *, prefix: str, **start):
+    """A CalibrationRun started with ``start`` (``risk.calibration.services.calibration_start``
+    keyword arguments), one Celery task per evaluation on ``n`` workers started here; waits
+    until it ends (progress on a terminal). Returns (the run, its wall time in s); exits with
+    its error if it failed."""
+    from risk.calibration import services as calibration
+    from risk.core.status import Status
+
+    workers = start_workers(n, prefix=f"{prefix}{os.getpid()}-")
+    try:
+        t0 = time.perf_counter()
+        run = calibration.calibration_start(**start)
+        while True:
+            run.refresh_from_db()
+            if run.status in (Status.DONE, Status.FAILED):
+                break
+            if sys.stderr.isatty():
+                done = run.evaluations.filter(status=Status.DONE).count()
+                sys.stderr.write(f"\r{done} evaluations done")
+            time.sleep(1.0)
+        wall = time.perf_counter() - t0
+    finally:
+        stop_workers(workers)
+    if run.status != Status.DONE:
+        raise SystemExit(f"calibration run {run.pk} failed: {run.error}")
+    return run, wall
