@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import datetime as dt
+
 import pytest
 from django.test import Client
 
+from risk.inventory import accepting
 from tests.risk import factories
 
 
@@ -63,3 +66,14 @@ def site_with_classes(site):
         ],
     )
     return site
+
+
+@pytest.fixture
+def inventory(site):
+    """An empty inventory of the site's rockfalls observed 2000-2019."""
+    return accepting.inventory_create(
+        site=site,
+        name="Cliff record",
+        observation_start=dt.date(2000, 1, 1),
+        observation_end=dt.date(2019, 12, 31),
+    )

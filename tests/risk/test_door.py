@@ -26,7 +26,6 @@ from django.core.management import CommandError, call_command
 from rest_framework.test import APIClient
 
 from risk.core import validators
-from risk.inventory import accepting
 from risk.inventory.preview import inventory_preview
 from risk.models import Analysis, Chunk, InventoryEvent, Site, TrailSection
 from risk.sites import importers, rasters
@@ -362,17 +361,6 @@ def test_a_feature_without_geometry_is_refused_naming_file_and_feature(site, tmp
     ]
     assert not TrailSection.objects.exists()
 
-
-@pytest.fixture
-def inventory(site):
-    import datetime as dt
-
-    return accepting.inventory_create(
-        site=site,
-        name="Cliff record",
-        observation_start=dt.date(2000, 1, 1),
-        observation_end=dt.date(2019, 12, 31),
-    )
 
 
 def _event_csv(label: str) -> str:

@@ -8,7 +8,6 @@ The system temp folder of this process is pointed at an empty folder of the test
 
 from __future__ import annotations
 
-import datetime as dt
 import tempfile
 
 import pytest
@@ -16,7 +15,6 @@ from django.core.files.uploadedfile import SimpleUploadedFile
 
 from risk.core import scratch
 from risk.core.scratch import safe_file_name
-from risk.inventory import accepting
 from risk.models import InventoryEvent, Site
 from tests.risk import factories as f
 
@@ -42,15 +40,6 @@ def event_csv(label: str = "e1", volume: str = "1.5") -> bytes:
     point = f.point(60, 90)
     return f"{HEADER}\n{label},2010-05-01,{volume},{point.x},{point.y},EPSG:2056\n".encode()
 
-
-@pytest.fixture
-def inventory(site):
-    return accepting.inventory_create(
-        site=site,
-        name="Cliff record",
-        observation_start=dt.date(2000, 1, 1),
-        observation_end=dt.date(2019, 12, 31),
-    )
 
 
 def upload(admin_client, inventory, name: str, content: bytes):

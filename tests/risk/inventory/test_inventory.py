@@ -48,15 +48,6 @@ def write_csv(path: Path, header: str, *lines: str) -> Path:
     return path
 
 
-@pytest.fixture
-def inventory(site):
-    return accepting.inventory_create(
-        site=site,
-        name="Cliff record",
-        observation_start=dt.date(2000, 1, 1),
-        observation_end=dt.date(2019, 12, 31),
-    )
-
 
 def preview_events(site, inventory, path, **kwargs):
     return inventory_preview(site=site, inventory=inventory, path=path, kind="events", **kwargs)
