@@ -52,8 +52,8 @@ class Site(models.Model):
         max_length=500,
         null=True,
         blank=True,
-        help_text="Optional land-cover GeoTIFF on the DEM's grid: integer material codes, "
-        "mapped to material parameter sets by parameters['materials'].",
+        help_text="Optional land-cover GeoTIFF on the DEM's grid: integer class codes, each "
+        "mapped to a material of the library by parameters['materials'] (docs/materials.md).",
     )
     extent = SitePolygonField(help_text="The DEM's footprint, in the site's SRID (m).")
     cell_size = models.FloatField(
@@ -71,8 +71,10 @@ class Site(models.Model):
         help_text="Default simulation parameters: 'n_releases' (releases per scenario, "
         "default 1000), 'chunk_size' (releases per chunk, default 100), 'seed' (base seed, "
         "int >= 0), 'releases' (simulator Releases kwargs: height m, velocity m/s, jitter m, "
-        "...) and any simulator SimulationParams key (dt s, stop_speed m/s, density kg/m3, "
-        "materials {land-cover code: Material kwargs}, default_material, ...).",
+        "...), 'stop_rule', 'harm_volume_m3', any simulator SimulationParams key (dt s, "
+        "stop_speed m/s, density kg/m3, ...), 'materials' {land-cover class: a library "
+        "material name, {material, overrides} or Material fields} and 'default_material'; "
+        "unknown keys are refused (docs/deployment.md, docs/materials.md).",
     )
     is_synthetic = models.BooleanField(
         default=False, help_text="True for generated terrain (the demo): labelled as synthetic."
