@@ -12,7 +12,8 @@ the DEM's CRS:
 - one 5 m, 2,000 kJ fence 15 m uphill of the fourth section.
 
 Then the six volume classes of thesis table 5.4 with their frequencies and vulnerabilities
-(what an admin enters), ``n_releases`` 20,000 per class and the default stop rule, and
+(what an admin enters), ``n_releases`` 20,000 per class and the default stop rule (or
+``--stop-relative``), and
 ``analysis_start`` (confirmed) with two worker processes of one slot each. Reported: the wall
 time from the start request (the cost pilot included), releases actually run per scenario and
 in all, releases per second, each scenario's stop reason and CI half-width, the peak RSS of
@@ -77,7 +78,9 @@ def offset_uphill(terrain, line: np.ndarray, distance: float) -> np.ndarray:
     return line + (normal if up else -normal) * distance
 
 
-def write_inputs(terrain, folder: Path, n_releases: int) -> dict[str, Path]:
+def write_inputs(
+    terrain, folder: Path, n_releases: int, stop_relative: float | None = None
+) -> dict[str, Path]:
     from bench_real_site import cliff_sources
 
     crs = {"type": "name", "properties": {"name": f"EPSG:{terrain.crs.to_epsg()}"}}
@@ -132,7 +135,10 @@ def write_inputs(terrain, folder: Path, n_releases: int) -> dict[str, Path]:
         out[kind] = folder / f"{kind}.geojson"
         out[kind].write_text(json.dumps(data))
     out["parameters"] = folder / "parameters.json"
-    out["parameters"].write_text(json.dumps({"n_releases": n_releases}))
+    parameters = {"n_releases": n_releases}
+    if stop_relative is not None:
+        parameters["stop_rule"] = {"relative": stop_relative}
+    out["parameters"].write_text(json.dumps(parameters))
     return out
 
 
@@ -203,6 +209,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--out", default="bench-results/real-matrix.json")
     parser.add_argument("--releases", type=int, default=N_RELEASES, help="n_releases per class")
+    parser.add_argument(
+        "--stop-relative",
+        type=float,
+        help="the stop rule's relative CI half-width (default: the rule's own, 0.1)",
+    )
     args = parser.parse_args()
     n_releases = args.releases
     dem = os.environ.get("ROCKRISK_REAL_DEM")
@@ -221,7 +232,7 @@ def main() -> None:
     terrain = Terrain.from_geotiff(dem)
     Site.objects.filter(slug="bench-real").delete()
     with tempfile.TemporaryDirectory() as tmp:
-        paths = write_inputs(terrain, Path(tmp), n_releases)
+        paths = write_inputs(terrain, Path(tmp), n_releases, args.stop_relative)
         call_command(
             "site_import",
             name="Bench real site",
@@ -285,11 +296,11 @@ def main() -> None:
                 "stop_reason": s.stop_reason,
             }
         )
+        width = "-" if s.ci_half_width is None else f"+-{s.ci_half_width:.1%}"
         print(
             f"    {s.volume_class.label:<12} frag {'on ' if s.fragmentation else 'off'} "
             f"fences {'on ' if s.fences else 'off'}: {s.releases_done:>6,} releases, "
-            f"compute {s.elapsed_s or 0:7.1f} s, CI half-width {s.ci_half_width or 0:.3g}; "
-            f"{s.stop_reason}"
+            f"compute {s.elapsed_s or 0:7.1f} s, widest CI {width}; {s.stop_reason}"
         )
     releases = sum(s["releases_done"] for s in scenarios)
     peak = max(sampler.peaks.values(), default=0)

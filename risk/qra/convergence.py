@@ -22,6 +22,7 @@ magnitude-frequency row) only the relative criterion applies.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -62,10 +63,19 @@ class StopVerdict:
     reason: str
     releases: int
     sections: list[SectionVerdict] = field(default_factory=list)
+    #: Risk (per year) at or below which a section's uncertainty does not matter: the rule's
+    #: ``absolute`` when N_i is known, else 0.
+    floor: float = 0.0
 
     @property
     def max_relative_half_width(self) -> float | None:
-        widths = [s.relative_half_width for s in self.sections if s.relative_half_width]
+        """The widest CI relative to its risk among the sections whose risk is above
+        ``floor`` (the ones the relative criterion judges); None when there is none."""
+        widths = [
+            s.relative_half_width
+            for s in self.sections
+            if s.relative_half_width is not None and s.risk > self.floor
+        ]
         return max(widths) if widths else None
 
 
@@ -118,7 +128,8 @@ def stop_verdict(
     StopVerdict
         ``stop`` when every section converged or all releases are done.
     """
-    if releases >= n_releases:
+    last = releases >= n_releases
+    if last and not (rule.enabled and sections and releases > 0):
         return StopVerdict(True, f"all {n_releases} releases", releases, [])
     if not rule.enabled:
         return StopVerdict(False, "the stop rule is off", releases, [])
@@ -179,19 +190,22 @@ def stop_verdict(
                 f"CI half-width {half:.2g}/yr vs target {target:.2g}/yr",
             )
         )
-    if all(v.converged for v in verdicts):
-        worst = max((v.relative_half_width or 0.0) for v in verdicts) if verdicts else 0.0
-        return StopVerdict(
-            True,
-            f"converged after {releases} releases: every section's {rule.level:.0%} CI within "
-            f"+-{rule.relative:.0%} (largest +-{worst:.1%}) or below {rule.absolute:g}/yr",
-            releases,
-            verdicts,
-        )
+    floor = rule.absolute if annual_frequency is not None else 0.0
+    verdict = StopVerdict(False, "", releases, verdicts, floor)
+    worst = verdict.max_relative_half_width
+    widest = f"largest +-{worst:.1%} above {floor:g}/yr" if worst is not None else "none above"
     pending = [v.section for v in verdicts if not v.converged]
-    return StopVerdict(
-        False,
-        f"not converged at {releases} releases: {', '.join(pending[:5])}",
-        releases,
-        verdicts,
-    )
+    if not pending:
+        reason = (
+            f"converged after {releases} releases: every section's {rule.level:.0%} CI within "
+            f"+-{rule.relative:.0%} ({widest}) or below {rule.absolute:g}/yr"
+        )
+        return dataclasses.replace(verdict, stop=True, reason=reason)
+    if last:
+        reason = (
+            f"all {n_releases} releases; {len(verdicts) - len(pending)} of {len(verdicts)} "
+            f"sections within +-{rule.relative:.0%} or below {rule.absolute:g}/yr ({widest})"
+        )
+        return dataclasses.replace(verdict, stop=True, reason=reason)
+    reason = f"not converged at {releases} releases: {', '.join(pending[:5])}"
+    return dataclasses.replace(verdict, reason=reason)

@@ -97,7 +97,10 @@ def test_no_stop_before_the_first_round_nor_without_sections_and_always_at_the_e
     )
     assert not no_sections.stop and "no trail section" in no_sections.reason
     end = _verdict(_batches(0.002, 10), n_releases=1000)
-    assert end.stop and end.reason == "all 1000 releases"
+    assert end.stop and end.reason.startswith("all 1000 releases; 0 of 1 sections within +-10%")
+    # the interval reached at the end is still reported
+    assert end.sections and not end.sections[0].converged
+    assert end.max_relative_half_width == end.sections[0].relative_half_width > 0.1
     off = _verdict(_batches(0.3, 40), rule=StopRule(enabled=False))
     assert not off.stop
 
@@ -123,3 +126,22 @@ def test_the_verdict_is_deterministic():
 def test_bad_stop_rules_are_refused_naming_the_key(bad, message):
     with pytest.raises(ValueError, match=message):
         StopRule.from_dict(bad)
+
+
+def test_the_widest_interval_reported_is_among_the_sections_whose_risk_matters():
+    # a section reached often (its risk well above the floor) and one whose risk is below
+    # the floor with a wide interval: the summary is the first one's width
+    frequent, negligible = _batches(0.3, 40, seed=1), _batches(0.003, 40, seed=2)
+    verdict = stop_verdict(
+        rule=StopRule(absolute=1e-5),
+        releases=4000,
+        n_releases=100_000,
+        sections=[("busy", SECTION, frequent), ("quiet", SECTION, negligible)],
+        annual_frequency=0.005,
+        vulnerability=1.0,
+        block_diameter_m=1.2,
+    )
+    busy, quiet = verdict.sections
+    assert quiet.risk <= verdict.floor < busy.risk
+    assert quiet.relative_half_width > busy.relative_half_width
+    assert verdict.max_relative_half_width == busy.relative_half_width
