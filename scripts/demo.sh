@@ -57,5 +57,5 @@ echo "==> RockRisk is running at http://127.0.0.1:8000/"
 echo "    the demo site's risk map: http://127.0.0.1:8000/sites/$SITE_ID/  (log in as admin)"
 echo "    admin: http://127.0.0.1:8000/admin/   API: http://127.0.0.1:8000/api/docs/"
 echo "    workers and beat keep running in the background; 'make stop' ends them."
-echo "==> gunicorn (gunicorn.conf.py; Ctrl-C stops it)"
-exec "$PY" -m gunicorn rockrisk.wsgi -c gunicorn.conf.py --bind 127.0.0.1:8000
+echo "==> gunicorn (gunicorn.conf.py; Ctrl-C or make stop ends it)"
+exec "$PY" -m gunicorn rockrisk.wsgi -c gunicorn.conf.py --bind 127.0.0.1:8000 --pid "$RUN/gunicorn.pid"
