@@ -8,4 +8,12 @@ is WGS84 unless it names a crs): no web map widget, the admin works offline
 register their models.
 """
 
-from risk.admin import analyses, calibration, inventory, qra, sites  # noqa: F401 - registers
+from risk.admin import (  # noqa: F401 - registers
+    analyses,
+    calibration,
+    frequencies,
+    inventory,
+    materials,
+    qra,
+    sites,
+)
