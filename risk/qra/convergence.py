@@ -69,12 +69,14 @@ class StopVerdict:
 
     @property
     def max_relative_half_width(self) -> float | None:
-        """The widest CI relative to its risk among the sections whose risk is above
-        ``floor`` (the ones the relative criterion judges); None when there is none."""
+        """The widest CI relative to its risk among the sections whose half-width is above
+        ``floor``: the ones the relative criterion judges (a section within the absolute
+        floor has converged however wide its interval is relative to a tiny risk); None when
+        there is none."""
         widths = [
             s.relative_half_width
             for s in self.sections
-            if s.relative_half_width is not None and s.risk > self.floor
+            if s.relative_half_width is not None and 0.5 * (s.high - s.low) > self.floor
         ]
         return max(widths) if widths else None
 
@@ -193,7 +195,11 @@ def stop_verdict(
     floor = rule.absolute if annual_frequency is not None else 0.0
     verdict = StopVerdict(False, "", releases, verdicts, floor)
     worst = verdict.max_relative_half_width
-    widest = f"largest +-{worst:.1%} above {floor:g}/yr" if worst is not None else "none above"
+    widest = (
+        f"largest +-{worst:.1%} of those wider than {floor:g}/yr"
+        if worst is not None
+        else "none wider"
+    )
     pending = [v.section for v in verdicts if not v.converged]
     if not pending:
         reason = (

@@ -128,12 +128,12 @@ def test_bad_stop_rules_are_refused_naming_the_key(bad, message):
         StopRule.from_dict(bad)
 
 
-def test_the_widest_interval_reported_is_among_the_sections_whose_risk_matters():
-    # a section reached often (its risk well above the floor) and one whose risk is below
-    # the floor with a wide interval: the summary is the first one's width
+def test_the_widest_interval_reported_is_among_the_sections_the_relative_target_judges():
+    # a section reached often (its interval wider than the floor) and one whose interval is
+    # within the floor but wide relative to its tiny risk: the summary is the first one's width
     frequent, negligible = _batches(0.3, 40, seed=1), _batches(0.003, 40, seed=2)
     verdict = stop_verdict(
-        rule=StopRule(absolute=1e-5),
+        rule=StopRule(absolute=1e-6),
         releases=4000,
         n_releases=100_000,
         sections=[("busy", SECTION, frequent), ("quiet", SECTION, negligible)],
@@ -142,6 +142,7 @@ def test_the_widest_interval_reported_is_among_the_sections_whose_risk_matters()
         block_diameter_m=1.2,
     )
     busy, quiet = verdict.sections
-    assert quiet.risk <= verdict.floor < busy.risk
-    assert quiet.relative_half_width > busy.relative_half_width
+    assert verdict.stop and busy.converged and quiet.converged
+    assert 0.5 * (quiet.high - quiet.low) <= verdict.floor < 0.5 * (busy.high - busy.low)
+    assert quiet.relative_half_width > 0.1 > busy.relative_half_width
     assert verdict.max_relative_half_width == busy.relative_half_width
