@@ -103,7 +103,9 @@ def test_small_site_end_to_end_matches_the_simulator_run_directly(start_worker, 
         # every release (48, fewer than the stop rule's first round), in chunks of whole
         # batches of 8; the statistics kept per batch, in release order
         assert s.chunks_done == s.chunks_total >= 1 and s.releases_done == s.n_releases == 48
-        assert s.stop_reason == "all 48 releases" and s.tracking == "bounded"
+        # ... and the interval reached at the end, per section
+        assert s.stop_reason.startswith("all 48 releases; ") and " of 2 sections " in s.stop_reason
+        assert s.tracking == "bounded"
         chunks = list(s.chunks.order_by("release_start"))
         assert sum(c.n_releases for c in chunks) == 48
         assert all(c.n_releases % 8 == 0 for c in chunks)
