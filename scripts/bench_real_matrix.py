@@ -81,14 +81,12 @@ def offset_uphill(terrain, line: np.ndarray, distance: float) -> np.ndarray:
 def write_inputs(
     terrain, folder: Path, n_releases: int, stop_relative: float | None = None
 ) -> dict[str, Path]:
-    from bench_real_site import cliff_sources
-
     crs = {"type": "name", "properties": {"name": f"EPSG:{terrain.crs.to_epsg()}"}}
 
     def collection(features):
         return {"type": "FeatureCollection", "crs": crs, "features": features}
 
-    sources = cliff_sources(terrain, n=400)
+    sources = terrain.cliff_points(400)
     trail = valley_trail(terrain)
     pieces = np.array_split(np.arange(len(trail)), 6)
     sections = []

@@ -22,8 +22,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
@@ -31,21 +29,6 @@ VOLUMES = (0.03, 0.3, 3.0, 30.0, 300.0)
 #: the full simulation is run up to this volume (m3): a 3 m3 block takes ~2 s per release
 FULL_UP_TO = 3.0
 TARGET_S = 0.1  # s per fragmental release of 30 and 300 m3, one core (issue 11)
-
-
-def cliff_sources(terrain, n: int = 400, min_slope_deg: float = 55.0, seed: int = 0):
-    """``n`` cell centres (m) of the DEM steeper than ``min_slope_deg``, a fixed sample."""
-    z = terrain.elevation
-    gy, gx = np.gradient(z, terrain.cell_size)
-    slope = np.degrees(np.arctan(np.hypot(gx, gy)))
-    rows, cols = np.nonzero(np.isfinite(slope) & (slope > min_slope_deg))
-    if len(rows) == 0:
-        raise SystemExit(f"no cell of the DEM is steeper than {min_slope_deg} degrees")
-    pick = np.random.default_rng(seed).choice(len(rows), min(n, len(rows)), replace=False)
-    x0, y0 = terrain.origin
-    pts = np.column_stack([x0 + (cols[pick] + 0.5) * terrain.cell_size,
-                           y0 - (rows[pick] + 0.5) * terrain.cell_size])
-    return pts[np.isfinite(terrain.height_at(pts[:, 0], pts[:, 1]))]
 
 
 def measure(terrain, points, volume, fragmentation, tracking, n):
@@ -75,7 +58,7 @@ def main() -> int:
     from simulator import Terrain
 
     terrain = Terrain.from_geotiff(dem)
-    points = cliff_sources(terrain)
+    points = terrain.cliff_points(400)
     rows = []
     for volume in VOLUMES:
         n = args.releases

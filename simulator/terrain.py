@@ -316,6 +316,22 @@ class Terrain:
         ok = (col >= 0) & (row >= 0) & (col < nx) & (row < ny)
         return np.where(ok, row, -1).astype(np.int64), np.where(ok, col, -1).astype(np.int64)
 
+    def cliff_points(self, n: int, min_slope_deg: float = 55.0, seed: int = 0) -> np.ndarray:
+        """A fixed random sample of at most ``n`` cell centres (x, y in m, shape (k, 2)) of the
+        cells steeper than ``min_slope_deg`` (degrees; central differences), inside the DEM:
+        release points on a real cliff. Raises ``TerrainError`` when no cell is that steep."""
+        gy, gx = np.gradient(self.elevation, self.cell_size)
+        slope = np.degrees(np.arctan(np.hypot(gx, gy)))
+        rows, cols = np.nonzero(np.isfinite(slope) & (slope > min_slope_deg))
+        if len(rows) == 0:
+            raise TerrainError(f"no cell of the DEM is steeper than {min_slope_deg} degrees")
+        pick = np.random.default_rng(seed).choice(len(rows), min(n, len(rows)), replace=False)
+        x0, y0 = self.origin
+        pts = np.column_stack(
+            [x0 + (cols[pick] + 0.5) * self.cell_size, y0 - (rows[pick] + 0.5) * self.cell_size]
+        )
+        return pts[np.isfinite(self.height_at(pts[:, 0], pts[:, 1]))]
+
     def __repr__(self) -> str:
         ny, nx = self.shape
         return (

@@ -8,7 +8,7 @@ from django.core.exceptions import ValidationError
 from django.urls import reverse
 from django.utils.html import format_html
 
-from risk.admin.base import ReadOnlyAdmin, progress_bar
+from risk.admin.base import ReadOnlyAdmin, ReadOnlyInline, progress_bar
 from risk.analyses import selectors as analysis_selectors
 from risk.analyses.estimate import format_seconds
 from risk.analyses.models import Analysis, Chunk, Scenario
@@ -16,7 +16,7 @@ from risk.core.status import Status
 from risk.pipeline import control
 
 
-class ScenarioInline(admin.TabularInline):
+class ScenarioInline(ReadOnlyInline):
     model = Scenario
     fields = [
         "volume_class",
@@ -32,15 +32,7 @@ class ScenarioInline(admin.TabularInline):
         "error",
     ]
     readonly_fields = fields
-    extra = 0
-    can_delete = False
     show_change_link = True
-
-    def has_add_permission(self, request, obj=None):
-        return False
-
-    def has_change_permission(self, request, obj=None):
-        return False
 
     @admin.display(description="progress")
     def progress_bar(self, obj):
@@ -155,7 +147,7 @@ class AnalysisAdmin(ReadOnlyAdmin):
             )
 
 
-class ChunkInline(admin.TabularInline):
+class ChunkInline(ReadOnlyInline):
     model = Chunk
     fields = [
         "index",
@@ -170,14 +162,6 @@ class ChunkInline(admin.TabularInline):
         "error",
     ]
     readonly_fields = fields
-    extra = 0
-    can_delete = False
-
-    def has_add_permission(self, request, obj=None):
-        return False
-
-    def has_change_permission(self, request, obj=None):
-        return False
 
 
 @admin.register(Scenario)

@@ -8,11 +8,12 @@ from django.core.exceptions import ValidationError
 from django.utils.html import format_html
 from django.utils.safestring import mark_safe
 
+from risk.admin.base import ReadOnlyInline
 from risk.calibration import services as calibration
 from risk.calibration.models import CalibrationEvaluation, CalibrationRun
 
 
-class CalibrationEvaluationInline(admin.TabularInline):
+class CalibrationEvaluationInline(ReadOnlyInline):
     model = CalibrationEvaluation
     fields = (
         "index",
@@ -26,15 +27,7 @@ class CalibrationEvaluationInline(admin.TabularInline):
         "elapsed_s",
     )
     readonly_fields = fields
-    extra = 0
-    can_delete = False
     ordering = ("index",)
-
-    def has_add_permission(self, request, obj=None):
-        return False
-
-    def has_change_permission(self, request, obj=None):
-        return False
 
     @admin.display(description="parameters")
     def parameters_text(self, obj):

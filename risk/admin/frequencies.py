@@ -7,6 +7,7 @@ from django import forms
 from django.contrib import admin, messages
 from django.core.exceptions import ValidationError
 
+from risk.admin.base import ReadOnlyInline
 from risk.core import validators
 from risk.sites import services as sites
 from risk.sites.models import (
@@ -98,20 +99,12 @@ def _zero_warning(frequencies: dict[VolumeClass, float]) -> str | None:
     )
 
 
-class MagnitudeFrequencyRowInline(admin.TabularInline):
+class MagnitudeFrequencyRowInline(ReadOnlyInline):
     """The rows of a saved version, read-only: a new version is a new table."""
 
     model = MagnitudeFrequencyRow
     fields = ["volume_class", "class_range", "annual_frequency"]
     readonly_fields = fields
-    extra = 0
-    can_delete = False
-
-    def has_add_permission(self, request, obj=None):
-        return False
-
-    def has_change_permission(self, request, obj=None):
-        return False
 
     @admin.display(description="bounds")
     def class_range(self, obj):

@@ -34,27 +34,11 @@ from risk.analyses import reach
 from risk.qra.engine import ClassInput, class_risk
 from risk.qra.exposure import ExposedSection
 
-__all__ = ["TrackingReport", "cliff_sources", "grid_sections", "tracking_report"]
+__all__ = ["TrackingReport", "grid_sections", "tracking_report"]
 
 BATCH = 20  # releases per batch of the bootstrap
 BOOT = 400  # resamples
 LEVEL = 0.95
-
-
-def cliff_sources(terrain, n: int = 200, min_slope_deg: float = 55.0, seed: int = 0):
-    """``n`` cell centres (m) of the DEM steeper than ``min_slope_deg`` (a fixed sample)."""
-    z = terrain.elevation
-    gy, gx = np.gradient(z, terrain.cell_size)
-    slope = np.degrees(np.arctan(np.hypot(gx, gy)))
-    rows, cols = np.nonzero(np.isfinite(slope) & (slope > min_slope_deg))
-    if len(rows) == 0:
-        raise ValueError(f"no cell of the DEM is steeper than {min_slope_deg} degrees")
-    pick = np.random.default_rng(seed).choice(len(rows), min(n, len(rows)), replace=False)
-    x0, y0 = terrain.origin
-    pts = np.column_stack(
-        [x0 + (cols[pick] + 0.5) * terrain.cell_size, y0 - (rows[pick] + 0.5) * terrain.cell_size]
-    )
-    return pts[np.isfinite(terrain.height_at(pts[:, 0], pts[:, 1]))]
 
 
 def grid_sections(terrain, rows: int = 8, per_row: int = 4) -> list[np.ndarray]:
@@ -226,7 +210,7 @@ def tracking_report(
     from simulator import ControlLine, Releases, SimulationParams, merge_results
     from simulator.calibration import ecdf_curve, epsilon
 
-    points = cliff_sources(terrain) if sources is None else sources
+    points = terrain.cliff_points(200) if sources is None else sources
     lines = grid_sections(terrain) if sections is None else sections
     control = [ControlLine(coords=c) for c in lines]
     rel = Releases(points, volumes=(volume_m3,))

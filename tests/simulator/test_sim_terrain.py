@@ -156,3 +156,17 @@ def test_a_block_passing_a_fence_beside_a_nodata_cell_leaves_the_terrain():
     passed = d[np.isclose(d["x"], 3.0)]
     assert len(passed) >= 1 and np.all(passed["status"] == STATUS_EXITED)
     assert len(r.fence_events) >= 1
+
+
+def test_cliff_points_sample_only_the_steep_cells_the_same_way_every_time():
+    # a 10 m-cell DEM: flat west half, a 60-degree face in the east half
+    z = np.zeros((20, 20))
+    z[:, 10:] = np.arange(10)[None, :] * 10.0 * np.tan(np.radians(60.0))
+    terrain = Terrain.from_array(z, cell_size=10.0, origin_x=0.0, origin_y=200.0)
+    points = terrain.cliff_points(15, min_slope_deg=55.0, seed=3)
+    assert points.shape == (15, 2)
+    assert (points[:, 0] > 95.0).all()  # every one east of the flat half
+    np.testing.assert_array_equal(points, terrain.cliff_points(15, min_slope_deg=55.0, seed=3))
+    assert len(terrain.cliff_points(10_000, min_slope_deg=55.0)) < 400  # at most the steep cells
+    with pytest.raises(TerrainError, match="steeper than 70"):
+        terrain.cliff_points(5, min_slope_deg=70.0)
