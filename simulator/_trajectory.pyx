@@ -1309,9 +1309,12 @@ cdef inline int64_t bundle_plan(const ParamsC* p, const Block* b, const double* 
     members (more paths across the trail for the same count). A bundle of total volume V_j
     stands for the real volume ``M_j = b.weight V_j``; below the volume quantum q of the
     release it flies only with the probability ``M_j / q`` (Russian roulette, drawn from a hash
-    of (``b.key``, bundle)). Returns the number of particles that will fly."""
+    of (``b.key``, bundle)). The quantum is the release's volume over ``particle_budget`` for a
+    bundle of harmful fragments and over ``dust_budget`` for one of harmless fragments (below
+    ``track_volume``): dust, which the QRA never sees, is sampled more coarsely. Returns the
+    number of particles that will fly."""
     cdef int64_t k, pair, slot, npush = 0
-    cdef double mass
+    cdef double mass, quantum
     memset(plan.members, 0, sizeof(plan.members))
     memset(plan.seen, 0, sizeof(plan.seen))
     memset(plan.count, 0, sizeof(plan.count))
@@ -1339,9 +1342,10 @@ cdef inline int64_t bundle_plan(const ParamsC* p, const Block* b, const double* 
         if plan.count[slot] == 0:
             continue
         mass = b.weight * plan.vol[slot]
+        quantum = p.quantum if (slot // NSPLIT) % 2 == 1 else p.dust_quantum
         plan.keep[slot] = 1.0
-        if mass < p.quantum:
-            plan.keep[slot] = mass / p.quantum
+        if mass < quantum:
+            plan.keep[slot] = mass / quantum
             if hash_uniform(b.key ^ RR_ROULETTE_SALT, slot) >= plan.keep[slot]:
                 plan.count[slot] = 0             # the roulette ended this bundle
                 continue
@@ -1464,10 +1468,11 @@ cdef int break_up(Ctx* c, const Block* b, const MaterialC* m, const double* v, d
 
 def _bundles(double[::1] volumes, double track, double weight=1.0, double quantum=0.0,
              double bundle_ratio=4.0, uint64_t key=0, double track_volume=INFINITY,
-             int64_t harm_split=1):
+             int64_t harm_split=1, double dust_quantum=-1.0):
     """Test hook: which fragments of one break fly in bounded tracking, for a parent of weight
     ``weight`` whose lineage's track volume is ``track`` (m3), in a release of volume quantum
-    ``quantum`` (m3): (indices, weights)."""
+    ``quantum`` (m3) for harmful bundles and ``dust_quantum`` (m3; negative: ``quantum``) for
+    harmless ones: (indices, weights)."""
     cdef ParamsC p
     cdef Block b
     cdef BundlePlan plan
@@ -1478,6 +1483,7 @@ def _bundles(double[::1] volumes, double track, double weight=1.0, double quantu
     p.bounded = 1
     p.inv_log_ratio = 1.0 / log(bundle_ratio)
     p.quantum = quantum
+    p.dust_quantum = quantum if dust_quantum < 0.0 else dust_quantum
     p.track_volume = track_volume
     p.harm_split = harm_split
     b.weight = weight
@@ -1833,6 +1839,7 @@ cdef class Engine:
         c.p.fragment_budget = params["fragment_budget"]
         c.p.inv_log_ratio = 1.0 / log(params["bundle_ratio"])
         c.p.particle_budget = params["particle_budget"]
+        c.p.dust_budget = params["dust_budget"]
         c.p.harm_split = params["harm_split"]
         self._set_lines(&c.cl, lines)
         self._set_lines(&c.fe, fences)
@@ -1844,6 +1851,7 @@ cdef class Engine:
         c.vols = &vols[0]
         c.nvol = vols.shape[0]
         c.p.quantum = float(np.sum(releases["volumes"])) / c.p.particle_budget
+        c.p.dust_quantum = float(np.sum(releases["volumes"])) / c.p.dust_budget
         c.rel_height = releases["height"]
         c.jitter = releases["jitter"]
         c.speed_jitter = releases["speed_jitter"]

@@ -84,6 +84,8 @@ cdef struct ParamsC:
     double inv_log_ratio     # 1 / ln(bundle_ratio): bundles are volume bins of that ratio
     int64_t particle_budget  # B: bundles standing for less than the quantum play a roulette
     double quantum           # m^3, the release's volume / B: the real volume a bundle carries
+    int64_t dust_budget      # B_d: the same for bundles of harmless fragments (< track_volume)
+    double dust_quantum      # m^3, the release's volume / B_d
     int64_t harm_split       # a bin of harmful fragments (>= track_volume) flies this many
 
 

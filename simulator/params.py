@@ -195,7 +195,14 @@ class SimulationParams:
     particle_budget : int
         >= 1; B: a bundle that stands for less than (released volume) / B of real volume flies
         only with a probability (Russian roulette, re-weighted), so about B bundles of a
-        release are in flight at a time.
+        release are in flight at a time. It applies to bundles of harmful fragments (at least
+        ``track_volume``), which only blocks above ``fragment_budget * track_volume`` make.
+    dust_budget : int
+        >= 1; B_d, the same for the bundles of harmless fragments (below ``track_volume``):
+        their quantum is (released volume) / B_d. Dust never reaches the QRA (docs/adr/0010),
+        only the linear quantities that count every fragment (passages, deposit rasters and
+        histograms, the block-size and runout curves), which stay unbiased, with more variance
+        the smaller B_d. It changes no fragment flown one by one.
     raster_volume : float
         m3, >= 0; the reach, maximum-energy and maximum-height rasters count fragments at least
         this big (0: all; passages and deposits always count every fragment).
@@ -224,6 +231,7 @@ class SimulationParams:
     fragment_budget: int = 4096
     bundle_ratio: float = 4.0
     particle_budget: int = 512
+    dust_budget: int = 32
     raster_volume: float = 0.0
     harm_split: int = 1
 
@@ -252,7 +260,7 @@ class SimulationParams:
         split = self.harm_split
         if isinstance(split, bool) or int(split) != split or not (1 <= split <= 8):
             raise ParameterError(f"harm_split must be an integer in [1, 8], got {split!r}")
-        for name in ("fragment_budget", "particle_budget"):
+        for name in ("fragment_budget", "particle_budget", "dust_budget"):
             value = getattr(self, name)
             if isinstance(value, bool) or int(value) != value or not (1 <= value <= 10**7):
                 raise ParameterError(f"{name} must be an integer in [1, 10000000], got {value!r}")
@@ -283,6 +291,7 @@ class SimulationParams:
                     fragment_budget=int(self.fragment_budget),
                     bundle_ratio=float(self.bundle_ratio),
                     particle_budget=int(self.particle_budget),
+                    dust_budget=int(self.dust_budget),
                     harm_split=int(self.harm_split))
 
 

@@ -31,7 +31,8 @@ __all__ = [
 #: results for the same inputs): every scenario then re-simulates once.
 #: 3: bounded tracking and weights (ADR 0010), rolling resistance on by default (ADR 0009),
 #: harm volume, batches, rounds and the stop rule (ADR 0011).
-FINGERPRINT_SCHEMA = 3
+#: 4: a coarser roulette for harmless dust (`dust_budget`, ADR 0010).
+FINGERPRINT_SCHEMA = 4
 
 
 def file_checksum(field_file) -> str | None:

@@ -10,10 +10,14 @@ release's random streams):
   (``N_i = 1``, V = 1, the exposure of a trail with ``visitors_per_day``), harmful fragments
   only (at least the harm volume);
 - the rasters: passages and reached cells per release, the largest energy and height;
-- the deposits: the RBSD and the runout curve (weighted), their epsilon (thesis Eq. 4.21)
-  between the two modes beside the epsilon between the two halves of the full run (the
-  sampling noise at half the releases: Eq. 4.21 weighs a curve's sparse low tail heavily),
-  and the runout percentiles;
+- the deposits: the RBSD and the runout curve (weighted), of every fragment and of the
+  harmful ones, their epsilon (thesis Eq. 4.21) between the two modes beside the epsilon
+  between the two halves of each run (the sampling noise at half the releases: Eq. 4.21
+  weighs a curve's sparse low tail heavily), and the runout percentiles. The harmful
+  fragments' curves are the full run's exactly for blocks up to ``fragment_budget`` times the
+  harm volume; the curves of every fragment are counted mostly in dust, which bounded
+  tracking samples coarsely (``dust_budget``, ADR 0010): unbiased, but noisier than the full
+  run's for the same releases;
 - the cost: seconds per release of each mode.
 
 A quantity *agrees* when the bounded estimate lies within the full simulation's 95 % interval
@@ -26,7 +30,7 @@ narrower, and shows any bias, however small.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -132,6 +136,9 @@ class TrackingReport:
     deposits: list[Compared]
     epsilons: dict
     epsilons_noise: dict  # the full run's first half vs its second: the sampling noise
+    #: the same for the bounded run: its dust is sampled more coarsely (``dust_budget``), so
+    #: its count-weighted curves are noisier than the full run's for the same releases
+    epsilons_noise_bounded: dict = field(default_factory=dict)
 
     @property
     def compared(self) -> list[Compared]:
@@ -163,6 +170,11 @@ class TrackingReport:
             lines.append(
                 "epsilon of the full run's two halves (its sampling noise): "
                 + ", ".join(f"{k} {v:.4g}" for k, v in self.epsilons_noise.items())
+            )
+        if self.epsilons_noise_bounded:
+            lines.append(
+                "epsilon of the bounded run's two halves (its sampling noise): "
+                + ", ".join(f"{k} {v:.4g}" for k, v in self.epsilons_noise_bounded.items())
             )
         agree = sum(c.agrees for c in self.compared)
         lines.append(f"{agree} of {len(self.compared)} quantities agree within their 95 % CI")
@@ -287,18 +299,30 @@ def tracking_report(
             lambda b, q=q: _weighted_quantile(b.deposits["runout"], b.deposits["weight"], q)
         )
         deposits.append(_paired(f"runout p{q} (m)", runout["full"], runout["bounded"], weights))
-    epsilons, noise = {}, {}
+    epsilons, noise, noise_bounded = {}, {}, {}
     half = len(batches["full"]) // 2
-    for label, field, log in (("rbsd", "volume", True), ("runout", "runout", False)):
+    curves = (
+        ("rbsd", "volume", True, 0.0),
+        ("runout", "runout", False, 0.0),
+        ("rbsd harmful", "volume", True, harm_volume_m3),
+        ("runout harmful", "runout", False, harm_volume_m3),
+    )
+    for label, column, log, smallest in curves:
 
-        def curve(runs, field=field, log=log):
+        def curve(runs, column=column, log=log, smallest=smallest):
             d = np.concatenate([r.deposits for r in runs])
-            return ecdf_curve(np.log10(d[field]) if log else d[field], d["weight"])
+            d = d[d["volume"] >= smallest]
+            if len(d) == 0:
+                return np.zeros(1), np.full(1, 100.0)  # no such fragment: an empty curve
+            return ecdf_curve(np.log10(d[column]) if log else d[column], d["weight"])
 
         epsilons[label] = float(epsilon(curve(batches["bounded"]), curve(batches["full"])))
         if half:  # the full run against itself: its first half of batches vs the second
             noise[label] = float(
                 epsilon(curve(batches["full"][:half]), curve(batches["full"][half:]))
+            )
+            noise_bounded[label] = float(
+                epsilon(curve(batches["bounded"][:half]), curve(batches["bounded"][half:]))
             )
     return TrackingReport(
         volume_m3=volume_m3,
@@ -312,6 +336,7 @@ def tracking_report(
         deposits=deposits,
         epsilons=epsilons,
         epsilons_noise=noise,
+        epsilons_noise_bounded=noise_bounded,
     )
 
 

@@ -139,6 +139,27 @@ def test_the_roulette_keeps_bundles_below_the_quantum_unbiased():
     assert flown / n == pytest.approx(small_volume / quantum, rel=0.05)
 
 
+def test_dust_bundles_play_the_roulette_of_the_dust_quantum():
+    vols = _fragment_volumes(20.0)
+    track, harm, n = 0.5, 0.02, 6000
+    quantum, dust_quantum = 1e-9, 5.0  # harmful bundles never roulette, dust always
+    dust = vols < harm
+    harmful = (vols < track) & ~dust
+    dust_volume, harmful_count = 0.0, 0.0
+    for key in range(n):
+        idx, wts = _trajectory._bundles(
+            vols, track, quantum=quantum, dust_quantum=dust_quantum, key=key, track_volume=harm
+        )
+        d, h = dust[idx], harmful[idx]
+        # a dust bundle that survives carries the dust quantum; harmful bundles all fly
+        assert np.allclose(wts[d] * vols[idx][d], dust_quantum, rtol=1e-3)
+        assert h.sum() == len(np.unique(np.floor(np.log(track / vols[harmful]) / np.log(4.0))))
+        dust_volume += float((wts[d] * vols[idx][d]).sum())
+        harmful_count += float(wts[h].sum())
+    assert dust_volume / n == pytest.approx(vols[dust].sum(), rel=0.05)
+    assert harmful_count / n == pytest.approx(harmful.sum(), rel=0.03)
+
+
 # ---- whole runs ------------------------------------------------------------------------------
 def _scene(volume, **params):
     t = profile(45.0, 60.0, 60.0, ny=40)
@@ -188,6 +209,11 @@ def test_bounded_runs_agree_with_the_full_simulation_in_expectation():
         ("count", lambda d: d["weight"]),
         ("count >= 1e-3 m3", lambda d: d["weight"] * (d["volume"] >= 1e-3)),
         ("runout x volume", lambda d: d["weight"] * d["volume"] * d["runout"]),
+        # the count-weighted block-size distribution, bin by bin: mostly dust
+        ("count < 2e-4 m3", lambda d: d["weight"] * (d["volume"] < 2e-4)),
+        ("count 2e-4-5e-4 m3", lambda d: d["weight"] * ((d["volume"] >= 2e-4) & (d["volume"] < 5e-4))),
+        ("count 5e-4-1e-3 m3", lambda d: d["weight"] * ((d["volume"] >= 5e-4) & (d["volume"] < 1e-3))),
+        ("runout x count", lambda d: d["weight"] * d["runout"]),
     ):
         a, b = per_release(full, values), per_release(bounded, values)
         diff = b - a  # paired: both runs share every release's random streams
@@ -195,10 +221,34 @@ def test_bounded_runs_agree_with_the_full_simulation_in_expectation():
         assert abs(diff.mean()) <= 4 * se + 1e-9 * abs(a.mean()), what
     passages_full = full.rasters["passages"].sum()
     assert bounded.rasters["passages"].sum() == pytest.approx(passages_full, rel=0.15)
-    assert bounded.rasters["deposit_volume"].sum() == pytest.approx(
-        full.rasters["deposit_volume"].sum(), rel=0.02
-    )
+    # the deposit-volume raster is the weighted deposit volume, whose expectation is above
+    volume = per_release(bounded, lambda d: d["volume"] * d["weight"]).sum()
+    assert bounded.rasters["deposit_volume"].sum() == pytest.approx(volume, rel=1e-6)
     assert bounded.stats["fragments"] < full.stats["fragments"]
+
+
+@pytest.mark.parametrize("volume", [2.0, 30.0])
+def test_the_dust_budget_changes_no_harmful_fragment(volume):
+    # 30 m3 with fragment_budget 4096 also bundles harmful fragments (< 30 / 4096 m3): the
+    # dust budget leaves their bundles, and every fragment at least track_volume, alone
+    t, rel, p, lines = _scene(volume, track_volume=2e-3, raster_volume=2e-3)
+    kw = dict(control_lines=lines, fragmentation=True, seed=13, n_releases=10)
+    fine = simulate(t, rel, dataclasses.replace(p, dust_budget=512), **kw)
+    coarse = simulate(t, rel, dataclasses.replace(p, dust_budget=4), **kw)
+    harm_fine = fine.deposits["volume"] >= p.track_volume
+    harm_coarse = coarse.deposits["volume"] >= p.track_volume
+    assert harm_fine.sum() > 10
+    assert _rows(coarse.deposits, harm_coarse) == _rows(fine.deposits, harm_fine)
+    cross_fine = fine.crossings["volume"] >= p.track_volume
+    cross_coarse = coarse.crossings["volume"] >= p.track_volume
+    assert _rows(coarse.crossings, cross_coarse) == _rows(fine.crossings, cross_fine)
+    for k in ("reach_count", "max_energy", "max_height"):  # rasters of harmful fragments
+        assert coarse.rasters[k].tobytes() == fine.rasters[k].tobytes(), k
+    # ... the dust costs fewer particles, and its volume is still there
+    # (at 30 m3 most particles are harmful fragments flown one by one: a smaller saving)
+    assert coarse.stats["fragments"] < (0.8 if volume < 4 else 0.95) * fine.stats["fragments"]
+    kept = (coarse.deposits["volume"] * coarse.deposits["weight"]).sum() / (10 * volume)
+    assert 0.7 < kept < 1.3
 
 
 def test_particles_per_release_hardly_grow_with_the_volume():
@@ -266,6 +316,8 @@ def test_summary_counts_real_fragments():
         (dict(fragment_budget=0), "fragment_budget"),
         (dict(particle_budget=2.5), "particle_budget"),
         (dict(particle_budget=True), "particle_budget"),
+        (dict(dust_budget=0), "dust_budget"),
+        (dict(dust_budget=1.5), "dust_budget"),
         (dict(bundle_ratio=1.0), "bundle_ratio"),
         (dict(raster_volume=float("nan")), "raster_volume"),
     ],

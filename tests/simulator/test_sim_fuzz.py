@@ -67,6 +67,8 @@ params = st.builds(
     tracking=st.sampled_from(["bounded", "full"]),
     fragment_budget=st.sampled_from([4, 64]),
     particle_budget=st.sampled_from([8, 128]),
+    dust_budget=st.sampled_from([1, 32]),
+    track_volume=st.sampled_from([1e-3, 0.05]),
 )
 
 
