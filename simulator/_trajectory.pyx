@@ -1310,23 +1310,29 @@ cdef inline int64_t bundle_plan(const ParamsC* p, const Block* b, const double* 
     stands for the real volume ``M_j = b.weight V_j``; below the volume quantum q of the
     release it flies only with the probability ``M_j / q`` (Russian roulette, drawn from a hash
     of (``b.key``, bundle)). Returns the number of particles that will fly."""
-    cdef int64_t k, pair, slot, npush = 0
+    cdef int64_t k, pair, sub, slot, npush = 0
     cdef double mass
     memset(plan.members, 0, sizeof(plan.members))
-    memset(plan.seen, 0, sizeof(plan.seen))
-    memset(plan.count, 0, sizeof(plan.count))
-    memset(plan.vol, 0, sizeof(plan.vol))
-    memset(plan.cum, 0, sizeof(plan.cum))
     for k in range(nfr):
         pair = bundle_pair(p, b, fv[k])
         if pair < 0:
             npush += 1
         else:
             plan.members[pair] += 1
+    # Only the sub-bundles of pairs with members are ever read (here and in bundle_take):
+    # clear those, not all NSLOT slots of count, vol and cum (12 KiB per break).
     for pair in range(NPAIR):
         plan.groups[pair] = 1
+        plan.seen[pair] = 0
+        if plan.members[pair] == 0:
+            continue
         if pair % 2 == 1 and plan.members[pair] > 1:
             plan.groups[pair] = min(plan.members[pair], p.harm_split)
+        for sub in range(plan.groups[pair]):
+            slot = NSPLIT * pair + sub
+            plan.count[slot] = 0
+            plan.vol[slot] = 0.0
+            plan.cum[slot] = 0.0
     for k in range(nfr):
         pair = bundle_pair(p, b, fv[k])
         if pair >= 0:
@@ -1334,19 +1340,25 @@ cdef inline int64_t bundle_plan(const ParamsC* p, const Block* b, const double* 
             plan.count[slot] += 1
             plan.vol[slot] += fv[k]
             plan.last[slot] = k
-    memset(plan.seen, 0, sizeof(plan.seen))
-    for slot in range(NSLOT):
-        if plan.count[slot] == 0:
+    # The used slots in increasing order, as a scan of all NSLOT meets them (every sub-bundle
+    # of a pair with members has one: groups <= members).
+    for pair in range(NPAIR):
+        plan.seen[pair] = 0
+        if plan.members[pair] == 0:
             continue
-        mass = b.weight * plan.vol[slot]
-        plan.keep[slot] = 1.0
-        if mass < p.quantum:
-            plan.keep[slot] = mass / p.quantum
-            if hash_uniform(b.key ^ RR_ROULETTE_SALT, slot) >= plan.keep[slot]:
-                plan.count[slot] = 0             # the roulette ended this bundle
+        for sub in range(plan.groups[pair]):
+            slot = NSPLIT * pair + sub
+            if plan.count[slot] == 0:
                 continue
-        npush += 1
-        plan.draw[slot] = hash_uniform(b.key ^ RR_BUNDLE_SALT, slot)
+            mass = b.weight * plan.vol[slot]
+            plan.keep[slot] = 1.0
+            if mass < p.quantum:
+                plan.keep[slot] = mass / p.quantum
+                if hash_uniform(b.key ^ RR_ROULETTE_SALT, slot) >= plan.keep[slot]:
+                    plan.count[slot] = 0             # the roulette ended this bundle
+                    continue
+            npush += 1
+            plan.draw[slot] = hash_uniform(b.key ^ RR_BUNDLE_SALT, slot)
     return npush
 
 
