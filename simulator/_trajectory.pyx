@@ -1076,31 +1076,41 @@ cdef inline double step_length(const Ctx* c, const Block* b, double h0) noexcept
     cdef const Grid* g = &c.grid
     cdef double tau = p.dt
     cdef double vh, hmax, a, tfx, tfy, disc, tsafe
-    cdef const double* tb
+    cdef const double* tb = NULL
     if p.adaptive:
-        vh = sqrt(b.vx * b.vx + b.vy * b.vy)
-        hmax = INFINITY
-        a = g.grad_max * vh - b.vz
         if g.tiles != NULL:
             # directional bound: the ground rises along the path at most max(grad . v_h)
-            tfx = ((b.x - g.x0) * g.inv_cs - 0.5) / g.tile
-            tfy = ((g.y0 - b.y) * g.inv_cs - 0.5) / g.tile
-            if tfx >= 0.0 and tfy >= 0.0 and tfx < g.ntx and tfy < g.nty:
+            tfx = (b.x - g.x0) * g.inv_cs - 0.5
+            tfy = (g.y0 - b.y) * g.inv_cs - 0.5
+            if g.tile_pow2:                  # x * (1/2^k) == x / 2^k exactly
+                tfx *= g.inv_tile
+                tfy *= g.inv_tile
+            else:
+                tfx /= g.tile_d
+                tfy /= g.tile_d
+            if tfx >= 0.0 and tfy >= 0.0 and tfx < g.ntx_d and tfy < g.nty_d:
                 tb = g.tiles + 4 * ((<int64_t> tfy) * g.ntx + <int64_t> tfx)
-                a = (tb[1] * b.vx if b.vx > 0.0 else tb[0] * b.vx) + \
-                    (tb[3] * b.vy if b.vy > 0.0 else tb[2] * b.vy) - b.vz
-                if vh > 0.0:
-                    hmax = g.tile_reach / vh
+        if tb != NULL:
+            a = (tb[1] * b.vx if b.vx > 0.0 else tb[0] * b.vx) + \
+                (tb[3] * b.vy if b.vy > 0.0 else tb[2] * b.vy) - b.vz
+        else:
+            a = g.grad_max * sqrt(b.vx * b.vx + b.vy * b.vy) - b.vz
         disc = a * a + 2.0 * p.g * h0
         if a >= 0.0:
             tsafe = 2.0 * h0 / (a + sqrt(disc))
         else:
             tsafe = (-a + sqrt(disc)) / p.g
         tsafe *= 0.9
-        if tsafe > hmax:
-            tsafe = hmax
         if tsafe > tau:
-            tau = tsafe if tsafe < p.max_step else p.max_step
+            # the tile's reach caps only a step longer than dt: vh and it are needed only here
+            if tb != NULL:
+                vh = sqrt(b.vx * b.vx + b.vy * b.vy)
+                if vh > 0.0:
+                    hmax = g.tile_reach / vh
+                    if tsafe > hmax:
+                        tsafe = hmax
+            if tsafe > tau:
+                tau = tsafe if tsafe < p.max_step else p.max_step
     if b.t + tau > p.max_time:
         tau = p.max_time - b.t
     return tau
@@ -1813,6 +1823,11 @@ cdef class Engine:
             c.grid.nty = tv.shape[0]
             c.grid.ntx = tv.shape[1]
             c.grid.tile = tile
+            c.grid.ntx_d = <double> c.grid.ntx
+            c.grid.nty_d = <double> c.grid.nty
+            c.grid.tile_d = <double> tile
+            c.grid.inv_tile = 1.0 / <double> tile
+            c.grid.tile_pow2 = tile > 0 and (tile & (tile - 1)) == 0
             c.grid.tile_reach = tile * cs
         cdef const int32_t[:, ::1] mi
         if mat_index is not None:

@@ -37,6 +37,9 @@ cdef struct Grid:
     double grad_max          # -, largest |grad z| over all bilinear patches (adaptive steps)
     const double* tiles      # (nty*ntx*4) min/max dz/dx, dz/dy per tile and neighbours, or NULL
     int64_t ntx, nty, tile   # tile grid; tile = patches per tile side
+    double ntx_d, nty_d      # ntx, nty as doubles (compared with tile coordinates)
+    double tile_d, inv_tile  # tile and 1/tile as doubles
+    int tile_pow2            # 1: tile is a power of two (x * inv_tile == x / tile exactly)
     double tile_reach        # m, tile * cs: longest horizontal move under a tile bound
 
 
