@@ -198,8 +198,12 @@ cdef extern from *:
 
 cdef inline int64_t cell_of(const Grid* g, double x, double y) noexcept nogil:
     """Flat index of the DEM cell containing (x, y), or -1 outside the grid."""
-    cdef double cx = (x - g.x0) * g.inv_cs
-    cdef double cy = (g.y0 - y) * g.inv_cs
+    return cell_at(g, (x - g.x0) * g.inv_cs, (g.y0 - y) * g.inv_cs)
+
+
+cdef inline int64_t cell_at(const Grid* g, double cx, double cy) noexcept nogil:
+    """Flat index of the DEM cell at the grid coordinates ``cx = (x - x0) / cs``,
+    ``cy = (y0 - y) / cs`` (cells), or -1 outside the grid."""
     cdef int64_t ix, iy
     if not (cx >= 0.0 and cy >= 0.0):
         return -1
@@ -214,6 +218,13 @@ cdef inline double ffloor(double x) noexcept nogil:
     """floor() for finite |x| < 2^62 without a libm call (x86-64 baseline has no roundsd)."""
     cdef int64_t i = <int64_t> x
     return <double> (i - (x < <double> i))
+
+
+cdef inline int64_t ifloor(double x) noexcept nogil:
+    """floor() as an integer, ``<int64_t> ffloor(x)`` for finite |x| < 2^53 without the
+    round trip through a double."""
+    cdef int64_t i = <int64_t> x
+    return i - (x < <double> i)
 
 
 # --------------------------------------------------------------------------------------------
@@ -859,28 +870,29 @@ cdef inline void cell_update(Ctx* c, const Block* b, int64_t cell, double e,
             c.ras.max_h[cell] = h
 
 
-cdef double dda(Ctx* c, const Block* b, double t1, double s_end, int64_t mark,
-                double mass, double erot) noexcept nogil:
+cdef double dda(Ctx* c, const Block* b, double cx, double cy, double t1, double s_end,
+                int64_t mark, double mass, double erot) noexcept nogil:
     """Walk the DEM cells crossed by the step's horizontal segment (a straight line: the
     ballistic path is straight in plan) over s in (0, s_end]; visit each entered cell.
+    ``cx``, ``cy`` (cells) are the block's grid coordinates (``Flight.cx``, ``Flight.cy``).
     Returns the s at which the block entered a cell outside the grid or over nodata, or 2.0."""
     cdef const Grid* g = &c.grid
     cdef double dx = b.vx * t1 * s_end
     cdef double dy = b.vy * t1 * s_end
-    cdef double cx = (b.x - g.x0) * g.inv_cs
-    cdef double cy = (g.y0 - b.y) * g.inv_cs
     cdef double dcx = dx * g.inv_cs
     cdef double dcy = -dy * g.inv_cs
-    cdef double fcol = ffloor(cx)
-    cdef double frow = ffloor(cy)
+    cdef double fcol, frow
     cdef int64_t col, row, stx, sty, ecol, erow, cell
     cdef double tmx, tmy, tdx, tdy, s, t, vz, zz, zg, e
-    ecol = <int64_t> ffloor(cx + dcx)
-    erow = <int64_t> ffloor(cy + dcy)
-    col = <int64_t> fcol
-    row = <int64_t> frow
+    # integer floors: the block is on the grid and moves far less than 2^53 cells
+    ecol = ifloor(cx + dcx)
+    erow = ifloor(cy + dcy)
+    col = ifloor(cx)
+    row = ifloor(cy)
     if col == ecol and row == erow:
         return 2.0
+    fcol = <double> col
+    frow = <double> row
     if dcx > 0.0:
         stx = 1
         tdx = 1.0 / dcx
@@ -1044,6 +1056,9 @@ cdef struct Flight:
     double erot              # J, rotational kinetic energy
     double h0                # m, height above the ground at the start of the step
     double px, py, pz        # m, previous contact point (the rolling friction's distance)
+    # cells, the block's grid coordinates (x - x0)/cs, (y0 - y)/cs, computed once per
+    # position: its cell, its slope tile and the dda walk use them
+    double cx, cy
     double skip_eps          # m, ignore a fence crossing this close to the step start
     double v_ref             # m/s, speed at the first of the current run of small hops
     int64_t small            # consecutive small hops
@@ -1065,7 +1080,8 @@ cdef struct Step:
     int fence_hit            # 1: the step ends on fence ``Flight.f_line``
 
 
-cdef inline double step_length(const Ctx* c, const Block* b, double h0) noexcept nogil:
+cdef inline double step_length(const Ctx* c, const Block* b, const Flight* f,
+                               double h0) noexcept nogil:
     """The step (s): dt near the ground, a provably contact-free longer one above it.
 
     With adaptive steps the ground can rise along the path at most ``a`` m/s relative to the
@@ -1080,8 +1096,8 @@ cdef inline double step_length(const Ctx* c, const Block* b, double h0) noexcept
     if p.adaptive:
         if g.tiles != NULL:
             # directional bound: the ground rises along the path at most max(grad . v_h)
-            tfx = (b.x - g.x0) * g.inv_cs - 0.5
-            tfy = (g.y0 - b.y) * g.inv_cs - 0.5
+            tfx = f.cx - 0.5
+            tfy = f.cy - 0.5
             if g.tile_pow2:                  # x * (1/2^k) == x / 2^k exactly
                 tfx *= g.inv_tile
                 tfy *= g.inv_tile
@@ -1199,7 +1215,7 @@ cdef inline int step_advance(Ctx* c, Block* b, Flight* f, Step* s) noexcept nogi
     ``f.status = ST_EXITED`` when the block left the terrain. Returns RC_*."""
     cdef const ParamsC* p = &c.p
     cdef double s_x, tc, zg1, e
-    s_x = dda(c, b, s.tau, s.s_end, f.mark, f.mass, f.erot)
+    s_x = dda(c, b, f.cx, f.cy, s.tau, s.s_end, f.mark, f.mass, f.erot)
     if s_x <= s.s_end:
         s.s_end = s_x
         s.fence_hit = 0
@@ -1231,7 +1247,9 @@ cdef inline int step_advance(Ctx* c, Block* b, Flight* f, Step* s) noexcept nogi
         return RC_OK
     f.h0 = s.h1
     e = 0.5 * f.mass * (b.vx * b.vx + b.vy * b.vy + b.vz * b.vz) + f.erot
-    cell_update(c, b, cell_of(&c.grid, b.x, b.y), e, f.h0)
+    f.cx = (b.x - c.grid.x0) * c.grid.inv_cs
+    f.cy = (c.grid.y0 - b.y) * c.grid.inv_cs
+    cell_update(c, b, cell_at(&c.grid, f.cx, f.cy), e, f.h0)
     if f.keep:
         return push_tpt(c, b.x, b.y, b.z)
     return RC_OK
@@ -1559,7 +1577,7 @@ cdef inline int impact(Ctx* c, Block* b, Flight* f, int32_t* next_id) noexcept n
         f.status = ST_LIMIT
         return RC_OK
     ground_zn(g, b.x, b.y, nrm)
-    cell = cell_of(g, b.x, b.y)
+    cell = cell_at(g, f.cx, f.cy)
     m = c.mats
     if g.mat != NULL and cell >= 0:
         m = c.mats + g.mat[cell]
@@ -1645,7 +1663,9 @@ cdef int fly(Ctx* c, Block* b, int64_t release, int32_t* next_id) noexcept nogil
     c.cnt.fragments += 1
     c.cnt.represented += b.weight
     f.h0 = b.z - ground_z(g, b.x, b.y)
-    cell = cell_of(g, b.x, b.y)
+    f.cx = (b.x - g.x0) * g.inv_cs
+    f.cy = (g.y0 - b.y) * g.inv_cs
+    cell = cell_at(g, f.cx, f.cy)
     if f.keep:
         ti = <int64_t*> buf_push(&c.tidx)
         if ti == NULL:
@@ -1667,7 +1687,7 @@ cdef int fly(Ctx* c, Block* b, int64_t release, int32_t* next_id) noexcept nogil
         if b.t >= p.max_time:
             f.status = ST_LIMIT
             break
-        s.tau = step_length(c, b, f.h0)
+        s.tau = step_length(c, b, &f, f.h0)
         c.cnt.steps += 1
         contact_search(c, b, &s, f.h0)
         fence_search(c, b, &s, &f)
