@@ -197,13 +197,10 @@ cdef extern from *:
 
 
 cdef inline int64_t cell_of(const Grid* g, double x, double y) noexcept nogil:
-    """Flat index of the DEM cell containing (x, y), or -1 outside the grid."""
-    return cell_at(g, (x - g.x0) * g.inv_cs, (g.y0 - y) * g.inv_cs)
-
-
-cdef inline int64_t cell_at(const Grid* g, double cx, double cy) noexcept nogil:
-    """Flat index of the DEM cell at the grid coordinates ``cx = (x - x0) / cs``,
-    ``cy = (y0 - y) / cs`` (cells), or -1 outside the grid."""
+    """Flat index of the DEM cell containing (x, y), or -1 outside the grid (the fly loop
+    keeps its block's cell with :func:`locate`)."""
+    cdef double cx = (x - g.x0) * g.inv_cs
+    cdef double cy = (g.y0 - y) * g.inv_cs
     cdef int64_t ix, iy
     if not (cx >= 0.0 and cy >= 0.0):
         return -1
@@ -870,11 +867,12 @@ cdef inline void cell_update(Ctx* c, const Block* b, int64_t cell, double e,
             c.ras.max_h[cell] = h
 
 
-cdef double dda(Ctx* c, const Block* b, double cx, double cy, double t1, double s_end,
-                int64_t mark, double mass, double erot) noexcept nogil:
+cdef double dda(Ctx* c, const Block* b, double cx, double cy, int64_t col, int64_t row,
+                double t1, double s_end, int64_t mark, double mass, double erot) noexcept nogil:
     """Walk the DEM cells crossed by the step's horizontal segment (a straight line: the
     ballistic path is straight in plan) over s in (0, s_end]; visit each entered cell.
-    ``cx``, ``cy`` (cells) are the block's grid coordinates (``Flight.cx``, ``Flight.cy``).
+    ``cx``, ``cy`` (cells) are the block's grid coordinates and ``col``, ``row`` their floors
+    (``Flight``).
     Returns the s at which the block entered a cell outside the grid or over nodata, or 2.0."""
     cdef const Grid* g = &c.grid
     cdef double dx = b.vx * t1 * s_end
@@ -882,13 +880,11 @@ cdef double dda(Ctx* c, const Block* b, double cx, double cy, double t1, double 
     cdef double dcx = dx * g.inv_cs
     cdef double dcy = -dy * g.inv_cs
     cdef double fcol, frow
-    cdef int64_t col, row, stx, sty, ecol, erow, cell
+    cdef int64_t stx, sty, ecol, erow, cell
     cdef double tmx, tmy, tdx, tdy, s, t, vz, zz, zg, e
     # integer floors: the block is on the grid and moves far less than 2^53 cells
     ecol = ifloor(cx + dcx)
     erow = ifloor(cy + dcy)
-    col = ifloor(cx)
-    row = ifloor(cy)
     if col == ecol and row == erow:
         return 2.0
     fcol = <double> col
@@ -1056,9 +1052,11 @@ cdef struct Flight:
     double erot              # J, rotational kinetic energy
     double h0                # m, height above the ground at the start of the step
     double px, py, pz        # m, previous contact point (the rolling friction's distance)
-    # cells, the block's grid coordinates (x - x0)/cs, (y0 - y)/cs, computed once per
-    # position: its cell, its slope tile and the dda walk use them
+    # cells, the block's grid coordinates (x - x0)/cs, (y0 - y)/cs, their floors and its
+    # flat cell index (-1 off the grid), set once per position by ``locate``: its slope
+    # tile, the dda walk, the rasters and the impact's material use them
     double cx, cy
+    int64_t col, row, cell
     double skip_eps          # m, ignore a fence crossing this close to the step start
     double v_ref             # m/s, speed at the first of the current run of small hops
     int64_t small            # consecutive small hops
@@ -1067,6 +1065,20 @@ cdef struct Flight:
     int64_t f_line           # the fence the step ends on
     int keep                 # 1: record the trajectory
     int status               # -1 in flight, else ST_*
+
+
+cdef inline int64_t locate(const Grid* g, Flight* f, double x, double y) noexcept nogil:
+    """Set ``f.cx .. f.cell`` for the block at (x, y) (m); returns ``f.cell`` (as
+    :func:`cell_of`: floor == truncation on the grid, a negative floor is off it)."""
+    f.cx = (x - g.x0) * g.inv_cs
+    f.cy = (g.y0 - y) * g.inv_cs
+    f.col = ifloor(f.cx)
+    f.row = ifloor(f.cy)
+    if f.col < 0 or f.row < 0 or f.col >= g.nx or f.row >= g.ny:
+        f.cell = -1
+    else:
+        f.cell = f.row * g.nx + f.col
+    return f.cell
 
 
 cdef struct Step:
@@ -1215,7 +1227,7 @@ cdef inline int step_advance(Ctx* c, Block* b, Flight* f, Step* s) noexcept nogi
     ``f.status = ST_EXITED`` when the block left the terrain. Returns RC_*."""
     cdef const ParamsC* p = &c.p
     cdef double s_x, tc, zg1, e
-    s_x = dda(c, b, f.cx, f.cy, s.tau, s.s_end, f.mark, f.mass, f.erot)
+    s_x = dda(c, b, f.cx, f.cy, f.col, f.row, s.tau, s.s_end, f.mark, f.mass, f.erot)
     if s_x <= s.s_end:
         s.s_end = s_x
         s.fence_hit = 0
@@ -1247,9 +1259,7 @@ cdef inline int step_advance(Ctx* c, Block* b, Flight* f, Step* s) noexcept nogi
         return RC_OK
     f.h0 = s.h1
     e = 0.5 * f.mass * (b.vx * b.vx + b.vy * b.vy + b.vz * b.vz) + f.erot
-    f.cx = (b.x - c.grid.x0) * c.grid.inv_cs
-    f.cy = (c.grid.y0 - b.y) * c.grid.inv_cs
-    cell_update(c, b, cell_at(&c.grid, f.cx, f.cy), e, f.h0)
+    cell_update(c, b, locate(&c.grid, f, b.x, b.y), e, f.h0)
     if f.keep:
         return push_tpt(c, b.x, b.y, b.z)
     return RC_OK
@@ -1577,7 +1587,7 @@ cdef inline int impact(Ctx* c, Block* b, Flight* f, int32_t* next_id) noexcept n
         f.status = ST_LIMIT
         return RC_OK
     ground_zn(g, b.x, b.y, nrm)
-    cell = cell_at(g, f.cx, f.cy)
+    cell = f.cell
     m = c.mats
     if g.mat != NULL and cell >= 0:
         m = c.mats + g.mat[cell]
@@ -1663,9 +1673,7 @@ cdef int fly(Ctx* c, Block* b, int64_t release, int32_t* next_id) noexcept nogil
     c.cnt.fragments += 1
     c.cnt.represented += b.weight
     f.h0 = b.z - ground_z(g, b.x, b.y)
-    f.cx = (b.x - g.x0) * g.inv_cs
-    f.cy = (g.y0 - b.y) * g.inv_cs
-    cell = cell_at(g, f.cx, f.cy)
+    cell = locate(g, &f, b.x, b.y)
     if f.keep:
         ti = <int64_t*> buf_push(&c.tidx)
         if ti == NULL:
