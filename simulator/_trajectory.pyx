@@ -451,10 +451,17 @@ cdef inline double rolling_factor(const double* v, const double* w, const double
 
 
 # --------------------------------------------------------------------------------------------
-# Fragmentation laws: a table of swappable functions with one signature.
+# Fragmentation laws: a table of swappable functions with one signature. ``ia`` is the
+# block's I_a = 6 V^(2/3) (m^2, :func:`impact_area`): the caller keeps it, a fragment's volume
+# never changes between its impacts.
 # --------------------------------------------------------------------------------------------
-ctypedef int (*law_fn)(double V, double ekn, const MaterialC* m, double v_min,
+ctypedef int (*law_fn)(double V, double ia, double ekn, const MaterialC* m, double v_min,
                        double* work, Buf* out) noexcept nogil
+
+
+cdef inline double impact_area(double V) noexcept nogil:
+    """I_a = 6 V^(2/3) (m^2) of a block of volume V (m3), the fragmentation law's size term."""
+    return 6.0 * pow(V, 2.0 / 3.0)
 
 
 cdef inline int _fractal_volumes(double V, double lmax, double df, double v_min,
@@ -507,9 +514,9 @@ cdef inline int _fractal_volumes(double V, double lmax, double df, double v_min,
     return RC_OK
 
 
-cdef inline void _rockgis_bq(double V, double ekn, const MaterialC* m, double* work) noexcept nogil:
-    """work (OUT): r, b, q, N_a, I_a."""
-    cdef double ia = 6.0 * pow(V, 2.0 / 3.0)
+cdef inline void _rockgis_bq(double ia, double ekn, const MaterialC* m,
+                             double* work) noexcept nogil:
+    """work (OUT): r, b, q, N_a, I_a (``ia``, IN: :func:`impact_area`)."""
     cdef double na = m.a1 * pow(ekn, m.a2) if ekn > 0.0 else 0.0
     cdef double r = na / (ia + na) if ia + na > 0.0 else 0.0
     cdef double b = m.b1 * r + m.b2
@@ -527,11 +534,11 @@ cdef inline void _rockgis_bq(double V, double ekn, const MaterialC* m, double* w
     work[4] = ia
 
 
-cdef int law_scale_invariant(double V, double ekn, const MaterialC* m, double v_min,
-                             double* work, Buf* out) noexcept nogil:
+cdef int law_scale_invariant(double V, double ia, double ekn, const MaterialC* m,
+                             double v_min, double* work, Buf* out) noexcept nogil:
     """RockGIS reading (default): L_max = q, D_f = 3 + ln(1-q)/ln(b)."""
     cdef double r, b, q, df
-    _rockgis_bq(V, ekn, m, work)
+    _rockgis_bq(ia, ekn, m, work)
     r = work[0]
     b = work[1]
     q = work[2]
@@ -549,11 +556,11 @@ cdef int law_scale_invariant(double V, double ekn, const MaterialC* m, double v_
     return _fractal_volumes(V, q, df, v_min, out)
 
 
-cdef int law_scale_variant(double V, double ekn, const MaterialC* m, double v_min,
-                           double* work, Buf* out) noexcept nogil:
+cdef int law_scale_variant(double V, double ia, double ekn, const MaterialC* m,
+                           double v_min, double* work, Buf* out) noexcept nogil:
     """Scale-variant option: L_max = q b^s (capped at 1), D_f = 3 + ln(b^s - L_max)/ln(b)."""
     cdef double r, b, q, df, bs, lmax, arg
-    _rockgis_bq(V, ekn, m, work)
+    _rockgis_bq(ia, ekn, m, work)
     r = work[0]
     b = work[1]
     q = work[2]
@@ -657,7 +664,7 @@ def _fragment_volumes(double V, double ekn, dict mat, double v_min):
     if buf_init(&out, sizeof(double), 64) != RC_OK:
         raise MemoryError
     try:
-        rc = LAWS[m.law](V, ekn, &m, v_min, work, &out)
+        rc = LAWS[m.law](V, impact_area(V), ekn, &m, v_min, work, &out)
         if rc != RC_OK:
             raise MemoryError
         vols = np.empty(out.n, dtype=np.float64)
@@ -1049,6 +1056,7 @@ cdef int fence_event(Ctx* c, Block* b, int64_t release, int64_t fence, double ma
 cdef struct Flight:
     # What the steps of one fragment's flight share (``fly``'s state); SI units.
     double mass              # kg
+    double ia                # m^2, I_a = 6 V^(2/3) of the fragmentation law (-1: not yet)
     double erot              # J, rotational kinetic energy
     double h0                # m, height above the ground at the start of the step
     double px, py, pz        # m, previous contact point (the rolling friction's distance)
@@ -1625,7 +1633,10 @@ cdef inline int impact(Ctx* c, Block* b, Flight* f, int32_t* next_id) noexcept n
     f.erot = 0.2 * f.mass * b.radius * b.radius * (b.wx * b.wx + b.wy * b.wy + b.wz * b.wz)
     sp = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
     if p.fragmentation:
-        rc = LAWS[m.law](b.volume, 0.5 * f.mass * vnr * vnr, m, p.v_min, work, &c.fvols)
+        if not (f.ia >= 0.0):
+            f.ia = impact_area(b.volume)     # once per fragment, at its first impact
+        rc = LAWS[m.law](b.volume, f.ia, 0.5 * f.mass * vnr * vnr, m, p.v_min, work,
+                         &c.fvols)
         if rc != RC_OK:
             return rc
         if c.fvols.n >= 2:
@@ -1669,6 +1680,7 @@ cdef int fly(Ctx* c, Block* b, int64_t release, int32_t* next_id) noexcept nogil
     f.f_line = -1
     f.status = -1
     f.mass = p.density * b.volume
+    f.ia = -1.0
     f.erot = 0.2 * f.mass * b.radius * b.radius * (b.wx * b.wx + b.wy * b.wy + b.wz * b.wz)
     c.cnt.fragments += 1
     c.cnt.represented += b.weight
