@@ -197,7 +197,8 @@ cdef extern from *:
 
 
 cdef inline int64_t cell_of(const Grid* g, double x, double y) noexcept nogil:
-    """Flat index of the DEM cell containing (x, y), or -1 outside the grid."""
+    """Flat index of the DEM cell containing (x, y), or -1 outside the grid (the fly loop
+    keeps its block's cell with :func:`locate`)."""
     cdef double cx = (x - g.x0) * g.inv_cs
     cdef double cy = (g.y0 - y) * g.inv_cs
     cdef int64_t ix, iy
@@ -214,6 +215,13 @@ cdef inline double ffloor(double x) noexcept nogil:
     """floor() for finite |x| < 2^62 without a libm call (x86-64 baseline has no roundsd)."""
     cdef int64_t i = <int64_t> x
     return <double> (i - (x < <double> i))
+
+
+cdef inline int64_t ifloor(double x) noexcept nogil:
+    """floor() as an integer, ``<int64_t> ffloor(x)`` for finite |x| < 2^53 without the
+    round trip through a double."""
+    cdef int64_t i = <int64_t> x
+    return i - (x < <double> i)
 
 
 # --------------------------------------------------------------------------------------------
@@ -443,10 +451,17 @@ cdef inline double rolling_factor(const double* v, const double* w, const double
 
 
 # --------------------------------------------------------------------------------------------
-# Fragmentation laws: a table of swappable functions with one signature.
+# Fragmentation laws: a table of swappable functions with one signature. ``ia`` is the
+# block's I_a = 6 V^(2/3) (m^2, :func:`impact_area`): the caller keeps it, a fragment's volume
+# never changes between its impacts.
 # --------------------------------------------------------------------------------------------
-ctypedef int (*law_fn)(double V, double ekn, const MaterialC* m, double v_min,
+ctypedef int (*law_fn)(double V, double ia, double ekn, const MaterialC* m, double v_min,
                        double* work, Buf* out) noexcept nogil
+
+
+cdef inline double impact_area(double V) noexcept nogil:
+    """I_a = 6 V^(2/3) (m^2) of a block of volume V (m3), the fragmentation law's size term."""
+    return 6.0 * pow(V, 2.0 / 3.0)
 
 
 cdef inline int _fractal_volumes(double V, double lmax, double df, double v_min,
@@ -499,9 +514,9 @@ cdef inline int _fractal_volumes(double V, double lmax, double df, double v_min,
     return RC_OK
 
 
-cdef inline void _rockgis_bq(double V, double ekn, const MaterialC* m, double* work) noexcept nogil:
-    """work (OUT): r, b, q, N_a, I_a."""
-    cdef double ia = 6.0 * pow(V, 2.0 / 3.0)
+cdef inline void _rockgis_bq(double ia, double ekn, const MaterialC* m,
+                             double* work) noexcept nogil:
+    """work (OUT): r, b, q, N_a, I_a (``ia``, IN: :func:`impact_area`)."""
     cdef double na = m.a1 * pow(ekn, m.a2) if ekn > 0.0 else 0.0
     cdef double r = na / (ia + na) if ia + na > 0.0 else 0.0
     cdef double b = m.b1 * r + m.b2
@@ -519,11 +534,11 @@ cdef inline void _rockgis_bq(double V, double ekn, const MaterialC* m, double* w
     work[4] = ia
 
 
-cdef int law_scale_invariant(double V, double ekn, const MaterialC* m, double v_min,
-                             double* work, Buf* out) noexcept nogil:
+cdef int law_scale_invariant(double V, double ia, double ekn, const MaterialC* m,
+                             double v_min, double* work, Buf* out) noexcept nogil:
     """RockGIS reading (default): L_max = q, D_f = 3 + ln(1-q)/ln(b)."""
     cdef double r, b, q, df
-    _rockgis_bq(V, ekn, m, work)
+    _rockgis_bq(ia, ekn, m, work)
     r = work[0]
     b = work[1]
     q = work[2]
@@ -541,11 +556,11 @@ cdef int law_scale_invariant(double V, double ekn, const MaterialC* m, double v_
     return _fractal_volumes(V, q, df, v_min, out)
 
 
-cdef int law_scale_variant(double V, double ekn, const MaterialC* m, double v_min,
-                           double* work, Buf* out) noexcept nogil:
+cdef int law_scale_variant(double V, double ia, double ekn, const MaterialC* m,
+                           double v_min, double* work, Buf* out) noexcept nogil:
     """Scale-variant option: L_max = q b^s (capped at 1), D_f = 3 + ln(b^s - L_max)/ln(b)."""
     cdef double r, b, q, df, bs, lmax, arg
-    _rockgis_bq(V, ekn, m, work)
+    _rockgis_bq(ia, ekn, m, work)
     r = work[0]
     b = work[1]
     q = work[2]
@@ -649,7 +664,7 @@ def _fragment_volumes(double V, double ekn, dict mat, double v_min):
     if buf_init(&out, sizeof(double), 64) != RC_OK:
         raise MemoryError
     try:
-        rc = LAWS[m.law](V, ekn, &m, v_min, work, &out)
+        rc = LAWS[m.law](V, impact_area(V), ekn, &m, v_min, work, &out)
         if rc != RC_OK:
             raise MemoryError
         vols = np.empty(out.n, dtype=np.float64)
@@ -859,28 +874,28 @@ cdef inline void cell_update(Ctx* c, const Block* b, int64_t cell, double e,
             c.ras.max_h[cell] = h
 
 
-cdef double dda(Ctx* c, const Block* b, double t1, double s_end, int64_t mark,
-                double mass, double erot) noexcept nogil:
+cdef double dda(Ctx* c, const Block* b, double cx, double cy, int64_t col, int64_t row,
+                double t1, double s_end, int64_t mark, double mass, double erot) noexcept nogil:
     """Walk the DEM cells crossed by the step's horizontal segment (a straight line: the
     ballistic path is straight in plan) over s in (0, s_end]; visit each entered cell.
+    ``cx``, ``cy`` (cells) are the block's grid coordinates and ``col``, ``row`` their floors
+    (``Flight``).
     Returns the s at which the block entered a cell outside the grid or over nodata, or 2.0."""
     cdef const Grid* g = &c.grid
     cdef double dx = b.vx * t1 * s_end
     cdef double dy = b.vy * t1 * s_end
-    cdef double cx = (b.x - g.x0) * g.inv_cs
-    cdef double cy = (g.y0 - b.y) * g.inv_cs
     cdef double dcx = dx * g.inv_cs
     cdef double dcy = -dy * g.inv_cs
-    cdef double fcol = ffloor(cx)
-    cdef double frow = ffloor(cy)
-    cdef int64_t col, row, stx, sty, ecol, erow, cell
+    cdef double fcol, frow
+    cdef int64_t stx, sty, ecol, erow, cell
     cdef double tmx, tmy, tdx, tdy, s, t, vz, zz, zg, e
-    ecol = <int64_t> ffloor(cx + dcx)
-    erow = <int64_t> ffloor(cy + dcy)
-    col = <int64_t> fcol
-    row = <int64_t> frow
+    # integer floors: the block is on the grid and moves far less than 2^53 cells
+    ecol = ifloor(cx + dcx)
+    erow = ifloor(cy + dcy)
     if col == ecol and row == erow:
         return 2.0
+    fcol = <double> col
+    frow = <double> row
     if dcx > 0.0:
         stx = 1
         tdx = 1.0 / dcx
@@ -1041,9 +1056,15 @@ cdef int fence_event(Ctx* c, Block* b, int64_t release, int64_t fence, double ma
 cdef struct Flight:
     # What the steps of one fragment's flight share (``fly``'s state); SI units.
     double mass              # kg
+    double ia                # m^2, I_a = 6 V^(2/3) of the fragmentation law (-1: not yet)
     double erot              # J, rotational kinetic energy
     double h0                # m, height above the ground at the start of the step
     double px, py, pz        # m, previous contact point (the rolling friction's distance)
+    # cells, the block's grid coordinates (x - x0)/cs, (y0 - y)/cs, their floors and its
+    # flat cell index (-1 off the grid), set once per position by ``locate``: its slope
+    # tile, the dda walk, the rasters and the impact's material use them
+    double cx, cy
+    int64_t col, row, cell
     double skip_eps          # m, ignore a fence crossing this close to the step start
     double v_ref             # m/s, speed at the first of the current run of small hops
     int64_t small            # consecutive small hops
@@ -1052,6 +1073,20 @@ cdef struct Flight:
     int64_t f_line           # the fence the step ends on
     int keep                 # 1: record the trajectory
     int status               # -1 in flight, else ST_*
+
+
+cdef inline int64_t locate(const Grid* g, Flight* f, double x, double y) noexcept nogil:
+    """Set ``f.cx .. f.cell`` for the block at (x, y) (m); returns ``f.cell`` (as
+    :func:`cell_of`: floor == truncation on the grid, a negative floor is off it)."""
+    f.cx = (x - g.x0) * g.inv_cs
+    f.cy = (g.y0 - y) * g.inv_cs
+    f.col = ifloor(f.cx)
+    f.row = ifloor(f.cy)
+    if f.col < 0 or f.row < 0 or f.col >= g.nx or f.row >= g.ny:
+        f.cell = -1
+    else:
+        f.cell = f.row * g.nx + f.col
+    return f.cell
 
 
 cdef struct Step:
@@ -1065,7 +1100,8 @@ cdef struct Step:
     int fence_hit            # 1: the step ends on fence ``Flight.f_line``
 
 
-cdef inline double step_length(const Ctx* c, const Block* b, double h0) noexcept nogil:
+cdef inline double step_length(const Ctx* c, const Block* b, const Flight* f,
+                               double h0) noexcept nogil:
     """The step (s): dt near the ground, a provably contact-free longer one above it.
 
     With adaptive steps the ground can rise along the path at most ``a`` m/s relative to the
@@ -1076,31 +1112,41 @@ cdef inline double step_length(const Ctx* c, const Block* b, double h0) noexcept
     cdef const Grid* g = &c.grid
     cdef double tau = p.dt
     cdef double vh, hmax, a, tfx, tfy, disc, tsafe
-    cdef const double* tb
+    cdef const double* tb = NULL
     if p.adaptive:
-        vh = sqrt(b.vx * b.vx + b.vy * b.vy)
-        hmax = INFINITY
-        a = g.grad_max * vh - b.vz
         if g.tiles != NULL:
             # directional bound: the ground rises along the path at most max(grad . v_h)
-            tfx = ((b.x - g.x0) * g.inv_cs - 0.5) / g.tile
-            tfy = ((g.y0 - b.y) * g.inv_cs - 0.5) / g.tile
-            if tfx >= 0.0 and tfy >= 0.0 and tfx < g.ntx and tfy < g.nty:
+            tfx = f.cx - 0.5
+            tfy = f.cy - 0.5
+            if g.tile_pow2:                  # x * (1/2^k) == x / 2^k exactly
+                tfx *= g.inv_tile
+                tfy *= g.inv_tile
+            else:
+                tfx /= g.tile_d
+                tfy /= g.tile_d
+            if tfx >= 0.0 and tfy >= 0.0 and tfx < g.ntx_d and tfy < g.nty_d:
                 tb = g.tiles + 4 * ((<int64_t> tfy) * g.ntx + <int64_t> tfx)
-                a = (tb[1] * b.vx if b.vx > 0.0 else tb[0] * b.vx) + \
-                    (tb[3] * b.vy if b.vy > 0.0 else tb[2] * b.vy) - b.vz
-                if vh > 0.0:
-                    hmax = g.tile_reach / vh
+        if tb != NULL:
+            a = (tb[1] * b.vx if b.vx > 0.0 else tb[0] * b.vx) + \
+                (tb[3] * b.vy if b.vy > 0.0 else tb[2] * b.vy) - b.vz
+        else:
+            a = g.grad_max * sqrt(b.vx * b.vx + b.vy * b.vy) - b.vz
         disc = a * a + 2.0 * p.g * h0
         if a >= 0.0:
             tsafe = 2.0 * h0 / (a + sqrt(disc))
         else:
             tsafe = (-a + sqrt(disc)) / p.g
         tsafe *= 0.9
-        if tsafe > hmax:
-            tsafe = hmax
         if tsafe > tau:
-            tau = tsafe if tsafe < p.max_step else p.max_step
+            # the tile's reach caps only a step longer than dt: vh and it are needed only here
+            if tb != NULL:
+                vh = sqrt(b.vx * b.vx + b.vy * b.vy)
+                if vh > 0.0:
+                    hmax = g.tile_reach / vh
+                    if tsafe > hmax:
+                        tsafe = hmax
+            if tsafe > tau:
+                tau = tsafe if tsafe < p.max_step else p.max_step
     if b.t + tau > p.max_time:
         tau = p.max_time - b.t
     return tau
@@ -1189,7 +1235,7 @@ cdef inline int step_advance(Ctx* c, Block* b, Flight* f, Step* s) noexcept nogi
     ``f.status = ST_EXITED`` when the block left the terrain. Returns RC_*."""
     cdef const ParamsC* p = &c.p
     cdef double s_x, tc, zg1, e
-    s_x = dda(c, b, s.tau, s.s_end, f.mark, f.mass, f.erot)
+    s_x = dda(c, b, f.cx, f.cy, f.col, f.row, s.tau, s.s_end, f.mark, f.mass, f.erot)
     if s_x <= s.s_end:
         s.s_end = s_x
         s.fence_hit = 0
@@ -1221,7 +1267,7 @@ cdef inline int step_advance(Ctx* c, Block* b, Flight* f, Step* s) noexcept nogi
         return RC_OK
     f.h0 = s.h1
     e = 0.5 * f.mass * (b.vx * b.vx + b.vy * b.vy + b.vz * b.vz) + f.erot
-    cell_update(c, b, cell_of(&c.grid, b.x, b.y), e, f.h0)
+    cell_update(c, b, locate(&c.grid, f, b.x, b.y), e, f.h0)
     if f.keep:
         return push_tpt(c, b.x, b.y, b.z)
     return RC_OK
@@ -1313,23 +1359,29 @@ cdef inline int64_t bundle_plan(const ParamsC* p, const Block* b, const double* 
     bundle of harmful fragments and over ``dust_budget`` for one of harmless fragments (below
     ``track_volume``): dust, which the QRA never sees, is sampled more coarsely. Returns the
     number of particles that will fly."""
-    cdef int64_t k, pair, slot, npush = 0
+    cdef int64_t k, pair, sub, slot, npush = 0
     cdef double mass, quantum
     memset(plan.members, 0, sizeof(plan.members))
-    memset(plan.seen, 0, sizeof(plan.seen))
-    memset(plan.count, 0, sizeof(plan.count))
-    memset(plan.vol, 0, sizeof(plan.vol))
-    memset(plan.cum, 0, sizeof(plan.cum))
     for k in range(nfr):
         pair = bundle_pair(p, b, fv[k])
         if pair < 0:
             npush += 1
         else:
             plan.members[pair] += 1
+    # Only the sub-bundles of pairs with members are ever read (here and in bundle_take):
+    # clear those, not all NSLOT slots of count, vol and cum (12 KiB per break).
     for pair in range(NPAIR):
         plan.groups[pair] = 1
+        plan.seen[pair] = 0
+        if plan.members[pair] == 0:
+            continue
         if pair % 2 == 1 and plan.members[pair] > 1:
             plan.groups[pair] = min(plan.members[pair], p.harm_split)
+        for sub in range(plan.groups[pair]):
+            slot = NSPLIT * pair + sub
+            plan.count[slot] = 0
+            plan.vol[slot] = 0.0
+            plan.cum[slot] = 0.0
     for k in range(nfr):
         pair = bundle_pair(p, b, fv[k])
         if pair >= 0:
@@ -1337,20 +1389,26 @@ cdef inline int64_t bundle_plan(const ParamsC* p, const Block* b, const double* 
             plan.count[slot] += 1
             plan.vol[slot] += fv[k]
             plan.last[slot] = k
-    memset(plan.seen, 0, sizeof(plan.seen))
-    for slot in range(NSLOT):
-        if plan.count[slot] == 0:
+    # The used slots in increasing order, as a scan of all NSLOT meets them (every sub-bundle
+    # of a pair with members has one: groups <= members).
+    for pair in range(NPAIR):
+        plan.seen[pair] = 0
+        if plan.members[pair] == 0:
             continue
-        mass = b.weight * plan.vol[slot]
-        quantum = p.quantum if (slot // NSPLIT) % 2 == 1 else p.dust_quantum
-        plan.keep[slot] = 1.0
-        if mass < quantum:
-            plan.keep[slot] = mass / quantum
-            if hash_uniform(b.key ^ RR_ROULETTE_SALT, slot) >= plan.keep[slot]:
-                plan.count[slot] = 0             # the roulette ended this bundle
+        quantum = p.quantum if pair % 2 == 1 else p.dust_quantum
+        for sub in range(plan.groups[pair]):
+            slot = NSPLIT * pair + sub
+            if plan.count[slot] == 0:
                 continue
-        npush += 1
-        plan.draw[slot] = hash_uniform(b.key ^ RR_BUNDLE_SALT, slot)
+            mass = b.weight * plan.vol[slot]
+            plan.keep[slot] = 1.0
+            if mass < quantum:
+                plan.keep[slot] = mass / quantum
+                if hash_uniform(b.key ^ RR_ROULETTE_SALT, slot) >= plan.keep[slot]:
+                    plan.count[slot] = 0             # the roulette ended this bundle
+                    continue
+            npush += 1
+            plan.draw[slot] = hash_uniform(b.key ^ RR_BUNDLE_SALT, slot)
     return npush
 
 
@@ -1543,7 +1601,7 @@ cdef inline int impact(Ctx* c, Block* b, Flight* f, int32_t* next_id) noexcept n
         f.status = ST_LIMIT
         return RC_OK
     ground_zn(g, b.x, b.y, nrm)
-    cell = cell_of(g, b.x, b.y)
+    cell = f.cell
     m = c.mats
     if g.mat != NULL and cell >= 0:
         m = c.mats + g.mat[cell]
@@ -1581,7 +1639,10 @@ cdef inline int impact(Ctx* c, Block* b, Flight* f, int32_t* next_id) noexcept n
     f.erot = 0.2 * f.mass * b.radius * b.radius * (b.wx * b.wx + b.wy * b.wy + b.wz * b.wz)
     sp = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
     if p.fragmentation:
-        rc = LAWS[m.law](b.volume, 0.5 * f.mass * vnr * vnr, m, p.v_min, work, &c.fvols)
+        if not (f.ia >= 0.0):
+            f.ia = impact_area(b.volume)     # once per fragment, at its first impact
+        rc = LAWS[m.law](b.volume, f.ia, 0.5 * f.mass * vnr * vnr, m, p.v_min, work,
+                         &c.fvols)
         if rc != RC_OK:
             return rc
         if c.fvols.n >= 2:
@@ -1625,11 +1686,12 @@ cdef int fly(Ctx* c, Block* b, int64_t release, int32_t* next_id) noexcept nogil
     f.f_line = -1
     f.status = -1
     f.mass = p.density * b.volume
+    f.ia = -1.0
     f.erot = 0.2 * f.mass * b.radius * b.radius * (b.wx * b.wx + b.wy * b.wy + b.wz * b.wz)
     c.cnt.fragments += 1
     c.cnt.represented += b.weight
     f.h0 = b.z - ground_z(g, b.x, b.y)
-    cell = cell_of(g, b.x, b.y)
+    cell = locate(g, &f, b.x, b.y)
     if f.keep:
         ti = <int64_t*> buf_push(&c.tidx)
         if ti == NULL:
@@ -1651,7 +1713,7 @@ cdef int fly(Ctx* c, Block* b, int64_t release, int32_t* next_id) noexcept nogil
         if b.t >= p.max_time:
             f.status = ST_LIMIT
             break
-        s.tau = step_length(c, b, f.h0)
+        s.tau = step_length(c, b, &f, f.h0)
         c.cnt.steps += 1
         contact_search(c, b, &s, f.h0)
         fence_search(c, b, &s, &f)
@@ -1807,6 +1869,11 @@ cdef class Engine:
             c.grid.nty = tv.shape[0]
             c.grid.ntx = tv.shape[1]
             c.grid.tile = tile
+            c.grid.ntx_d = <double> c.grid.ntx
+            c.grid.nty_d = <double> c.grid.nty
+            c.grid.tile_d = <double> tile
+            c.grid.inv_tile = 1.0 / <double> tile
+            c.grid.tile_pow2 = tile > 0 and (tile & (tile - 1)) == 0
             c.grid.tile_reach = tile * cs
         cdef const int32_t[:, ::1] mi
         if mat_index is not None:
