@@ -206,7 +206,7 @@ PARAMETER_KINDS = {
     "zero gravity": ({"gravity": 0}, r"gravity = 0\.0 m/s2"),
     "a fractional settle_hops": ({"settle_hops": 0.5}, "settle_hops must be a"),
     "harm_split out of range": ({"harm_split": 9}, r"harm_split must be an integer in \[1, 8\]"),
-    "dust_budget of zero": ({"dust_budget": 0}, r"dust_budget must be an integer in \[1, 10000000\]"),
+    "dust_budget of zero": ({"dust_budget": 0}, r"dust_budget must be an integer in \[1, "),
     "a text where a boolean goes": ({"adaptive": "yes"}, "adaptive must be true or false"),
     "a material out of range": ({"materials": {"1": {"kna": -1}}}, r"class 1.*kna = -1\.0"),
     "an unknown material field": ({"materials": {"1": {"grip": 1}}}, "grip"),

@@ -194,6 +194,11 @@ def test_fragments_flown_one_by_one_are_the_full_simulations():
     assert bounded.stats["fragments"] < full.stats["fragments"] / 3
 
 
+def _within(deposits, low, high):
+    """1 for the deposits of volume in [low, high) m3, else 0."""
+    return (deposits["volume"] >= low) & (deposits["volume"] < high)
+
+
 def test_bounded_runs_agree_with_the_full_simulation_in_expectation():
     t, rel, p, lines = _scene(0.5)
     kw = dict(control_lines=lines, fragmentation=True, seed=21, n_releases=150)
@@ -210,9 +215,9 @@ def test_bounded_runs_agree_with_the_full_simulation_in_expectation():
         ("count >= 1e-3 m3", lambda d: d["weight"] * (d["volume"] >= 1e-3)),
         ("runout x volume", lambda d: d["weight"] * d["volume"] * d["runout"]),
         # the count-weighted block-size distribution, bin by bin: mostly dust
-        ("count < 2e-4 m3", lambda d: d["weight"] * (d["volume"] < 2e-4)),
-        ("count 2e-4-5e-4 m3", lambda d: d["weight"] * ((d["volume"] >= 2e-4) & (d["volume"] < 5e-4))),
-        ("count 5e-4-1e-3 m3", lambda d: d["weight"] * ((d["volume"] >= 5e-4) & (d["volume"] < 1e-3))),
+        ("count < 2e-4 m3", lambda d: d["weight"] * _within(d, 0.0, 2e-4)),
+        ("count 2e-4-5e-4 m3", lambda d: d["weight"] * _within(d, 2e-4, 5e-4)),
+        ("count 5e-4-1e-3 m3", lambda d: d["weight"] * _within(d, 5e-4, 1e-3)),
         ("runout x count", lambda d: d["weight"] * d["runout"]),
     ):
         a, b = per_release(full, values), per_release(bounded, values)
