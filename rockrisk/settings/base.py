@@ -185,9 +185,13 @@ REST_FRAMEWORK = {
     "DEFAULT_SCHEMA_CLASS": "drf_spectacular.openapi.AutoSchema",
     "DEFAULT_PAGINATION_CLASS": None,
 }
-#: Wrong HTTP Basic passwords a client may send per period (s, min, hour, day) before its
-#: Basic attempts are answered 429 without a password check (risk.api.basic_auth).
-ROCKRISK_BASIC_AUTH_FAILURE_RATE = env_str("ROCKRISK_BASIC_AUTH_FAILURE_RATE", "10/min")
+#: Wrong passwords a client may send per period (s, min, hour, day), by HTTP Basic and the
+#: login forms together, before its login attempts are refused without a password check
+#: (risk.core.login_failures). The name before the login forms counted too,
+#: ROCKRISK_BASIC_AUTH_FAILURE_RATE, is still read when the new one is not set.
+ROCKRISK_LOGIN_FAILURE_RATE = env_str(
+    "ROCKRISK_LOGIN_FAILURE_RATE", env_str("ROCKRISK_BASIC_AUTH_FAILURE_RATE", "10/min")
+)
 SPECTACULAR_SETTINGS = {
     "TITLE": "RockRisk API",
     "DESCRIPTION": "Sites, trail sections, fences, scenarios and the fragment-aware QRA.",

@@ -22,7 +22,7 @@ CACHES = {
     }
 }
 # the suite's other wrong-password tests share 127.0.0.1; the throttle's tests set their rate
-ROCKRISK_BASIC_AUTH_FAILURE_RATE = "1000/min"
+ROCKRISK_LOGIN_FAILURE_RATE = "1000/min"
 PASSWORD_HASHERS = ["django.contrib.auth.hashers.MD5PasswordHasher"]
 # a worker process of a test may get a media folder of its own (the multi-host test)
 MEDIA_ROOT = Path(env_str("MEDIA_ROOT", str(BASE_DIR / "var" / "test-media")))  # noqa: F405

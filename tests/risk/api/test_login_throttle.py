@@ -1,8 +1,9 @@
-"""Issue 12, failure 7: wrong HTTP Basic passwords are throttled per client. Each one cost a
-password hash and 20 in a row were all answered; now, past ROCKRISK_BASIC_AUTH_FAILURE_RATE, a
-client's Basic attempts get 429 with Retry-After and no password is checked. The count lives in
-Django's cache, Redis, shared by every web process (a counter per process would multiply the
-rate by the number of gunicorn workers)."""
+"""Issue 12, failure 7: wrong passwords are throttled per client. Each one cost a password
+hash and 20 in a row were all answered; now, past ROCKRISK_LOGIN_FAILURE_RATE, a client's HTTP
+Basic attempts get 429 with Retry-After, its login forms (the admin's, /accounts/login/) a form
+error, and no password is checked. The count lives in Django's cache, Redis, shared by every
+web process (a counter per process would multiply the rate by the number of gunicorn workers),
+and Basic and the forms share it."""
 
 from __future__ import annotations
 
@@ -64,7 +65,7 @@ def test_the_cache_is_redis_shared_by_every_process(settings):
 def test_wrong_passwords_past_the_rate_get_429_without_a_password_check(
     settings, engineer, address, hashes
 ):
-    settings.ROCKRISK_BASIC_AUTH_FAILURE_RATE = "5/min"
+    settings.ROCKRISK_LOGIN_FAILURE_RATE = "5/min"
     client = Client(REMOTE_ADDR=address)
     answers = [
         client.get("/api/sites/", **basic(engineer.username, f"guess {i}")) for i in range(20)
@@ -80,7 +81,7 @@ def test_wrong_passwords_past_the_rate_get_429_without_a_password_check(
 
 
 def test_other_clients_and_sessions_are_not_throttled(settings, engineer, address):
-    settings.ROCKRISK_BASIC_AUTH_FAILURE_RATE = "3/min"
+    settings.ROCKRISK_LOGIN_FAILURE_RATE = "3/min"
     attacker = Client(REMOTE_ADDR=address)
     for i in range(5):
         attacker.get("/api/sites/", **basic(engineer.username, f"guess {i}"))
@@ -92,7 +93,7 @@ def test_other_clients_and_sessions_are_not_throttled(settings, engineer, addres
 
 
 def test_right_passwords_are_not_counted(settings, engineer, address):
-    settings.ROCKRISK_BASIC_AUTH_FAILURE_RATE = "3/min"
+    settings.ROCKRISK_LOGIN_FAILURE_RATE = "3/min"
     client = Client(REMOTE_ADDR=address)
     for _ in range(10):
         assert client.get("/api/sites/", **basic(engineer.username, PASSWORD)).status_code == 200
@@ -100,7 +101,7 @@ def test_right_passwords_are_not_counted(settings, engineer, address):
 
 
 def test_behind_a_proxy_the_client_is_the_forwarded_address(settings, engineer, address):
-    settings.ROCKRISK_BASIC_AUTH_FAILURE_RATE = "2/min"
+    settings.ROCKRISK_LOGIN_FAILURE_RATE = "2/min"
     settings.REST_FRAMEWORK = {**settings.REST_FRAMEWORK, "NUM_PROXIES": 1}
     proxy = "127.0.0.1"
     for i in range(3):
@@ -120,6 +121,55 @@ def test_behind_a_proxy_the_client_is_the_forwarded_address(settings, engineer, 
 def test_a_bad_rate_setting_is_refused(settings, engineer, address, rate):
     from django.core.exceptions import ImproperlyConfigured
 
-    settings.ROCKRISK_BASIC_AUTH_FAILURE_RATE = rate
-    with pytest.raises(ImproperlyConfigured, match="ROCKRISK_BASIC_AUTH_FAILURE_RATE"):
+    settings.ROCKRISK_LOGIN_FAILURE_RATE = rate
+    with pytest.raises(ImproperlyConfigured, match="ROCKRISK_LOGIN_FAILURE_RATE"):
         Client(REMOTE_ADDR=address).get("/api/sites/", **basic(engineer.username, "wrong"))
+
+
+# ---- the login forms ------------------------------------------------------------------------
+def login(client, url, username, password):
+    return client.post(url, {"username": username, "password": password})
+
+
+@pytest.mark.parametrize("url", ["/accounts/login/", "/admin/login/"])
+def test_the_login_forms_refuse_a_guessing_client_before_any_password_check(
+    settings, admin_user, address, hashes, url
+):
+    settings.ROCKRISK_LOGIN_FAILURE_RATE = "4/min"
+    admin_user.set_password(PASSWORD)
+    admin_user.save()
+    client = Client(REMOTE_ADDR=address)
+    answers = [login(client, url, admin_user.username, f"guess {i}") for i in range(10)]
+    assert [r.status_code for r in answers] == [200] * 10  # the form again, no session
+    texts = [r.content.decode() for r in answers]
+    assert all("Too many wrong passwords" not in t for t in texts[:4])
+    assert all("Too many wrong passwords from this address; try again in" in t for t in texts[4:])
+    assert len(hashes) == 4  # the 6 refused attempts checked no password
+    # the right password is refused too while the client is throttled: no session, no hash
+    right = login(client, url, admin_user.username, PASSWORD)
+    assert right.status_code == 200 and "Too many wrong passwords" in right.content.decode()
+    assert "_auth_user_id" not in client.session and len(hashes) == 4
+    # another client logs in
+    other = Client(REMOTE_ADDR="192.0.2.77" if address != "192.0.2.77" else "192.0.2.78")
+    assert login(other, url, admin_user.username, PASSWORD).status_code == 302
+    assert other.session["_auth_user_id"] == str(admin_user.pk)
+
+
+def test_basic_and_the_forms_share_the_count(settings, engineer, address, hashes):
+    settings.ROCKRISK_LOGIN_FAILURE_RATE = "3/min"
+    client = Client(REMOTE_ADDR=address)
+    for i in range(3):
+        answer = client.get("/api/sites/", **basic(engineer.username, f"guess {i}"))
+        assert answer.status_code == 401
+    refused = login(client, "/accounts/login/", engineer.username, PASSWORD)
+    assert "Too many wrong passwords" in refused.content.decode() and len(hashes) == 3
+
+
+def test_the_forms_do_not_count_right_passwords_or_inactive_users(settings, engineer, address):
+    settings.ROCKRISK_LOGIN_FAILURE_RATE = "2/min"
+    client = Client(REMOTE_ADDR=address)
+    for _ in range(5):
+        assert login(client, "/accounts/login/", engineer.username, PASSWORD).status_code == 302
+        client.logout()
+    assert login(client, "/accounts/login/", engineer.username, "wrong").status_code == 200
+    assert login(client, "/accounts/login/", engineer.username, PASSWORD).status_code == 302
