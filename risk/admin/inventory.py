@@ -2,17 +2,23 @@
 
 from __future__ import annotations
 
+import posixpath
 import secrets
+import shutil
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 from django import forms
 from django.conf import settings
 from django.contrib import admin, messages
 from django.core.exceptions import ValidationError
+from django.core.files.storage import FileSystemStorage, storages
 from django.http import Http404, HttpResponse, HttpResponseRedirect
 from django.template.response import TemplateResponse
 from django.urls import path as url_path
 from django.urls import reverse
+from django.utils import timezone
 from django.utils.safestring import mark_safe
 from django.utils.text import slugify
 
@@ -35,15 +41,57 @@ from risk.sites.selectors import active_table_frequencies
 _UPLOAD_SESSION_KEY = "risk-inventory-upload"
 
 
+#: Where uploads wait for their preview: in the default storage, below the scratch folder,
+#: which ``rockrisk.media`` never serves. On one host that is MEDIA_ROOT/tmp/inventory-uploads
+#: (swept with the other scratch files); with the database storage of several hosts it is
+#: rows every web host reads, so the preview and the accept may land on another host than the
+#: upload (swept by :func:`uploads_sweep`). Kept ROCKRISK_UPLOAD_RETENTION_S at most.
+UPLOADS = f"{scratch.SCRATCH}/inventory-uploads"
+
+
 def upload_folder() -> Path:
-    """Where uploads wait for their preview: this instance's own (MEDIA_ROOT/tmp), swept after
-    ROCKRISK_UPLOAD_RETENTION_S, never a folder that other instances share."""
+    """The local folder of the waiting uploads when the default storage is the file system."""
     return scratch.scratch_folder("inventory-uploads")
 
 
 def stored_upload_name(token: str, filename: str) -> str:
     """``<token>-<file name>``, the name shortened to fit the file system (255 bytes)."""
     return scratch.safe_file_name(f"{token}-{scratch.safe_file_name(filename)}")
+
+
+def uploads_sweep(max_age_s: float) -> int:
+    """Remove the waiting uploads older than ``max_age_s`` seconds from a storage that is not
+    the local file system (``risk.core.scratch.scratch_sweep`` sweeps that one). Returns how
+    many were removed."""
+    storage = storages["default"]
+    if isinstance(storage, FileSystemStorage):
+        return 0
+    now = timezone.now()
+    removed = 0
+    for file_name in storage.listdir(UPLOADS)[1]:
+        name = f"{UPLOADS}/{file_name}"
+        try:
+            if (now - storage.get_modified_time(name)).total_seconds() > max_age_s:
+                storage.delete(name)
+                removed += 1
+        except (FileNotFoundError, NotImplementedError):
+            continue
+    return removed
+
+
+@contextmanager
+def local_upload(name: str) -> Iterator[Path]:
+    """A local path with the bytes of the waiting upload ``name`` (for the readers, which take
+    paths): the file itself on the file system storage, else a scratch copy removed on exit."""
+    storage = storages["default"]
+    if isinstance(storage, FileSystemStorage):
+        yield Path(storage.path(name))
+        return
+    with scratch.scratch_directory("inventory-previews") as folder:
+        path = folder / posixpath.basename(name)
+        with storage.open(name, "rb") as source, path.open("wb") as out:
+            shutil.copyfileobj(source, out)
+        yield path
 
 
 class InventoryUploadForm(forms.Form):
@@ -213,6 +261,7 @@ class InventoryAdmin(admin.ModelAdmin):
             token = secrets.token_hex(16)
             filename = scratch.safe_file_name(upload.name)
             scratch.scratch_sweep(settings.ROCKRISK_UPLOAD_RETENTION_S)
+            uploads_sweep(settings.ROCKRISK_UPLOAD_RETENTION_S)
             pending = {
                 "inventory": inventory.pk,
                 "filename": filename,
@@ -222,19 +271,18 @@ class InventoryAdmin(admin.ModelAdmin):
                 "event": data["event"].pk if data.get("event") else None,
                 "law": [data["area_coefficient"], data["area_exponent"]],
             }
-            stored = upload_folder() / stored_upload_name(token, filename)
+            storage = storages["default"]
+            stored = f"{UPLOADS}/{stored_upload_name(token, filename)}"
             try:
-                with stored.open("wb") as out:
-                    for piece in upload.chunks():
-                        out.write(piece)
+                pending["stored"] = stored = storage.save(stored, upload)
                 # a file that cannot be read at all is refused here, on the form, and removed;
                 # a file with bad rows goes on to its preview
                 file_errors = self._preview(inventory, token, pending)[0].file_errors
             except BaseException:
-                stored.unlink(missing_ok=True)
+                storage.delete(stored)
                 raise
             if file_errors:
-                stored.unlink(missing_ok=True)
+                storage.delete(stored)
                 for message in file_errors[:20]:
                     form.add_error("file", f"{filename}: {message}")
             else:
@@ -263,20 +311,23 @@ class InventoryAdmin(admin.ModelAdmin):
         return TemplateResponse(request, "admin/risk/inventory/upload.html", context)
 
     def _preview(self, inventory: Inventory, token: str, upload: dict):
-        named = upload_folder() / stored_upload_name(token, upload["filename"])
-        earlier = named.with_name(f"{token}{upload['suffix']}")  # an upload of an older version
-        if not named.exists() and earlier.exists():
-            earlier.rename(named)
+        """The preview of a waiting upload and its storage name."""
+        storage = storages["default"]
+        named = upload.get("stored") or f"{UPLOADS}/{stored_upload_name(token, upload['filename'])}"
+        earlier = f"{UPLOADS}/{token}{upload['suffix']}"  # an upload of an older version
+        if not storage.exists(named) and storage.exists(earlier):
+            named = earlier
         event = inventory.events.filter(pk=upload["event"]).first() if upload["event"] else None
-        preview = inventory_preview(
-            site=inventory.site,
-            inventory=inventory,
-            path=named,
-            kind=upload["kind"],
-            epsg=upload["epsg"],
-            event=event,
-            area_volume_law=tuple(upload["law"]),
-        )
+        with local_upload(named) as path:
+            preview = inventory_preview(
+                site=inventory.site,
+                inventory=inventory,
+                path=path,
+                kind=upload["kind"],
+                epsg=upload["epsg"],
+                event=event,
+                area_volume_law=tuple(upload["law"]),
+            )
         preview.filename = upload["filename"]
         return preview, named
 
@@ -300,7 +351,7 @@ class InventoryAdmin(admin.ModelAdmin):
                 for message in exc.messages[:20]:
                     self.message_user(request, message, messages.ERROR)
             else:
-                stored.unlink(missing_ok=True)
+                storages["default"].delete(stored)
                 uploads.pop(token, None)
                 request.session[_UPLOAD_SESSION_KEY] = uploads
                 skipped = len(preview.invalid_rows)

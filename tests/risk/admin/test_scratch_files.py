@@ -138,6 +138,64 @@ def test_inventory_uploads_wait_in_the_instances_own_folder(
     assert files_under(media_root / "tmp") == []  # accepted: the upload is removed
 
 
+def test_with_the_database_storage_another_host_previews_and_accepts_the_upload(
+    admin_client, inventory, media_root, system_temp, settings, tmp_path
+):
+    """Several web hosts (ROCKRISK_STORAGE=database): the upload waits as a row every host
+    reads, so the preview and the accept work on a host that never saw the file."""
+    from django.core.files.storage import storages
+
+    from risk.core.models import StoredFile
+
+    settings.STORAGES = {
+        **settings.STORAGES,
+        "default": {"BACKEND": "risk.core.storage.DatabaseStorage"},
+    }
+    response = upload(admin_client, inventory, "events.csv", event_csv("shared"))
+    assert response.status_code == 302
+    waiting = list(StoredFile.objects.values_list("name", flat=True))
+    assert len(waiting) == 1 and waiting[0].startswith("tmp/inventory-uploads/")
+    assert files_under(media_root / "tmp") == []  # nothing waits on this host's disk
+    settings.MEDIA_ROOT = tmp_path / "other-host-media"  # the next requests: another host
+    page = admin_client.get(response["Location"])
+    assert page.status_code == 200 and "shared" in page.content.decode()
+    # never served, not even to a logged-in user
+    assert admin_client.get(f"/media/{waiting[0]}").status_code == 404
+    assert admin_client.post(response["Location"], {"accept": "1"}).status_code == 302
+    assert list(InventoryEvent.objects.values_list("label", flat=True)) == ["shared"]
+    assert not StoredFile.objects.exists()  # accepted: the upload is removed
+    assert files_under(tmp_path / "other-host-media") == []  # its scratch copy too
+    assert storages["default"].listdir("tmp/inventory-uploads") == ([], [])
+
+
+def test_with_the_database_storage_old_waiting_uploads_are_swept(
+    admin_client, inventory, settings
+):
+    import datetime
+
+    from django.core.files.base import ContentFile
+    from django.core.files.storage import storages
+
+    from risk.core.models import StoredFile
+
+    settings.STORAGES = {
+        **settings.STORAGES,
+        "default": {"BACKEND": "risk.core.storage.DatabaseStorage"},
+    }
+    settings.ROCKRISK_UPLOAD_RETENTION_S = 3600
+    storage = storages["default"]
+    for name in ("old", "fresh"):
+        storage.save(f"tmp/inventory-uploads/{name * 8}-{name}.csv", ContentFile(b"label\n"))
+    StoredFile.objects.filter(name__contains="-old").update(
+        modified=StoredFile.objects.get(name__contains="-old").modified
+        - datetime.timedelta(hours=2)
+    )
+    assert upload(admin_client, inventory, "events.csv", event_csv()).status_code == 302
+    names = storage.listdir("tmp/inventory-uploads")[1]
+    assert not any(n.endswith("-old.csv") for n in names)
+    assert any(n.endswith("-fresh.csv") for n in names) and len(names) == 2  # + the new one
+
+
 @pytest.mark.parametrize(
     "name, content, message",
     [
