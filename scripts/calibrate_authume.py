@@ -48,6 +48,9 @@ import yaml
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "scripts"))
+
+from calibration_cli import add_search_arguments, celery_calibration  # noqa: E402
 
 from simulator import authume as A  # noqa: E402
 from simulator import calibration as cal  # noqa: E402
@@ -80,17 +83,7 @@ def parse(argv=None):
     ap.add_argument("--n-lhs", type=int, default=32)
     ap.add_argument("--refine-batches", type=int, default=20)
     ap.add_argument("--population", type=int, default=12)
-    ap.add_argument("--initial-step", type=float, default=0.25)
-    ap.add_argument("--min-step", type=float, default=0.005)
-    ap.add_argument("--sensitivity-points", type=int, default=5)
-    ap.add_argument("--sensitivity-span", type=float, default=0.3)
-    ap.add_argument("--seed", type=int, default=0, help="the search's seed")
-    ap.add_argument(
-        "--celery",
-        action="store_true",
-        help="run through risk.calibration.services: one Celery task per evaluation",
-    )
-    ap.add_argument("--workers", type=int, default=2, help="with --celery: worker processes")
+    add_search_arguments(ap, initial_step=0.25, min_step=0.005, sensitivity_span=0.3)
     ap.add_argument("--settings", default="rockrisk.settings.local", help="with --celery")
     return ap.parse_args(argv)
 
@@ -114,39 +107,18 @@ def _celery(args, scene_dict, target, settings):
     import django
 
     django.setup()
-    from celery_workers import calibration_on_workers
-
-    from risk.calibration import services as calibration
-
-    search = {k: v for k, v in dataclasses.asdict(settings).items() if k != "seed"}
-    search.update(weights=A.RUNOUT_WEIGHTS, combine="sum")
-    run, wall = calibration_on_workers(
+    return celery_calibration(
         args.workers,
         prefix="authume",
+        settings=settings,
+        ranges=RANGES,
+        search=dict(weights=A.RUNOUT_WEIGHTS, combine="sum"),
         name=f"Authume P1 {time.strftime('%Y-%m-%d %H:%M')}",
         target=target.to_json(),
-        parameter_ranges=RANGES,
         scene=scene_dict,
         repetitions=args.repetitions,
         simulation_seed=args.eval_seed,
-        search=search,
-        seed=args.seed,
     )
-    history = calibration.run_history(run)
-    elapsed = [e for e in run.evaluations.values_list("elapsed_s", flat=True) if e is not None]
-    out = dict(
-        best_parameters=run.best_parameters,
-        best_epsilons=run.best_epsilons,
-        best_index=cal.SearchPlan(len(RANGES), settings).best(history)["index"],
-        n_evaluations=run.n_evaluations,
-        wall_time_s=wall,
-        task_seconds=sum(elapsed),
-        history=history,
-        sensitivity=run.sensitivity,
-        ranges=RANGES,
-        run_id=run.pk,
-    )
-    return out, f"{args.workers} Celery workers, run {run.pk}"
 
 
 def main(argv=None) -> int:

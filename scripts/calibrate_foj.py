@@ -40,6 +40,9 @@ import yaml
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "scripts"))
+
+from calibration_cli import add_search_arguments, celery_calibration  # noqa: E402
 
 from simulator import calibration as cal  # noqa: E402
 from simulator.scene import SCENE_DIR, scene_from_dict  # noqa: E402
@@ -118,17 +121,7 @@ def parse(argv=None):
         default=0.0,
         help="weight of the centre-of-gravity error (m) in the objective",
     )
-    ap.add_argument("--initial-step", type=float, default=0.2)
-    ap.add_argument("--min-step", type=float, default=0.0005)
-    ap.add_argument("--sensitivity-points", type=int, default=5)
-    ap.add_argument("--sensitivity-span", type=float, default=0.2)
-    ap.add_argument("--seed", type=int, default=0, help="the search's seed")
-    ap.add_argument(
-        "--celery",
-        action="store_true",
-        help="run through risk.calibration.services: one Celery task per evaluation",
-    )
-    ap.add_argument("--workers", type=int, default=2, help="with --celery: worker processes")
+    add_search_arguments(ap, initial_step=0.2, min_step=0.0005, sensitivity_span=0.2)
     ap.add_argument("--json", help="write the full report (with every evaluation) here")
     ap.add_argument("--svg", help="write the sensitivity plot here")
     ap.add_argument(
@@ -173,44 +166,22 @@ def _in_process(args, scene, target, weights, settings, ranges, references):
 
 def _celery(args, target, weights, settings, ranges, references):
     """The same plan through the application: a CalibrationRun, one task per evaluation."""
-    import dataclasses
-
     os.environ.setdefault("DJANGO_SETTINGS_MODULE", "rockrisk.settings.local")
     import django
 
     django.setup()
-    from celery_workers import calibration_on_workers
-
-    from risk.calibration import services as calibration
-
-    search = {k: v for k, v in dataclasses.asdict(settings).items() if k != "seed"}
-    search.update(weights=weights, combine=args.combine, references=references)
-    run, wall = calibration_on_workers(
+    return celery_calibration(
         args.workers,
         prefix="foj",
+        settings=settings,
+        ranges=ranges,
+        search=dict(weights=weights, combine=args.combine, references=references),
         name=f"Foj validation {time.strftime('%Y-%m-%d %H:%M')}",
         target=target.to_json(),
-        parameter_ranges=ranges,
         scene=foj_scene_dict(),
         repetitions=args.repetitions,
         simulation_seed=args.eval_seed,
-        search=search,
-        seed=args.seed,
     )
-    history = calibration.run_history(run)
-    best_index = cal.SearchPlan(len(ranges), settings).best(history)["index"]
-    out = dict(
-        best_parameters=run.best_parameters,
-        best_epsilons=run.best_epsilons,
-        best_index=best_index,
-        n_evaluations=run.n_evaluations,
-        wall_time_s=wall,
-        history=history,
-        sensitivity=run.sensitivity,
-        ranges=ranges,
-        run_id=run.pk,
-    )
-    return out, f"{args.workers} Celery workers"
 
 
 def main(argv=None) -> int:

@@ -49,11 +49,6 @@ _UPLOAD_SESSION_KEY = "risk-inventory-upload"
 UPLOADS = f"{scratch.SCRATCH}/inventory-uploads"
 
 
-def upload_folder() -> Path:
-    """The local folder of the waiting uploads when the default storage is the file system."""
-    return scratch.scratch_folder("inventory-uploads")
-
-
 def stored_upload_name(token: str, filename: str) -> str:
     """``<token>-<file name>``, the name shortened to fit the file system (255 bytes)."""
     return scratch.safe_file_name(f"{token}-{scratch.safe_file_name(filename)}")

@@ -4,21 +4,31 @@ its login attempts are refused before any password is hashed, the right one incl
 the window moves on. Each check of a password costs about 0.1-1 s of CPU with Django's
 hashers; without a limit a client could also guess for ever.
 
-Used by ``risk.api.basic_auth`` (answers 429 with Retry-After) and ``rockrisk.logins`` (the
-admin's and ``/accounts/login/``'s forms answer with a form error).
+When the cache cannot be reached the count is skipped and logged (fail open): an outage of
+Redis must not lock every user out. Used by ``risk.api.basic_auth`` (answers 429 with
+Retry-After) and ``rockrisk.logins`` (the admin's and ``/accounts/login/``'s forms answer
+with a form error).
 """
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 
 from django.conf import settings
 from django.core.cache import cache
 from django.core.exceptions import ImproperlyConfigured
+from redis.exceptions import RedisError
 from rest_framework.throttling import BaseThrottle
 
 __all__ = ["LoginFailures", "failure_rate"]
+
+logger = logging.getLogger(__name__)
+
+#: What an unreachable cache raises: the count is then skipped (fail open, logged), so that a
+#: Redis outage does not lock everybody out of the admin and the API.
+CACHE_ERRORS = (RedisError, OSError)
 
 #: ROCKRISK_LOGIN_FAILURE_RATE's periods ("10/min"), in seconds.
 PERIODS = {"s": 1, "sec": 1, "m": 60, "min": 60, "h": 3600, "hour": 3600, "d": 86400, "day": 86400}
@@ -52,9 +62,14 @@ class LoginFailures:
         return [t for t in cache.get(self.key, []) if t > now - self.window]
 
     def wait(self) -> int | None:
-        """Seconds until this client may try a password again; None when it may now."""
+        """Seconds until this client may try a password again; None when it may now (also
+        when the cache cannot be reached: logged, the password is checked as without it)."""
         now = time.time()
-        recent = self._recent(now)
+        try:
+            recent = self._recent(now)
+        except CACHE_ERRORS as exc:
+            logger.warning("login failures of %s not checked: no cache (%s)", self.key, exc)
+            return None
         if len(recent) < self.limit:
             return None
         return max(1, math.ceil(recent[-self.limit] + self.window - now))
@@ -63,4 +78,7 @@ class LoginFailures:
         # read-modify-write: two processes at once may each miss the other's failure, which
         # lets a client a failure or two more, never fewer
         now = time.time()
-        cache.set(self.key, [*self._recent(now), now][-self.limit :], self.window)
+        try:
+            cache.set(self.key, [*self._recent(now), now][-self.limit :], self.window)
+        except CACHE_ERRORS as exc:
+            logger.warning("login failure of %s not counted: no cache (%s)", self.key, exc)

@@ -173,3 +173,33 @@ def test_the_forms_do_not_count_right_passwords_or_inactive_users(settings, engi
         client.logout()
     assert login(client, "/accounts/login/", engineer.username, "wrong").status_code == 200
     assert login(client, "/accounts/login/", engineer.username, PASSWORD).status_code == 302
+
+
+def test_with_redis_unreachable_logins_still_work_and_are_not_throttled(
+    settings, admin_user, address, caplog
+):
+    """Fail open: the count lives in Redis, and an outage of it must not lock every user out
+    of the admin and the API (before: a 500 for every login). A real connection to a port
+    nothing listens on, not a mock."""
+    import socket
+
+    with socket.socket() as probe:  # a free port: nothing listens there once closed
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    settings.CACHES = {
+        **settings.CACHES,
+        "default": {**settings.CACHES["default"], "LOCATION": f"redis://127.0.0.1:{port}/0"},
+    }
+    settings.ROCKRISK_LOGIN_FAILURE_RATE = "1/min"
+    admin_user.set_password(PASSWORD)
+    admin_user.save()
+    client = Client(REMOTE_ADDR=address)
+    for url in ("/accounts/login/", "/admin/login/"):
+        assert login(client, url, admin_user.username, "wrong").status_code == 200
+        assert login(client, url, admin_user.username, "wrong again").status_code == 200
+        assert login(client, url, admin_user.username, PASSWORD).status_code == 302
+        client.logout()
+    answer = client.get("/api/sites/", **basic(admin_user.username, PASSWORD))
+    assert answer.status_code == 200
+    assert client.get("/api/sites/", **basic(admin_user.username, "wrong")).status_code == 401
+    assert "not checked: no cache" in caplog.text and "not counted: no cache" in caplog.text

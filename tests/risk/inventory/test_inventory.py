@@ -552,10 +552,10 @@ def test_previews_nobody_accepted_are_swept_on_the_next_upload(admin_client, inv
     import os
     import time
 
-    from risk.admin.inventory import upload_folder
+    from risk.core import scratch
 
     settings.ROCKRISK_UPLOAD_RETENTION_S = 3600
-    folder = upload_folder()
+    folder = scratch.scratch_folder("inventory-uploads")  # where they wait on one host
     fresh = folder / ("1" * 32 + "-fresh.csv")
     old = folder / ("0" * 32 + "-old.csv")
     for path in (old, fresh):
