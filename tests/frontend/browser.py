@@ -15,6 +15,7 @@ from pathlib import Path
 from urllib.parse import urlsplit
 
 import pytest
+from playwright.sync_api import Error as PlaywrightError
 
 ROOT = Path(__file__).resolve().parents[2]
 ARTIFACTS = ROOT / "artifacts"
@@ -156,8 +157,19 @@ def new_page(browser, live_server):
     yield _open
     for context, log in opened:
         log.csp_violations()
+        _leave(log.page)
         context.close()
         log.check()
+
+
+def _leave(page) -> None:
+    """Send a page to about:blank before its context closes: a test that ended mid-navigation
+    (a download, a report still rendering) could otherwise hang ``context.close()``. A page
+    that does not leave within 10 s is closed anyway."""
+    try:
+        page.goto("about:blank", timeout=10_000)
+    except PlaywrightError:
+        pass
 
 
 def screenshot(page, name: str) -> Path:

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 import sim_reference as ref
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from simulator import Material
@@ -75,6 +75,9 @@ def test_degenerate_cases_conserve_volume(kw):
     s=st.one_of(st.none(), st.floats(0.0, 3.0)),
 )
 def test_volume_conserved_over_random_impacts(V, ekn, b1, b2, q1, q2, br, vmin, s):
+    # At most V / vmin fragments: beyond a million the kernel's list and the Python
+    # reference's take gigabytes (V = 6, vmin = 1e-8 made one test process 21 GB).
+    assume(V / vmin <= 1e6)
     m = _m(b1=b1, b2=b2, q1=q1, q2=q2, break_ratio=br, scale_exponent=s)
     vols, work = K._fragment_volumes(V, ekn, m, vmin)
     assert not np.any(np.isnan(work[:5]))
