@@ -101,6 +101,13 @@ QRA_COLUMNS: tuple[TableColumn, ...] = (
         "Its 95 % upper bound (the 1e-4 / 1e-6 /yr lines); the value when not reached",
     ),
     TableColumn(
+        "against_lines",
+        "against the lines",
+        "Section and site rows: where the individual risk's 95 % interval lies against the "
+        "site's stop_rule lower_line and upper_line (negligible, below, between, above, "
+        "straddles; risk.qra.acceptability)",
+    ),
+    TableColumn(
         "lower_bound",
         "lower bound",
         "'lower bound (fragment budget)': a fragment budget biases it low (ADR 0010)",
@@ -173,6 +180,7 @@ def qra_rows(
                     "n_releases": section.get("n_releases"),
                     **_bound_cells(section, "total_risk"),
                     **_quantity_cells(section),
+                    "against_lines": _zone(section),
                     "lower_bound": LOWER_BOUND_TEXT
                     if any(item.get("lower_bound") for item in section["classes"])
                     else "",
@@ -190,6 +198,7 @@ def qra_rows(
                     "ci95_high_per_yr": qra.get("ci_high"),
                     **_bound_cells(qra, "total_risk"),
                     **_quantity_cells(qra),
+                    "against_lines": _zone(qra),
                     "lower_bound": LOWER_BOUND_TEXT if qra.get("lower_bound_classes") else "",
                 }
             )
@@ -209,6 +218,11 @@ def _quantity_cells(entry: Mapping[str, Any]) -> dict[str, Any]:
         cells[f"{quantity}_ci95_high_per_yr"] = entry.get(f"{quantity}_ci_high")
         cells[f"{quantity}_upper95_per_yr"] = entry.get(f"{quantity}_upper_bound")
     return cells
+
+
+def _zone(entry: Mapping[str, Any]) -> str:
+    """The entry's zone against the lines (``risk.qra.acceptability``), "" without one."""
+    return (entry.get("acceptability") or {}).get("zone", "")
 
 
 def risk_shown(entry: Mapping[str, Any], key: str = "total_risk") -> str:

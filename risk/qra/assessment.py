@@ -28,6 +28,7 @@ from risk.core.parameters import (
     stored_reach_settings,
 )
 from risk.qra import engine
+from risk.qra.acceptability import acceptability, lines_of
 from risk.qra.exposure import (
     DEFAULT_TRIPS_PER_YEAR,
     fatal_event_probability,
@@ -66,6 +67,7 @@ __all__ = [
     "lower_bound_classes",
     "qra_header",
     "section_entry",
+    "acceptability_add",
     "site_assessment",
     "stratified_sample",
     "vulnerability_function",
@@ -604,6 +606,15 @@ def section_entry(
     return entry
 
 
+def acceptability_add(entries: list[dict], site: Site) -> None:
+    """Give each entry (a section or site total, its intervals filled) ``acceptability``:
+    where its individual-risk interval lies against the site's lines
+    (``risk.qra.acceptability``)."""
+    lines = lines_of(site.parameters)
+    for entry in entries:
+        entry["acceptability"] = acceptability(entry, lines)
+
+
 def lower_bound_classes(inputs: QraInputs) -> list[str]:
     """Labels of the classes whose numbers are lower bounds: with ``fragment_budget`` K >= 1
     (the site's parameters), the harmful fragments of a block above ``K x harm_volume_m3`` fly
@@ -699,8 +710,10 @@ def site_assessment(
     ``total_risk`` is the sum of the sections' risks (per year), with its 95 % interval
     ``ci_low``/``ci_high`` and bound (``CiBatch``: the joint bootstrap of the batches plus the
     exact bounds of the few-hit classes; None with ``with_ci=False``); ``individual_risk`` and
-    ``expected_fatalities`` likewise (``individual_risk_ci_low``, ...). ``analysis``: a done
-    analysis of the site (default: the latest). Query count: constant (7).
+    ``expected_fatalities`` likewise (``individual_risk_ci_low``, ...). Every section and the
+    total carry ``acceptability``: where that individual-risk interval lies against the site's
+    lines (``risk.qra.acceptability``; ``"unknown"`` with ``with_ci=False``). ``analysis``: a
+    done analysis of the site (default: the latest). Query count: constant (7).
     """
     inputs = QraInputs(site, analysis=analysis)
     inputs.load_reaches([(fragmentation, fences)])
@@ -722,6 +735,7 @@ def site_assessment(
         if site_parts:
             batch.group(total, site_parts)
         batch.run()
+    acceptability_add([*sections, total], inputs.site)
     return {
         **qra_header(inputs),
         "configuration": {"fragmentation": fragmentation, "fences": fences},

@@ -15,6 +15,7 @@ from risk.qra.assessment import (
     CONFIGURATIONS,
     CiBatch,
     QraInputs,
+    acceptability_add,
     qra_header,
     section_entry,
     site_assessment,
@@ -101,6 +102,7 @@ def section_qra(
             )
         )
     batch.run()
+    acceptability_add([entry for _, entry, _ in configurations], site)
     # merged after the run: the run fills the section entries' intervals in place
     configurations = [{**head, **entry, **tail} for head, entry, tail in configurations]
     reductions = {}

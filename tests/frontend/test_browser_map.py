@@ -41,6 +41,9 @@ def panel_numbers(page) -> dict:
             total: Number(document.getElementById("qra-total").dataset.risk),
             individual: Number(document.getElementById("qra-individual").dataset.risk),
             individualLabel: document.getElementById("qra-individual-label").textContent,
+            zone: document.getElementById("qra-acceptability").dataset.zone,
+            zoneText: document.getElementById("qra-acceptability").textContent,
+            zoneLabel: document.getElementById("qra-acceptability-label").textContent,
             rows: [...document.querySelectorAll("#qra-table tbody tr")].map((tr) => {
                 const cell = (field) => tr.querySelector(`[data-field=${field}]`);
                 const value = (field) => Number(cell(field).dataset.value);
@@ -62,6 +65,12 @@ def assert_panel_matches(page, section: dict) -> None:
     # the individual risk of one person is labelled as such, beside the all-visitors total
     assert numbers["individual"] == pytest.approx(section["individual_risk"], rel=1e-12)
     assert numbers["individualLabel"].startswith("Annual individual risk (one person, ")
+    # and where its interval lies against the site's lines, as the QRA reads it
+    read = section["acceptability"]
+    assert numbers["zone"] == read["zone"] and numbers["zoneText"] == read["text"]
+    assert numbers["zoneLabel"].startswith(
+        f"Against the lines {read['lower_line']:.0e} and ".replace("e-0", "e-")
+    )
     assert len(numbers["rows"]) == len(section["classes"]) == len(CLASSES)
     for row, expected in zip(numbers["rows"], section["classes"], strict=True):
         assert row["volume_class"] == expected["volume_class"]

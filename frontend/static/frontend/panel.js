@@ -229,6 +229,7 @@ export function renderSection(section, { configLabel, compare, tripsPerYear = nu
     individualCi.dataset.ciHigh = section.individual_risk_ci_high ?? "";
     individualCi.textContent = intervalText(section, "individual_risk_");
   }
+  showAcceptability(section.acceptability);
   document.getElementById("qra-individual-label").textContent =
     tripsPerYear === null
       ? "Annual individual risk"
@@ -389,4 +390,22 @@ export function renderDeposits(stats, { configLabel } = {}) {
       },
     },
   });
+}
+
+/**
+ * The section's individual-risk interval against the site's lines (the QRA's
+ * ``acceptability``: zone, text, lower_line, upper_line; risk.qra.acceptability).
+ */
+function showAcceptability(acceptability) {
+  const cell = document.getElementById("qra-acceptability");
+  if (!cell) return;
+  const label = document.getElementById("qra-acceptability-label");
+  if (!acceptability) {
+    cell.dataset.zone = "";
+    cell.textContent = "";
+    return;
+  }
+  cell.dataset.zone = acceptability.zone;
+  cell.textContent = acceptability.text;
+  label.textContent = `Against the lines ${formatRisk(acceptability.lower_line, 0)} and ${formatRisk(acceptability.upper_line, 0)} /yr (one person, 95 % CI)`;
 }

@@ -71,6 +71,7 @@ def test_qra_table_csv_has_every_section_configuration_and_class(client, analyse
                 assert float(total["individual_risk_per_yr"]) == pytest.approx(
                     section["individual_risk"], rel=1e-12
                 )
+                assert total["against_lines"] == section["acceptability"]["zone"]
                 for item in section["classes"]:
                     row = next(
                         r

@@ -52,6 +52,12 @@ def test_the_html_report_has_its_sections_tables_and_figures(engineer_client, an
     section = qra.json()["sections"][0]
     assert f"{section['individual_risk']:.2e}" in html
     assert f"{section['expected_fatalities']:.2e}" in html
+    # each section's side of the acceptability lines, as the API reads it
+    assert html.count("Individual risk against the lines 1e-06 and 1e-04 /yr") == 2 * len(
+        analysed.sections
+    )
+    read = section["acceptability"]
+    assert f'<td data-zone="{read["zone"]}">{read["text"]}</td>' in html
 
 
 def test_the_pdf_report_has_pages_and_embedded_figures(engineer_client, analysed):

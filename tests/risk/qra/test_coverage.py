@@ -148,16 +148,19 @@ def _presence(width_m, trips: float = 250.0):
     return np.minimum(1.0, trips * (width + PERSON_M) / (8760.0 * 1000.0 * SPEED_KMH))
 
 
-def test_the_individual_risk_interval_covers_the_true_individual_risk_95_percent():
-    # the individual risk N_i sum_c (w_c / W) q_ic V p(W_c): the same batch machinery as the
-    # risk (``CiBatch`` resamples its series with the risk's draws), another affine law of W
+def _individual_replicates(replicates: int = REPLICATES):
+    """The true individual risk N_i sum_c (w_c / W) q_ic V p(W_c) of the model's section, and
+    per replicate (the shown interval, ``bounded_interval``'s dict with ``individual_risk``
+    keys as ``risk.qra.assessment`` names them; the pooled estimate): the same batch machinery
+    as the risk (``CiBatch`` resamples its series with the risk's draws), another affine law
+    of W."""
     weights, reach, width, frequency = _model()
     share = weights / weights.sum()
     presence = _presence(width)
     total = sum(frequency[k] * float(np.sum(share * reach[k] * presence)) for k in reach)
     batches = {"small": 40, "large": 10}
-    covered, high_misses, estimates = 0, 0, []
-    for r in range(REPLICATES):
+    out = []
+    for r in range(replicates):
         n = BATCH * max(batches.values())
         cells = release_cells(weights, 0, n, batch_size=BATCH, seed=r)
         uniform = np.random.default_rng(r + 10_000).random(n)
@@ -174,11 +177,69 @@ def test_the_individual_risk_interval_covers_the_true_individual_risk_95_percent
             estimate += float(np.mean(risks))
         low, high = segment_bootstrap(series, [[0, 1]], seed=r, largest_release=largest)
         shown = bounded_interval(estimate, facts, low[0], high[0])
-        covered += shown["ci_low"] <= total <= shown["ci_high"]
-        high_misses += total > shown["ci_high"]
-        estimates.append(estimate)
-    estimates = np.array(estimates)
+        entry = {
+            "individual_risk": estimate,
+            "individual_risk_ci_low": shown["ci_low"],
+            "individual_risk_ci_high": shown["ci_high"],
+            "individual_risk_upper_bound": shown["upper_bound"],
+            "bounded": shown["bounded"],
+        }
+        out.append((entry, estimate))
+    return total, out
+
+
+def test_the_individual_risk_interval_covers_the_true_individual_risk_95_percent():
+    total, replicates = _individual_replicates()
+    covered = sum(
+        e["individual_risk_ci_low"] <= total <= e["individual_risk_ci_high"] for e, _ in replicates
+    )
+    high_misses = sum(total > e["individual_risk_ci_high"] for e, _ in replicates)
+    estimates = np.array([estimate for _, estimate in replicates])
     se = estimates.std(ddof=1) / np.sqrt(REPLICATES)
     assert 3 * se < 0.1 * total and abs(estimates.mean() - total) < 3 * se
     assert 0.92 * REPLICATES <= covered <= 0.98 * REPLICATES, covered
     assert high_misses <= 0.025 * REPLICATES, high_misses
+
+
+#: (lower line, upper line) as multiples of the true individual risk, and the zones that are
+#: true there (``risk.qra.acceptability``): every other zone but "straddles" is a wrong claim.
+SIDES = [
+    pytest.param(0.9, 1.1e3, {"between"}, id="just above the lower line"),
+    pytest.param(1.1, 1.1e3, {"below"}, id="just below the lower line"),
+    pytest.param(1e-3, 0.9, {"above"}, id="just above the upper line"),
+    pytest.param(1e-3, 1.1, {"between"}, id="just below the upper line"),
+]
+
+
+@pytest.mark.parametrize(("lower", "upper", "true_zones"), SIDES)
+def test_the_side_of_the_lines_is_claimed_wrongly_at_most_as_often_as_the_interval_misses(
+    lower, upper, true_zones
+):
+    # the truth 10 % from a line: the hardest case that the interval can still decide. A
+    # wrong side needs the interval to miss the truth on that side (2.5 % each, the upper end
+    # safe-sided, ADR 0013), so at most 2.5 % of the replicates + 3 binomial sd
+    from risk.core.rounds import StopRule
+    from risk.qra.acceptability import acceptability
+
+    total, replicates = _individual_replicates()
+    rule = StopRule(lower_line=lower * total, upper_line=upper * total)
+    zones = [acceptability(entry, rule)["zone"] for entry, _ in replicates]
+    wrong = sum(z not in true_zones | {"straddles"} for z in zones)
+    limit = 0.025 * REPLICATES + 3 * np.sqrt(REPLICATES * 0.025 * 0.975)
+    assert wrong <= limit, (wrong, sorted(set(zones)))
+
+
+@pytest.mark.parametrize("factor", [1.5, 3.0])
+def test_the_side_of_lines_clear_of_the_interval_is_decided(factor):
+    # the model's interval is about [0.83, 1.25] x the truth (the upper end safe-sided): lines
+    # a factor of 1.5 or 3 from the truth lie outside it nearly always, and must be decided
+    from risk.core.rounds import StopRule
+    from risk.qra.acceptability import acceptability
+
+    total, replicates = _individual_replicates()
+    rule = StopRule(lower_line=total / factor, upper_line=factor * total)
+    zones = [acceptability(entry, rule)["zone"] for entry, _ in replicates]
+    assert zones.count("between") >= 0.95 * REPLICATES, sorted(set(zones))
+    below = [acceptability(entry, StopRule(lower_line=factor * total, upper_line=1.0))["zone"]
+             for entry, _ in replicates]
+    assert below.count("below") + below.count("negligible") >= 0.95 * REPLICATES

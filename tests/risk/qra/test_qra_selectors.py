@@ -173,3 +173,31 @@ def test_batched_bootstrap_equals_the_engine_bootstrap_per_series():
         )
         assert low[j] == pytest.approx(interval.low, rel=1e-12)
         assert high[j] == pytest.approx(interval.high, rel=1e-12)
+
+
+def test_every_section_and_the_site_are_read_against_the_lines(site):
+    # the QRA's own entries (site and section views): the zone is the one of their
+    # individual-risk interval, against the site's lines
+    from risk.core.rounds import StopRule
+    from risk.qra.acceptability import acceptability
+
+    sections = f.thesis_site(site)
+    f.done_analysis(site, sections)
+    site.parameters = {**(site.parameters or {}), "stop_rule": {"lower_line": 1e-7}}
+    site.save(update_fields=["parameters"])
+    rule = StopRule(lower_line=1e-7)
+    seen = set()
+    for fragmentation, fences in f.THESIS_REACH:
+        qra = selectors.site_qra(site=site, fragmentation=fragmentation, fences=fences)
+        for entry in [*qra["sections"], qra]:
+            read = entry["acceptability"]
+            assert read == acceptability(entry, rule)
+            assert read["lower_line"] == 1e-7 and read["upper_line"] == 1e-4
+            low, high = read["interval"]
+            assert low <= entry["individual_risk"] <= high
+            seen.add(read["zone"])
+        (section,) = sections
+        view = selectors.section_qra(section=section, fragmentation=fragmentation, fences=fences)
+        (configuration,) = view["configurations"]
+        assert configuration["acceptability"] == qra["sections"][0]["acceptability"]
+    assert seen - {"straddles", "unknown"}, seen  # the thesis site is decided somewhere
