@@ -232,6 +232,31 @@ def test_compare_view_layers_and_keyboard(new_page, live_server, analysed):
         assert drawn[sid]["stroke"] == expected[sid]["color"]
     assert float(drawn[str(analysed.sections[0].pk)]["ratio"]) < 1  # the fence helps
 
+    # the sections against the acceptability lines: each path coloured by its zone, as the API
+    # reads it (risk.qra.acceptability), and the legend names every zone
+    page.get_by_label("Individual risk against the lines").check()
+    page.wait_for_selector("path[data-section-id][data-mode='lines']", state="attached")
+    page.wait_for_selector("body[data-loading=false]")
+    zones = page.evaluate(
+        """async () => {
+            const scale = await import("/static/frontend/scale.js");
+            return Object.fromEntries([...document.querySelectorAll("path[data-section-id]")].map(
+                (el) => [el.dataset.sectionId, {zone: el.dataset.zone,
+                    stroke: el.getAttribute("stroke"), expected: scale.zoneColor(el.dataset.zone)}]));
+        }"""
+    )
+    assert set(zones) == set(pairs)
+    for a in without["sections"]:  # the configuration shown: fragmental, without fences
+        drawn_zone = zones[str(a["section_id"])]
+        assert drawn_zone["zone"] == a["acceptability"]["zone"]
+        assert drawn_zone["stroke"] == drawn_zone["expected"] != "#8c8c8c"
+    legend = page.locator("#section-legend").inner_text()
+    assert "against the lines 1e-6 and 1e-4 /yr" in legend
+    for text in ("negligible", "broadly acceptable", "tolerable if ALARP", "intolerable", "undecided"):
+        assert text in legend
+    page.get_by_label("Ratio with / without fences").check()
+    page.wait_for_selector("path[data-section-id][data-mode='ratio-fences']", state="attached")
+
     # fences popup: capacity (kJ) and height (m)
     click_path(page, "path[data-fence-id]")
     popup = page.locator(".leaflet-popup-content")

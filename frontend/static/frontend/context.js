@@ -8,7 +8,8 @@ export const $ = (id) => document.getElementById(id);
 export const state = {
   fences: false,
   fragmentation: true,
-  mode: "risk", // "risk" | "ratio-fragmentation" | "ratio-fences"
+  mode: "risk", // "risk" | "lines" | "ratio-fragmentation" | "ratio-fences"
+  lines: null, // the site's acceptability lines as shown, [lower, upper] (/yr), from the QRA
   qra: new Map(), // "fragmentation=1&fences=0" -> Promise of the QRA response
   deposits: new Map(), // same keys -> Promise of a FeatureCollection
   sectionLayers: new Map(), // section id -> Leaflet path

@@ -12,6 +12,7 @@ import {
   RISK_COLORS,
   RISK_DECADES,
   RISK_THRESHOLDS,
+  ZONE_STYLES,
 } from "./scale.js";
 import {
   areaSymbol,
@@ -24,9 +25,31 @@ import {
   TRAJECTORY_STYLE,
 } from "./symbols.js";
 
+/** The legend of the "lines" mode: one swatch per side of the site's lines. */
+function renderZoneLegend(box) {
+  const lines = state.lines;
+  const title = h(
+    "p",
+    { class: "legend-title" },
+    lines
+      ? `Individual risk (one person, 95 % CI) against the lines ${lines[0]} and ${lines[1]} /yr`
+      : "Individual risk (one person, 95 % CI) against the site's lines"
+  );
+  const notes = h("ul", { class: "legend-notes" });
+  for (const style of ZONE_STYLES) {
+    notes.append(h("li", { dataset: { zone: style.zone } }, h("span", { class: "swatch", "aria-hidden": "true", style: { background: style.color } }), style.label));
+  }
+  notes.append(h("li", { dataset: { zone: "unknown" } }, h("span", { class: "swatch", "aria-hidden": "true", style: { background: NO_RISK_COLOR } }), "unknown: no interval"));
+  box.append(title, notes);
+}
+
 export function renderLegend() {
   const box = $("section-legend");
   box.replaceChildren();
+  if (state.mode === "lines") {
+    renderZoneLegend(box);
+    return;
+  }
   const bar = document.createElement("div");
   bar.className = "legend-bar";
   const ticks = document.createElement("div");

@@ -36,6 +36,7 @@ import {
   ratioColor,
   riskColor,
   riskRatio,
+  zoneColor,
 } from "./scale.js";
 import { closePanel, updatePanel } from "./section-panel.js";
 import { beginLoading, describeError, showMessage, tracked } from "./status.js";
@@ -291,6 +292,8 @@ async function recolour() {
     if (token !== state.recolourToken) return; // a newer switch won
     showMessage("");
     setShownResults(current, state.staleReasons);
+    const read = current.acceptability;
+    state.lines = read ? [formatRisk(read.lower_line, 0), formatRisk(read.upper_line, 0)] : null;
     const byId = sectionsById(current);
     const numerators = compared && sectionsById(compared[0]);
     const denominators = compared && sectionsById(compared[1]);
@@ -300,6 +303,12 @@ async function recolour() {
       if (state.mode === "risk") {
         const text = section && section.bounded ? `< ${formatRisk(section.upper_bound, 1)} /yr (not reached)` : `${formatRisk(risk)} /yr`;
         setSectionAppearance(id, { color: riskColor(risk), risk, text });
+      } else if (state.mode === "lines") {
+        const read = section ? section.acceptability : null;
+        const zone = read ? read.zone : "unknown";
+        setSectionAppearance(id, { color: zoneColor(zone), risk, text: read ? read.text : "no result" });
+        const el = state.sectionLayers.get(id).getElement();
+        if (el) el.dataset.zone = zone;
       } else {
         const num = numerators.get(id);
         const den = denominators.get(id);

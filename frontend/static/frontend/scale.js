@@ -12,6 +12,25 @@ export const RISK_THRESHOLDS = [
 /** Sections no event reaches (risk 0), and missing values. */
 export const NO_RISK_COLOR = "#8c8c8c";
 
+/**
+ * The sides of the acceptability lines (risk.qra.acceptability's zones), safest first: a
+ * section's individual-risk 95 % interval against the site's lines. "straddles": the
+ * interval contains a line (undecided), a hatched-looking purple that no side uses.
+ */
+export const ZONE_STYLES = [
+  { zone: "negligible", color: "#1a9850", label: "negligible: below a tenth of the lower line" },
+  { zone: "below", color: "#a6d96a", label: "broadly acceptable: below the lower line" },
+  { zone: "between", color: "#fdae61", label: "tolerable if ALARP: between the lines" },
+  { zone: "above", color: "#a50026", label: "intolerable: above the upper line" },
+  { zone: "straddles", color: "#7b3294", label: "undecided: the interval contains a line" },
+];
+
+/** The colour of a zone; grey for "unknown" or a missing one. */
+export function zoneColor(zone) {
+  const style = ZONE_STYLES.find((s) => s.zone === zone);
+  return style ? style.color : NO_RISK_COLOR;
+}
+
 /** Ratio of two risks: log10 scale from 0.1 to 10, neutral at 1. A diverging scale whose
  * neutral is a pale yellow, not white (ColorBrewer RdYlBu): a section with an unchanged risk
  * stays visible on the grey hillshade, over the sections' dark casing. */
