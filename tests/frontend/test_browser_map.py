@@ -241,8 +241,10 @@ def test_compare_view_layers_and_keyboard(new_page, live_server, analysed):
         """async () => {
             const scale = await import("/static/frontend/scale.js");
             return Object.fromEntries([...document.querySelectorAll("path[data-section-id]")].map(
-                (el) => [el.dataset.sectionId, {zone: el.dataset.zone,
-                    stroke: el.getAttribute("stroke"), expected: scale.zoneColor(el.dataset.zone)}]));
+                (el) => [el.dataset.sectionId, {
+                    zone: el.dataset.zone, stroke: el.getAttribute("stroke"),
+                    expected: scale.zoneColor(el.dataset.zone),
+                }]));
         }"""
     )
     assert set(zones) == set(pairs)
@@ -252,7 +254,8 @@ def test_compare_view_layers_and_keyboard(new_page, live_server, analysed):
         assert drawn_zone["stroke"] == drawn_zone["expected"] != "#8c8c8c"
     legend = page.locator("#section-legend").inner_text()
     assert "against the lines 1e-6 and 1e-4 /yr" in legend
-    for text in ("negligible", "broadly acceptable", "tolerable if ALARP", "intolerable", "undecided"):
+    zone_texts = ("negligible", "broadly acceptable", "tolerable if ALARP", "intolerable")
+    for text in (*zone_texts, "undecided"):
         assert text in legend
     page.get_by_label("Ratio with / without fences").check()
     page.wait_for_selector("path[data-section-id][data-mode='ratio-fences']", state="attached")
