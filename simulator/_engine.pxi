@@ -88,6 +88,9 @@ cdef class Engine:
         0 <= seed < 2**64, keys every random stream with the release and fragment.
     keep_upto : int
         Trajectories are recorded for releases below this global index.
+    keep_fragments : int
+        ... and for their fragments whose id is below it (ids are given in creation order:
+        the released block is 0); 0: every fragment.
     split : dict or None
         Release-level splitting (docs/adr/0018, :meth:`simulator.Splitting.kernel_dict`):
         ``factor`` (a power of two), ``levels`` (k,) float64 m increasing, ``tan_angle``, ``target``
@@ -103,7 +106,8 @@ cdef class Engine:
         memset(&self.c, 0, sizeof(Ctx))
 
     def __init__(self, *, dict grid, list materials, dict params, dict releases, dict lines,
-                 dict fences, uint64_t seed, int64_t keep_upto, dict split=None):
+                 dict fences, uint64_t seed, int64_t keep_upto, int64_t keep_fragments=0,
+                 dict split=None):
         self._keep = []
         self._set_grid(grid)
         self._set_materials(materials)
@@ -113,6 +117,7 @@ cdef class Engine:
         self._set_releases(releases)
         self.c.seed = seed
         self.c.keep_upto = keep_upto
+        self.c.keep_fragments = keep_fragments
         self._set_rasters()
         self._allocate_buffers()
         self.c.split.wcur = 1.0

@@ -175,7 +175,7 @@ cdef inline int flight_start(Ctx* c, Block* b, int64_t release, Flight* f) noexc
     rr_seed(&c.flight_rng.s0, c.seed, b.key)       # fly never nests: one stream in the context
     f.release = release
     f.mark = release + 1
-    f.keep = release < c.keep_upto
+    f.keep = release < c.keep_upto and (c.keep_fragments <= 0 or b.fragment < c.keep_fragments)
     f.px = b.x
     f.py = b.y
     f.pz = b.z

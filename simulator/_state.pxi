@@ -83,6 +83,7 @@ cdef struct Ctx:
     uint64_t seed
     Rng flight_rng           # the stream of the fragment in flight (see ``fly``)
     int64_t keep_upto        # trajectories kept for releases < keep_upto
+    int64_t keep_fragments   # ... and for fragments (ids) < keep_fragments; <= 0: every one
     SplitC split             # release-level splitting (_splitting.pxi; on = 0: off)
 
 

@@ -73,7 +73,7 @@ def _material_table(terrain: Terrain, params: SimulationParams):
 def simulate(terrain: Terrain, releases: Releases, params: SimulationParams | None = None, *,
              fences=None, control_lines=None, fragmentation: bool = True, seed: int = 0,
              release_start: int = 0, n_releases: int | None = None,
-             keep_trajectories: int = 0, progress=None,
+             keep_trajectories: int = 0, keep_fragments: int = 0, progress=None,
              splitting: Splitting | None = None) -> SimulationResult:
     """Simulate releases ``[release_start, release_start + n_releases)``.
 
@@ -98,6 +98,12 @@ def simulate(terrain: Terrain, releases: Releases, params: SimulationParams | No
     keep_trajectories : int
         Keep the polylines of every fragment of the first ``keep_trajectories`` releases of
         this call (display only).
+    keep_fragments : int
+        With ``keep_trajectories``, keep only the fragments whose id is below this (ids in
+        creation order: the released block is 0, then its first break's fragments); 0 (the
+        default): every fragment. A large fragmental block flies hundreds of thousands of
+        particles a release: their polylines took gigabytes (display only; no other output
+        changes).
     progress : callable(done, total), optional
         Called between kernel chunks.
     splitting : Splitting, optional
@@ -115,7 +121,8 @@ def simulate(terrain: Terrain, releases: Releases, params: SimulationParams | No
         n_releases = len(releases.points)
     fences, control_lines = _check_inputs(
         terrain, releases, params, fences, control_lines, seed=seed,
-        release_start=release_start, n_releases=n_releases, keep_trajectories=keep_trajectories)
+        release_start=release_start, n_releases=n_releases, keep_trajectories=keep_trajectories,
+        keep_fragments=keep_fragments)
     if splitting is not None:
         if not isinstance(splitting, Splitting):
             raise ParameterError(f"splitting must be a Splitting, got "
@@ -125,6 +132,7 @@ def simulate(terrain: Terrain, releases: Releases, params: SimulationParams | No
     engine = _engine(terrain, releases, params, [f for _, f in active], control_lines,
                      fragmentation=fragmentation, seed=int(seed),
                      keep_upto=int(release_start) + int(keep_trajectories),
+                     keep_fragments=int(keep_fragments),
                      split=None if splitting is None else splitting.kernel_dict(
                          len(control_lines)))
     _run(engine, int(release_start), int(n_releases), progress)
@@ -136,7 +144,7 @@ def simulate(terrain: Terrain, releases: Releases, params: SimulationParams | No
 
 
 def _check_inputs(terrain, releases, params, fences, control_lines, *, seed, release_start,
-                  n_releases, keep_trajectories) -> tuple[list, list]:
+                  n_releases, keep_trajectories, keep_fragments=0) -> tuple[list, list]:
     """Raise :class:`ParameterError` (or :class:`TerrainError` for a source point off the
     terrain) naming the first bad argument of :func:`simulate`; return the fences and control
     lines as lists."""
@@ -151,7 +159,7 @@ def _check_inputs(terrain, releases, params, fences, control_lines, *, seed, rel
             0 <= int(seed) < 2**64):
         raise ParameterError(f"seed must be an integer in [0, 2**64), got {seed!r}")
     for name, v in (("release_start", release_start), ("n_releases", n_releases),
-                    ("keep_trajectories", keep_trajectories)):
+                    ("keep_trajectories", keep_trajectories), ("keep_fragments", keep_fragments)):
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
             raise ParameterError(f"{name} must be a non-negative integer, got {v!r}")
     fences = list(fences or [])
@@ -175,11 +183,13 @@ def _check_inputs(terrain, releases, params, fences, control_lines, *, seed, rel
 
 def _engine(terrain: Terrain, releases: Releases, params: SimulationParams, fences,
             control_lines, *, fragmentation: bool, seed: int,
-            keep_upto: int, split: dict | None = None) -> _trajectory.Engine:
+            keep_upto: int, keep_fragments: int = 0,
+            split: dict | None = None) -> _trajectory.Engine:
     """The kernel's engine for one run: the inputs as contiguous arrays and plain dicts.
 
     ``fences`` are the active (enabled) fences only; ``keep_upto`` is the global release index
-    below which trajectories are recorded."""
+    below which trajectories are recorded, ``keep_fragments`` the fragment id below which they
+    are (0: every fragment)."""
     mats, mat_index = _material_table(terrain, params)
     x0, y0 = terrain.origin
     grid = dict(z=np.ascontiguousarray(terrain.elevation, dtype=np.float64),
@@ -194,7 +204,7 @@ def _engine(terrain: Terrain, releases: Releases, params: SimulationParams, fenc
         lines=_lines_dict([c.coords for c in control_lines]),
         fences=_lines_dict([f.coords for f in fences], heights=[f.height for f in fences],
                            capacities=[f.capacity_kj * 1e3 for f in fences]),
-        seed=seed, keep_upto=keep_upto, split=split)
+        seed=seed, keep_upto=keep_upto, keep_fragments=keep_fragments, split=split)
     engine.keep_histograms(ENERGY_BINS.kernel_layout(), HEIGHT_BINS.kernel_layout())
     return engine
 

@@ -50,6 +50,11 @@ TRAJECTORY_SAMPLE_RELEASES = 8
 #: any release's later ones), each thinned to at most TRAJECTORY_MAX_VERTICES vertices, so the
 #: map's trajectory layer stays light.
 TRAJECTORY_MAX_LINES = 60
+#: ... recorded by the kernel only for the fragments whose id is below this (the sample takes
+#: the lowest ids first): a fragmental 300 m3 block flies about 430,000 particles a release on
+#: avaGar, and recording all of them took 1.8 GB for two releases of 150 m3 (a worker of the
+#: first chunk reached 9.4 GiB) for 60 lines.
+TRAJECTORY_KEEP_FRAGMENTS = 4096
 TRAJECTORY_MAX_VERTICES = 120
 
 #: GeoTIFF metadata of a scenario raster kind: its unit and what it is.

@@ -127,6 +127,7 @@ def chunk_run(*, chunk_id: int, worker: str = "") -> str:
                 keep_trajectories=(
                     storage.TRAJECTORY_SAMPLE_RELEASES if chunk.release_start == 0 else 0
                 ),
+                keep_fragments=storage.TRAJECTORY_KEEP_FRAGMENTS,
             )
     except TRANSIENT_ERRORS:
         raise  # the database or the storage: retried by the task

@@ -81,6 +81,32 @@ def test_trajectories_do_not_change_results():
     assert all(tr.shape[1] == 3 and len(tr) >= 1 for tr in b.trajectories)
 
 
+def test_trajectories_of_the_first_fragments_only_are_the_same_polylines():
+    # keep_fragments: the kernel records the fragments with an id below it, and only them;
+    # their polylines are those of the run that kept every fragment, and nothing else moves
+    t, rel, p, lines, fences = _scene()
+    kw = dict(fragmentation=True, seed=5, n_releases=3, keep_trajectories=3)
+    every = simulate(t, rel, p, control_lines=lines, fences=fences, **kw)
+    first = simulate(t, rel, p, control_lines=lines, fences=fences, keep_fragments=4, **kw)
+    _assert_same(every, first)
+    ids_every = [tuple(i) for i in every.trajectory_ids]
+    ids_first = [tuple(i) for i in first.trajectory_ids]
+    assert ids_first == [i for i in ids_every if i[1] < 4]
+    assert 0 < len(ids_first) < len(ids_every)  # the scene breaks blocks: some were left out
+    kept = dict(zip(ids_every, every.trajectories, strict=True))
+    for key, polyline in zip(ids_first, first.trajectories, strict=True):
+        assert polyline.tobytes() == kept[key].tobytes()
+
+
+@pytest.mark.parametrize("bad", [-1, 2.5, True, "4"])
+def test_a_bad_keep_fragments_is_refused(bad):
+    from simulator import ParameterError
+
+    t, rel, p, lines, fences = _scene()
+    with pytest.raises(ParameterError, match="keep_fragments"):
+        simulate(t, rel, p, seed=5, n_releases=1, keep_trajectories=1, keep_fragments=bad)
+
+
 def test_every_block_has_its_own_stream_common_random_numbers():
     """A block's fate does not change the random draws of the other blocks of its release
     (each flies on its own stream): with the first block smaller, so bouncing differently, the
