@@ -105,7 +105,7 @@ QRA_COLUMNS: tuple[TableColumn, ...] = (
         "against the lines",
         "Section and site rows: where the individual risk's 95 % interval lies against the "
         "site's stop_rule lower_line and upper_line (negligible, below, between, above, "
-        "straddles; risk.qra.acceptability)",
+        "straddles, lower bound; risk.qra.acceptability)",
     ),
     TableColumn(
         "lower_bound",

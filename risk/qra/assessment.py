@@ -505,13 +505,19 @@ class CiBatch:
     def run(self) -> None:
         if not self.groups:
             return
-        # one resampling for every quantity: quantity k's parts are at k * len(parts) + j
+        # one resampling for every quantity: quantity k's parts are at k * len(parts) + j;
+        # after the groups, each group's resolved parts alone (their low end: what a claim
+        # read off the low end may use, the unresolved parts adding >= 0; ``unresolved_parts``)
         count = len(self.parts)
         series = [(n, values[q]) for q in QUANTITIES for n, values in self.parts]
+        solved = [
+            [j for j in parts if resolved(self.facts[j][0], self.facts[j][3])]
+            for _, parts in self.groups
+        ]
         groups = [
             [k * count + j for j in parts]
             for k in range(len(QUANTITIES))
-            for _, parts in self.groups
+            for parts in [*(p for _, p in self.groups), *solved]
         ]
         # an unresolved part (few hits, one batch) is bounded by its exact bound instead
         largest = [
@@ -520,6 +526,7 @@ class CiBatch:
             for part, fact in zip(self.largest, self.facts, strict=True)
         ]
         low, high = segment_bootstrap(series, groups, largest_release=largest)
+        width = 2 * len(self.groups)
         for k, quantity in enumerate(QUANTITIES):
             for g, (entry, parts) in enumerate(self.groups):
                 facts = [
@@ -529,15 +536,20 @@ class CiBatch:
                 shown = bounded_interval(
                     _estimate(entry, quantity),
                     facts,
-                    low[k * len(self.groups) + g],
-                    high[k * len(self.groups) + g],
+                    low[k * width + g],
+                    high[k * width + g],
                 )
+                resolved_low = low[k * width + len(self.groups) + g] if solved[g] else 0.0
+                resolved_low = max(0.0, float(resolved_low)) if np.isfinite(resolved_low) else 0.0
                 if quantity == "risk":
                     entry.update(shown)
+                    entry["unresolved_parts"] = len(parts) - len(solved[g])
+                    entry["ci_low_resolved"] = min(resolved_low, shown["ci_low"])
                     continue
                 entry[f"{quantity}_ci_low"] = shown["ci_low"]
                 entry[f"{quantity}_ci_high"] = shown["ci_high"]
                 entry[f"{quantity}_upper_bound"] = shown["upper_bound"]
+                entry[f"{quantity}_ci_low_resolved"] = min(resolved_low, shown["ci_low"])
 
 
 def section_entry(
@@ -597,6 +609,11 @@ def section_entry(
         "individual_risk": result.individual_risk,
         "expected_fatalities": engine.expected_fatalities([ci for _, ci, _ in rows], section),
         "classes": classes,
+        # a class's scenario stopped by the decision rule: its numbers are conditional on
+        # stopping there (ADR 0017 point 8), and so is every reading of the sum
+        "conditional_on_stopping": any(
+            reach is not None and stopped_on_decision(reach.scenario) for _, _, reach in rows
+        ),
     }
     if batch is not None and section_parts:
         # the classes share their batch indices (the same releases): one joint resampling
@@ -606,12 +623,20 @@ def section_entry(
     return entry
 
 
+def stopped_on_decision(scenario) -> bool:
+    """Whether the decision rule stopped ``scenario`` (its stored verdicts say so)."""
+    return any(v.get("conditional_on_stopping") for v in (scenario.verdicts or []))
+
+
 def acceptability_add(entries: list[dict], site: Site) -> None:
     """Give each entry (a section or site total, its intervals filled) ``acceptability``:
     where its individual-risk interval lies against the site's lines
-    (``risk.qra.acceptability``)."""
+    (``risk.qra.acceptability``). A section entry's ``lower_bound`` (a class a fragment
+    budget biases low) is filled from its classes, the site total's from every section."""
     lines = lines_of(site.parameters)
     for entry in entries:
+        if "classes" in entry:
+            entry["lower_bound"] = any(c.get("lower_bound") for c in entry["classes"])
         entry["acceptability"] = acceptability(entry, lines)
 
 
@@ -735,6 +760,9 @@ def site_assessment(
         if site_parts:
             batch.group(total, site_parts)
         batch.run()
+    total["lower_bound"] = any(s["classes"] and any(c["lower_bound"] for c in s["classes"])
+                               for s in sections)
+    total["conditional_on_stopping"] = any(s["conditional_on_stopping"] for s in sections)
     acceptability_add([*sections, total], inputs.site)
     return {
         **qra_header(inputs),

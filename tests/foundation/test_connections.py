@@ -4,16 +4,14 @@ PostgreSQL's 100. Connections are closed after each request unless DATABASE_CONN
 otherwise (gunicorn: workers x threads long-lived connections, docs/deployment.md); every reused
 connection is checked first (CONN_HEALTH_CHECKS)."""
 
-import json
 import os
 import secrets
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
 from rockrisk.settings.env import database_from_url
+from tests.foundation.subprocess_settings import settings_in_subprocess
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -26,16 +24,11 @@ def _database_settings(module: str, **env) -> dict:
         ALLOWED_HOSTS="rockrisk.example.org",
         **env,
     )
-    code = (
-        "import json, django; from django.conf import settings; django.setup(); "
-        "d = settings.DATABASES['default']; "
-        "print(json.dumps({k: d[k] for k in ('CONN_MAX_AGE', 'CONN_HEALTH_CHECKS', 'NAME')}))"
+    return settings_in_subprocess(
+        "{k: settings.DATABASES['default'][k] "
+        "for k in ('CONN_MAX_AGE', 'CONN_HEALTH_CHECKS', 'NAME')}",
+        clean,
     )
-    result = subprocess.run(
-        [sys.executable, "-c", code], cwd=ROOT, env=clean, capture_output=True, text=True
-    )
-    assert result.returncode == 0, result.stderr
-    return json.loads(result.stdout.strip().splitlines()[-1])
 
 
 @pytest.mark.parametrize(

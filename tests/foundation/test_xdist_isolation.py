@@ -5,15 +5,12 @@ processes its tests start (Celery workers, beat, gunicorn) use the same ones."""
 
 from __future__ import annotations
 
-import json
-import subprocess
-import sys
-
 import pytest
 from django.core.exceptions import ImproperlyConfigured
 
 from rockrisk.settings.env import per_test_worker, redis_database_shifted
-from tests.conftest import ROOT, XDIST_WORKER
+from tests.conftest import XDIST_WORKER
+from tests.foundation.subprocess_settings import settings_in_subprocess
 
 URLS = ("CELERY_BROKER_URL", "CELERY_RESULT_BACKEND", "ROCKRISK_CACHE_URL")
 
@@ -79,17 +76,13 @@ def test_this_process_and_its_workers_use_this_workers_database_redis_and_media(
     assert celery_app.conf.result_backend == settings.CELERY_RESULT_BACKEND
     with celery_app.connection_for_write() as conn:
         assert conn.default_channel.client.connection_pool.connection_kwargs["db"] == redis_db
-    code = (
-        "import json; from django.conf import settings; "
-        "print(json.dumps([settings.DATABASES['default']['NAME'], settings.CELERY_BROKER_URL, "
+    seen = settings_in_subprocess(
+        "[settings.DATABASES['default']['NAME'], settings.CELERY_BROKER_URL, "
         "settings.CELERY_RESULT_BACKEND, settings.CACHES['default']['LOCATION'], "
-        "str(settings.MEDIA_ROOT)]))"
+        "str(settings.MEDIA_ROOT)]",
+        worker_env,
     )
-    out = subprocess.run(
-        [sys.executable, "-c", code], cwd=ROOT, env=worker_env, capture_output=True, text=True
-    )
-    assert out.returncode == 0, out.stderr
-    assert json.loads(out.stdout.strip().splitlines()[-1]) == [
+    assert seen == [
         database,
         settings.CELERY_BROKER_URL,
         settings.CELERY_RESULT_BACKEND,

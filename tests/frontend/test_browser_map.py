@@ -202,6 +202,35 @@ def test_clicking_a_section_opens_its_table_and_charts(new_page, live_server, an
     assert page.locator("#panel-title").inner_text() == section_a.name
 
 
+def assert_zones_drawn(page, qra: dict) -> None:
+    """The "lines" colour mode: each path coloured by its zone as the API reads it
+    (``risk.qra.acceptability``) for the configuration shown, and the legend names every
+    zone."""
+    page.get_by_label("Individual risk against the lines").check()
+    page.wait_for_selector("path[data-section-id][data-mode='lines']", state="attached")
+    page.wait_for_selector("body[data-loading=false]")
+    zones = page.evaluate(
+        """async () => {
+            const scale = await import("/static/frontend/scale.js");
+            return Object.fromEntries([...document.querySelectorAll("path[data-section-id]")].map(
+                (el) => [el.dataset.sectionId, {
+                    zone: el.dataset.zone, stroke: el.getAttribute("stroke"),
+                    expected: scale.zoneColor(el.dataset.zone),
+                }]));
+        }"""
+    )
+    assert set(zones) == {str(a["section_id"]) for a in qra["sections"]}
+    for a in qra["sections"]:
+        drawn_zone = zones[str(a["section_id"])]
+        assert drawn_zone["zone"] == a["acceptability"]["zone"]
+        assert drawn_zone["stroke"] == drawn_zone["expected"] != "#8c8c8c"
+    legend = page.locator("#section-legend").inner_text()
+    assert "against the lines 1e-6 and 1e-4 /yr, per section" in legend
+    zone_texts = ("negligible", "broadly acceptable", "tolerable if ALARP", "intolerable")
+    for text in (*zone_texts, "undecided", "lower bound"):
+        assert text in legend
+
+
 def test_compare_view_layers_and_keyboard(new_page, live_server, analysed):
     page, _log = new_page()
     open_map(page, live_server, analysed.site)
@@ -232,31 +261,8 @@ def test_compare_view_layers_and_keyboard(new_page, live_server, analysed):
         assert drawn[sid]["stroke"] == expected[sid]["color"]
     assert float(drawn[str(analysed.sections[0].pk)]["ratio"]) < 1  # the fence helps
 
-    # the sections against the acceptability lines: each path coloured by its zone, as the API
-    # reads it (risk.qra.acceptability), and the legend names every zone
-    page.get_by_label("Individual risk against the lines").check()
-    page.wait_for_selector("path[data-section-id][data-mode='lines']", state="attached")
-    page.wait_for_selector("body[data-loading=false]")
-    zones = page.evaluate(
-        """async () => {
-            const scale = await import("/static/frontend/scale.js");
-            return Object.fromEntries([...document.querySelectorAll("path[data-section-id]")].map(
-                (el) => [el.dataset.sectionId, {
-                    zone: el.dataset.zone, stroke: el.getAttribute("stroke"),
-                    expected: scale.zoneColor(el.dataset.zone),
-                }]));
-        }"""
-    )
-    assert set(zones) == set(pairs)
-    for a in without["sections"]:  # the configuration shown: fragmental, without fences
-        drawn_zone = zones[str(a["section_id"])]
-        assert drawn_zone["zone"] == a["acceptability"]["zone"]
-        assert drawn_zone["stroke"] == drawn_zone["expected"] != "#8c8c8c"
-    legend = page.locator("#section-legend").inner_text()
-    assert "against the lines 1e-6 and 1e-4 /yr" in legend
-    zone_texts = ("negligible", "broadly acceptable", "tolerable if ALARP", "intolerable")
-    for text in (*zone_texts, "undecided"):
-        assert text in legend
+    # the sections against the acceptability lines, then back to the ratio view
+    assert_zones_drawn(page, without)
     page.get_by_label("Ratio with / without fences").check()
     page.wait_for_selector("path[data-section-id][data-mode='ratio-fences']", state="attached")
 

@@ -32,8 +32,8 @@ function renderZoneLegend(box) {
     "p",
     { class: "legend-title" },
     lines
-      ? `Individual risk (one person, 95 % CI) against the lines ${lines[0]} and ${lines[1]} /yr`
-      : "Individual risk (one person, 95 % CI) against the site's lines"
+      ? `Individual risk (one person, 95 % CI) against the lines ${lines[0]} and ${lines[1]} /yr, per section; simulation uncertainty only (inputs as given)`
+      : "Individual risk (one person, 95 % CI) against the site's lines, per section; simulation uncertainty only (inputs as given)"
   );
   const notes = h("ul", { class: "legend-notes" });
   for (const style of ZONE_STYLES) {

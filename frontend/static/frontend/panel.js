@@ -407,5 +407,9 @@ function showAcceptability(acceptability) {
   }
   cell.dataset.zone = acceptability.zone;
   cell.textContent = acceptability.text;
-  label.textContent = `Against the lines ${formatRisk(acceptability.lower_line, 0)} and ${formatRisk(acceptability.upper_line, 0)} /yr (one person, 95 % CI)`;
+  label.textContent = `Against the lines ${formatRisk(acceptability.lower_line, 0)} and ${formatRisk(acceptability.upper_line, 0)} /yr (one person, 95 % CI; simulation uncertainty only)`;
+  cell.title =
+    acceptability.level === null || acceptability.level === undefined
+      ? ""
+      : `right with at least ${Math.round(acceptability.level * 1000) / 10} % (the interval's miss, and the exact bounds of ${acceptability.unresolved_parts} class(es) seen fewer than 10 times)`;
 }

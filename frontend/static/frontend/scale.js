@@ -23,6 +23,7 @@ export const ZONE_STYLES = [
   { zone: "between", color: "#fdae61", label: "tolerable if ALARP: between the lines" },
   { zone: "above", color: "#a50026", label: "intolerable: above the upper line" },
   { zone: "straddles", color: "#7b3294", label: "undecided: the interval contains a line" },
+  { zone: "lower bound", color: "#4d4d4d", label: "not read: a class's numbers are a lower bound (fragment budget)" },
 ];
 
 /** The colour of a zone; grey for "unknown" or a missing one. */

@@ -94,3 +94,68 @@ def test_bad_lines_are_refused_with_a_clear_error(stop_rule):
 
 def test_every_zone_has_its_text():
     assert set(ZONE_TEXT) == set(ZONES)
+
+
+@pytest.mark.parametrize(
+    ("low", "high", "zone"),
+    [
+        (0.0, 1e-7, "below"),  # high = lower / 10: not strictly below a tenth
+        (0.0, 1e-6, "straddles"),  # high on the lower line
+        (1e-4, 2e-4, "straddles"),  # low on the upper line
+        (1e-6, 5e-6, "straddles"),  # low on the lower line
+    ],
+)
+def test_an_end_on_a_line_decides_nothing(low, high, zone):
+    assert acceptability(_entry(low, high), RULE)["zone"] == zone
+
+
+def test_a_bound_below_a_tenth_of_the_lower_line_is_negligible():
+    out = acceptability(_entry(None, None, bounded=True, bound=5e-8), RULE)
+    assert out["zone"] == "negligible" and out["level"] == pytest.approx(0.975)
+
+
+def test_a_missing_end_is_unknown():
+    assert acceptability(_entry(None, 5e-7), RULE)["zone"] == "unknown"
+    assert acceptability(_entry(1e-7, None), RULE)["zone"] == "unknown"
+
+
+def test_the_low_end_claims_read_the_resolved_classes_alone():
+    # the few-hit classes add >= 0 but are not trusted to lift the low end: "above" and
+    # the low side of "between" read the resolved classes' low end
+    entry = {**_entry(2e-4, 5e-4), "individual_risk_ci_low_resolved": 5e-5}
+    assert acceptability(entry, RULE)["zone"] == "straddles"
+    entry = {**_entry(2e-6, 5e-5), "individual_risk_ci_low_resolved": 5e-7}
+    assert acceptability(entry, RULE)["zone"] == "straddles"
+    entry = {**_entry(2e-4, 5e-4), "individual_risk_ci_low_resolved": 1.5e-4}
+    assert acceptability(entry, RULE)["zone"] == "above"
+
+
+@pytest.mark.parametrize(("unresolved", "level"), [(0, 0.975), (1, 0.925), (3, 0.825)])
+def test_the_level_of_a_high_end_claim_pays_for_each_few_hit_class(unresolved, level):
+    entry = {**_entry(1e-8, 5e-7), "unresolved_parts": unresolved}
+    out = acceptability(entry, RULE)
+    assert out["zone"] == "below" and out["level"] == pytest.approx(level)
+    assert out["unresolved_parts"] == unresolved
+    # a low-end claim does not: the resolved classes' low end alone
+    above = {**_entry(2e-4, 5e-4), "unresolved_parts": unresolved}
+    assert acceptability(above, RULE)["level"] == pytest.approx(0.975)
+    # no claim, no level
+    assert acceptability({**_entry(5e-7, 2e-6), "unresolved_parts": unresolved}, RULE)[
+        "level"
+    ] is None
+
+
+def test_a_lower_bound_is_read_only_from_its_low_end():
+    entry = {**_entry(1e-8, 5e-7), "lower_bound": True}
+    out = acceptability(entry, RULE)
+    assert out["zone"] == "lower bound" and out["level"] is None
+    assert "lower bound" in out["text"]
+    assert acceptability({**_entry(2e-4, 5e-4), "lower_bound": True}, RULE)["zone"] == "above"
+
+
+def test_a_reading_after_a_decision_stop_says_so():
+    out = acceptability({**_entry(1e-8, 5e-7), "conditional_on_stopping": True}, RULE)
+    assert out["zone"] == "below" and out["conditional_on_stopping"] is True
+    assert "after a stop by the decision rule" in out["text"]
+    plain = acceptability(_entry(1e-8, 5e-7), RULE)
+    assert plain["conditional_on_stopping"] is False and plain["text"] == ZONE_TEXT["below"]

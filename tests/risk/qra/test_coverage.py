@@ -203,11 +203,14 @@ def test_the_individual_risk_interval_covers_the_true_individual_risk_95_percent
 
 #: (lower line, upper line) as multiples of the true individual risk, and the zones that are
 #: true there (``risk.qra.acceptability``): every other zone but "straddles" is a wrong claim.
+#: A line 0.1 % from the truth: a wrong side is then as likely as the interval's miss on that
+#: side, the hardest case (with the line 10 % away the interval, about [0.83, 1.25] x the
+#: truth here, never missed by that much and a reading biased 10 % inward passed).
 SIDES = [
-    pytest.param(0.9, 1.1e3, {"between"}, id="just above the lower line"),
-    pytest.param(1.1, 1.1e3, {"below"}, id="just below the lower line"),
-    pytest.param(1e-3, 0.9, {"above"}, id="just above the upper line"),
-    pytest.param(1e-3, 1.1, {"between"}, id="just below the upper line"),
+    pytest.param(0.999, 1e3, {"between"}, id="truth just above the lower line"),
+    pytest.param(1.001, 1e3, {"below"}, id="truth just below the lower line"),
+    pytest.param(1e-3, 0.999, {"above"}, id="truth just above the upper line"),
+    pytest.param(1e-3, 1.001, {"between"}, id="truth just below the upper line"),
 ]
 
 
@@ -215,18 +218,25 @@ SIDES = [
 def test_the_side_of_the_lines_is_claimed_wrongly_at_most_as_often_as_the_interval_misses(
     lower, upper, true_zones
 ):
-    # the truth 10 % from a line: the hardest case that the interval can still decide. A
-    # wrong side needs the interval to miss the truth on that side (2.5 % each, the upper end
-    # safe-sided, ADR 0013), so at most 2.5 % of the replicates + 3 binomial sd
+    # a wrong side needs the interval to miss the truth on that side (2.5 % each, the upper
+    # end safe-sided, ADR 0013): checked replicate by replicate, and the rate at most 2.5 %
+    # + 3 binomial sd
     from risk.core.rounds import StopRule
     from risk.qra.acceptability import acceptability
 
     total, replicates = _individual_replicates()
     rule = StopRule(lower_line=lower * total, upper_line=upper * total)
-    zones = [acceptability(entry, rule)["zone"] for entry, _ in replicates]
-    wrong = sum(z not in true_zones | {"straddles"} for z in zones)
+    wrong = 0
+    for entry, _ in replicates:
+        read = acceptability(entry, rule)
+        if read["zone"] in true_zones | {"straddles"}:
+            continue
+        wrong += 1
+        low, high = read["interval"]
+        # the claim's side: below a line off the high end, above one off the low end
+        assert high < total or low > total, (read, total)
     limit = 0.025 * REPLICATES + 3 * np.sqrt(REPLICATES * 0.025 * 0.975)
-    assert wrong <= limit, (wrong, sorted(set(zones)))
+    assert wrong <= limit, wrong
 
 
 @pytest.mark.parametrize("factor", [1.5, 3.0])

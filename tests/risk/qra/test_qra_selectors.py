@@ -178,23 +178,34 @@ def test_batched_bootstrap_equals_the_engine_bootstrap_per_series():
 def test_every_section_and_the_site_are_read_against_the_lines(site):
     # the QRA's own entries (site and section views): the zone is the one of their
     # individual-risk interval, against the site's lines
-    from risk.core.rounds import StopRule
-    from risk.qra.acceptability import acceptability
-
     sections = f.thesis_site(site)
     f.done_analysis(site, sections)
     site.parameters = {**(site.parameters or {}), "stop_rule": {"lower_line": 1e-7}}
     site.save(update_fields=["parameters"])
-    rule = StopRule(lower_line=1e-7)
     seen = set()
     for fragmentation, fences in f.THESIS_REACH:
         qra = selectors.site_qra(site=site, fragmentation=fragmentation, fences=fences)
         for entry in [*qra["sections"], qra]:
             read = entry["acceptability"]
-            assert read == acceptability(entry, rule)
             assert read["lower_line"] == 1e-7 and read["upper_line"] == 1e-4
             low, high = read["interval"]
-            assert low <= entry["individual_risk"] <= high
+            # the interval read is the entry's own (its resolved low end, its high end)
+            assert high == entry["individual_risk_ci_high"]
+            assert low == entry["individual_risk_ci_low_resolved"] <= entry["individual_risk"]
+            assert entry["individual_risk_ci_low_resolved"] <= entry["individual_risk_ci_low"]
+            # and the zone follows from it, written out here
+            if high < 1e-8:
+                expected = "negligible"
+            elif high < 1e-7:
+                expected = "below"
+            elif low > 1e-4:
+                expected = "above"
+            elif low > 1e-7 and high < 1e-4:
+                expected = "between"
+            else:
+                expected = "straddles"
+            assert read["zone"] == expected, (read, entry["name"] if "name" in entry else "site")
+            assert read["unresolved_parts"] == entry["unresolved_parts"]
             seen.add(read["zone"])
         (section,) = sections
         view = selectors.section_qra(section=section, fragmentation=fragmentation, fences=fences)
