@@ -92,7 +92,8 @@ def _authume(args) -> int:
     r = authume_report(data, events=args.events, seed=args.seed, mapping=args.mapping,
                        density=args.density, out=args.out, figures=not args.no_figures,
                        progress=Progress("Authume", True if args.progress else None),
-                       calibrated=args.calibrated)
+                       calibrated=args.calibrated, shape=args.shape,
+                       rest_stop=args.rest_stop)
     print(format_report(r))
     return 0
 
@@ -102,6 +103,8 @@ def _authume_calibrate(args, data_dir) -> int:
     from simulator.authume import load_authume
 
     ranges = dict(ac.CALIBRATION_RANGES)
+    if args.shape:
+        ranges = ac.shape_ranges(ranges)
     for text in args.range or []:
         name, rng = ac.parse_range(text)
         ranges[name] = rng
@@ -111,7 +114,8 @@ def _authume_calibrate(args, data_dir) -> int:
         load_authume(data_dir), data_dir, args.out, holdout=args.holdout, events=args.events,
         seed=args.seed, figures=not args.no_figures, ranges=ranges, search=search,
         repetitions=args.repetitions, eval_seed=args.eval_seed, objective=args.objective,
-        mapping=args.mapping, density=args.density)
+        mapping=args.mapping, density=args.density, shape=args.shape,
+        rest_stop=args.rest_stop)
     print(ac.format_calibration(result))
     return 0
 
@@ -178,6 +182,12 @@ def main(argv=None) -> int:
                                         "report_calibrated.* and *_calibrated.png")
     a.add_argument("--no-figures", action="store_true")
     a.add_argument("--progress", action="store_true")
+    a.add_argument("--shape", action="store_true",
+                   help="each block's own lever scale (L1/2)/R for the off-centre law, "
+                        "times the material's lever_share (docs/adr/0021; off by default)")
+    a.add_argument("--rest-stop", action="store_true",
+                   help="below the stop speed a block stops only where the slope is not "
+                        "steeper than its rolling-resistance angle (docs/adr/0021; off)")
     _authume_arguments(a)
     a.set_defaults(func=_authume)
     args = ap.parse_args(argv)

@@ -57,6 +57,7 @@ cdef MaterialC material_from_dict(dict d) except *:
     m.rg10 = d.get("rg10", 0.0)
     m.deviation = d.get("deviation", 0.0)
     m.eccentricity = d.get("eccentricity", 0.0)
+    m.lever_share = d.get("lever_share", 1.0)
     return m
 
 
@@ -231,6 +232,13 @@ cdef class Engine:
         c.n_sources = sources.shape[0]
         c.volumes = &volumes[0]
         c.n_volumes = volumes.shape[0]
+        c.levers = NULL
+        levers = releases.get("levers")
+        if levers is not None:
+            levers = np.ascontiguousarray(levers, dtype=np.float64)
+            if levers.shape[0] != c.n_volumes:
+                raise ValueError("releases: one lever scale per block volume")
+            self._set_levers(levers)
         c.release_height = releases["height"]
         c.jitter = releases["jitter"]
         c.speed_jitter = releases["speed_jitter"]
@@ -238,6 +246,11 @@ cdef class Engine:
         for k in range(3):
             c.velocity[k] = releases["velocity"][k]
             c.spin[k] = releases["spin"][k]
+
+    cdef _set_levers(self, object levers):
+        cdef const double[::1] lv = levers
+        self._keep.append(levers)
+        self.c.levers = &lv[0]
 
     cdef _set_rasters(self):
         shape = (self.c.grid.ny, self.c.grid.nx)

@@ -22,13 +22,84 @@ cdef int push_deposit(Ctx* c, const Block* b, int64_t release, int status) noexc
     return split_tag(c, &c.split.deposit_world, b.world)
 
 
-cdef inline void settle_check(const Ctx* c, Flight* f, const double* v, const double* nrm,
-                              double sp) noexcept nogil:
+cdef inline int can_rest(const double* nrm, double mu) noexcept nogil:
+    """1 when a block whose rolling resistance is ``mu`` (-, ``mu_r`` of
+    :func:`rolling_factor`: ``tan(phi_r)``) can rest on ground of true unit normal ``nrm``
+    (IN, 3): ``tan(beta) <= mu`` with ``cos(beta) = n_z``, that is
+    ``sqrt(n_x^2 + n_y^2) <= mu n_z`` (no division). ADR 0006: on a plane of slope beta a
+    rolling block decelerates where ``tan(beta) < mu_r`` and accelerates where it is steeper;
+    at rest, the resisting couple ``mu_r m g cos(beta) R`` holds the downslope pull
+    ``m g sin(beta)`` exactly up to that angle (docs/adr/0021)."""
+    return sqrt(nrm[0] * nrm[0] + nrm[1] * nrm[1]) <= mu * nrm[2]
+
+
+cdef inline int may_stop(const Ctx* c, const Block* b, const MaterialC* m, const double* nrm,
+                         double* mu) noexcept nogil:
+    """1 when the stopping rules may stop ``b`` on material ``m`` where the true ground
+    normal is ``nrm`` (IN, 3): always (today's rules, ``mu`` OUT 0) unless
+    ``params.rest_stop`` (docs/adr/0021) on a material with rolling resistance; then only
+    where it can rest (:func:`can_rest`) with its rolling coefficient ``mu`` (OUT, -)
+    ``= rolling_friction * factor + rolling_roughness / R``, the one of
+    :func:`rolling_factor` (a material without rolling resistance has no rest angle: there
+    the rules are today's). A rolling-friction stop (the friction used up the energy) where
+    it cannot rest leaves it at rest for an instant: it goes on."""
+    mu[0] = 0.0
+    if not c.params.rest_stop or not (m.rolling_friction > 0.0):
+        return 1
+    mu[0] = m.rolling_friction * b.factor + m.rolling_roughness / b.radius
+    return can_rest(nrm, mu[0])
+
+
+cdef inline void roll_on(Block* b, Flight* f, const double* nrm, double mu,
+                         const ParamsC* p) noexcept nogil:
+    """Start ``b`` rolling down ground of true unit normal ``nrm`` (IN, 3) steeper than its
+    rest angle (``tan(beta) > mu``, -), after an impact that left it slower than
+    ``stop_speed`` (docs/adr/0021): add the speed it gains rolling down the plane over one
+    base step, ``a dt`` with ``a = g (sin(beta) - mu cos(beta)) / (1 + 2/5)`` (m/s^2, a
+    sphere, I = 2/5 m R^2, rolling against the resistance ``mu m g cos(beta)``), along the
+    steepest descent ``s = (n_x n_z, n_y n_z, n_z^2 - 1) / sin(beta)``, and set its spin to
+    rolling, ``w = n x v / R`` (rad/s). Impacts come every step at such speeds, so this is
+    the rolling motion the hop loop cannot start by itself: a block at rest stays in contact
+    where it is, step after step."""
+    cdef double sb = sqrt(nrm[0] * nrm[0] + nrm[1] * nrm[1])
+    cdef double a, dv
+    if not (sb > 0.0):
+        return
+    a = p.gravity * (sb - mu * nrm[2]) / 1.4
+    if not (a > 0.0):
+        return
+    dv = a * p.dt / sb
+    b.vx += dv * nrm[0] * nrm[2]
+    b.vy += dv * nrm[1] * nrm[2]
+    b.vz += dv * (nrm[2] * nrm[2] - 1.0)
+    b.wx = (nrm[1] * b.vz - nrm[2] * b.vy) / b.radius
+    b.wy = (nrm[2] * b.vx - nrm[0] * b.vz) / b.radius
+    b.wz = (nrm[0] * b.vy - nrm[1] * b.vx) / b.radius
+    f.erot = 0.2 * f.mass * b.radius * b.radius * (b.wx * b.wx + b.wy * b.wy + b.wz * b.wz)
+
+
+cdef inline void settle_check(const Ctx* c, Block* b, Flight* f, const double* v,
+                              const double* nrm, double sp, int stop_ok,
+                              double rest_mu) noexcept nogil:
     """The stopping rules after a rebound of speed ``sp`` (m/s): below ``stop_speed``; or
     ``settle_hops`` consecutive small hops (apex below ``settle_height`` m along the normal
-    ``nrm``) none faster than the first of them. Sets ``f.status = ST_STOPPED``."""
+    ``nrm``) none faster than the first of them. Sets ``f.status = ST_STOPPED``.
+
+    ``stop_ok`` 0 (:func:`may_stop`: under the rest rule of docs/adr/0021, on ground steeper
+    than the block's rest angle, ``rest_mu`` its rolling coefficient): the speed rule does
+    not stop it (:func:`roll_on` starts it down the slope instead; ``v`` is the velocity
+    before that), and while it moves up the slope (``v . (n_x, n_y) < 0``: it slows
+    down under gravity and comes back) the small hops are counted afresh; moving down the
+    slope, hops that do not speed up mean the contacts' losses hold it: the small-hop rule
+    stops it as today."""
     cdef double vnt, apex
-    if sp < c.params.stop_speed:
+    if not stop_ok and sp < c.params.stop_speed:
+        roll_on(b, f, nrm, rest_mu, &c.params)      # below stop_speed where it cannot rest
+    if not stop_ok:
+        if v[0] * nrm[0] + v[1] * nrm[1] < 0.0:
+            f.small_hops = 0
+            return
+    elif sp < c.params.stop_speed:
         f.status = ST_STOPPED
         return
     vnt = v[0] * nrm[0] + v[1] * nrm[1] + v[2] * nrm[2]
@@ -52,7 +123,9 @@ cdef inline double impact_rebound(Ctx* c, const Block* b, const MaterialC* m, do
     ground of true normal ``nrm`` (IN) and material ``m``; ``flight``: the hop that ends here
     rose above ``rolling_hop``. Two draws of the flight stream for the roughness tilt, E_t0.5
     over the block's latent factor, after a flight the obstacle met (when ``m`` has obstacle
-    heights) and the lateral deviation (when ``m.deviation`` > 0). Returns v_N^r (m/s).
+    heights), the off-centre impact (lever ``m.eccentricity``, or for a block that carries
+    its own lever scale ``c.lever`` > 0, ``c.lever * m.lever_share``: docs/adr/0020, 0021)
+    and the lateral deviation (when ``m.deviation`` > 0). Returns v_N^r (m/s).
 
     The obstacle's and the deviation's draws are hashed from (``b.key``, impact count): they
     spend none of the flight stream, so with those laws off (obstacle heights and
@@ -68,13 +141,16 @@ cdef inline double impact_rebound(Ctx* c, const Block* b, const MaterialC* m, do
         psi = obstacle_azimuth(v, nrm, tilt, b.key ^ RR_AZIMUTH_SALT, b.impacts)
     cdef double vni = 0.0
     cdef double e_in = 0.0
-    if flight and m.eccentricity > 0.0:
+    cdef double ecc = m.eccentricity
+    if c.lever > 0.0:
+        ecc = c.lever * m.lever_share         # the block's own lever scale (docs/adr/0021)
+    if flight and ecc > 0.0:
         vni = -(v[0] * nrm[0] + v[1] * nrm[1] + v[2] * nrm[2])
         e_in = 0.5 * (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]) + 0.2 * b.radius * b.radius * (
             w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
     vnr = rebound(v, w, nrm, b.radius, b.volume, m, u, sk, m.et05 / b.factor, tilt, psi, NULL)
-    if flight and m.eccentricity > 0.0 and vni > 0.0:
-        eccentric(v, w, nrm, b.radius, vni, vnr, m.eccentricity * (
+    if flight and ecc > 0.0 and vni > 0.0:
+        eccentric(v, w, nrm, b.radius, vni, vnr, ecc * (
             2.0 * hash_uniform(b.key ^ RR_ECCENTRIC_SALT, b.impacts) - 1.0), e_in)
     if flight and m.deviation > 0.0:
         deviate(v, w, nrm, m.deviation * (
@@ -101,9 +177,9 @@ cdef inline int impact(Ctx* c, Block* b, Flight* f, int32_t* next_id) noexcept n
     cdef double v[3]
     cdef double w[3]
     cdef LawTrace trace
-    cdef double rf, vnr, sp, vni
+    cdef double rf, vnr, sp, vni, rest_mu
     cdef int64_t cell, k
-    cdef int rc, flight
+    cdef int rc, flight, stop_ok
     c.counters.impacts += 1
     b.impacts += 1
     if b.impacts > p.max_impacts:
@@ -120,6 +196,7 @@ cdef inline int impact(Ctx* c, Block* b, Flight* f, int32_t* next_id) noexcept n
     w[0] = b.wx
     w[1] = b.wy
     w[2] = b.wz
+    stop_ok = may_stop(c, b, m, nrm, &rest_mu)
     # the hop that ends here was a flight (apex above rolling_hop), not the rolling regime
     vni = v[0] * nrm[0] + v[1] * nrm[1] + v[2] * nrm[2]
     flight = vni * vni > 2.0 * p.gravity * nrm[2] * m.rolling_hop
@@ -128,7 +205,7 @@ cdef inline int impact(Ctx* c, Block* b, Flight* f, int32_t* next_id) noexcept n
         rf = rolling_factor(v, w, nrm, b.radius, sqrt(
             (b.x - f.px) * (b.x - f.px) + (b.y - f.py) * (b.y - f.py) +
             (b.z - f.pz) * (b.z - f.pz)), m, p.gravity, b.factor)
-        if rf == 0.0:
+        if rf == 0.0 and stop_ok:
             c.counters.rolling_stops += 1
             f.status = ST_STOPPED            # the rolling friction used up the kinetic energy
             return RC_OK
@@ -159,7 +236,7 @@ cdef inline int impact(Ctx* c, Block* b, Flight* f, int32_t* next_id) noexcept n
             c.counters.breaks += 1
             f.status = ST_BROKEN
             return break_up(c, b, m, v, sp, nrm, next_id)
-    settle_check(c, f, v, nrm, sp)
+    settle_check(c, b, f, v, nrm, sp, stop_ok, rest_mu)
     return split_check(c, b, f) if c.split.on else RC_OK     # splitting (_splitting.pxi)
 
 
@@ -331,6 +408,8 @@ cdef int run_release(Ctx* c, int64_t release) noexcept nogil:
     for k in range(c.n_volumes):
         released_block(c, &rng, source, release, k, next_id, &blk)
         next_id += 1
+        # block k's lever scale, for its fragments too: they fly before block k + 1
+        c.lever = c.levers[k] if c.levers != NULL else 0.0
         if isnan(blk.z):
             # released over nodata / outside: an exited block (counted, not simulated)
             blk.z = 0.0

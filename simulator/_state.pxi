@@ -74,6 +74,10 @@ cdef struct Ctx:
     int64_t n_sources
     const double* volumes    # (n_volumes,) m^3: the blocks of one release
     int64_t n_volumes
+    const double* levers     # (n_volumes,) -: the blocks' lever scales (docs/adr/0021), or NULL
+    # -, the lever scale of the released block in flight and of its fragments (0: none; the
+    # stack is emptied before the next block is released)
+    double lever
     double release_height    # m above the ground
     double jitter            # m, radius of the start disc
     double speed_jitter      # m/s, per velocity component

@@ -230,3 +230,37 @@ def _eccentric(double[::1] v, double[::1] w, double[::1] n, double R, double vni
         nn[k] = n[k]
     eccentric(vv, ww, nn, R, vni, vnr, lever, e_in)
     return (vv[0], vv[1], vv[2]), (ww[0], ww[1], ww[2])
+
+
+def _can_rest(double[::1] n, double mu):
+    """Test hook: 1 when a block of rolling coefficient ``mu`` (-) can rest on ground of unit
+    normal ``n`` (tan(slope) <= mu, docs/adr/0021), else 0."""
+    cdef double nn[3]
+    cdef int k
+    for k in range(3):
+        nn[k] = n[k]
+    return can_rest(nn, mu)
+
+
+def _roll_on(double[::1] v, double[::1] n, double R, double mu, double g, double dt):
+    """Test hook: ((vx, vy, vz) m/s, (wx, wy, wz) rad/s) of a block of velocity ``v`` and
+    radius ``R`` (m) after :func:`roll_on` on ground of unit normal ``n``, rolling
+    coefficient ``mu`` (-), gravity ``g`` (m/s^2) and base step ``dt`` (s)."""
+    cdef Block b
+    cdef Flight f
+    cdef ParamsC p
+    cdef double nn[3]
+    cdef int k
+    memset(&b, 0, sizeof(Block))
+    memset(&f, 0, sizeof(Flight))
+    memset(&p, 0, sizeof(ParamsC))
+    for k in range(3):
+        nn[k] = n[k]
+    b.vx = v[0]
+    b.vy = v[1]
+    b.vz = v[2]
+    b.radius = R
+    p.gravity = g
+    p.dt = dt
+    roll_on(&b, &f, nn, mu, &p)
+    return (b.vx, b.vy, b.vz), (b.wx, b.wy, b.wz)

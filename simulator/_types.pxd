@@ -66,6 +66,7 @@ cdef struct MaterialC:
     double rg70, rg20, rg10  # m, obstacle heights met in 70 / 20 / 10 % of impacts (0: off)
     double deviation         # rad, lateral deviation after a flight's rebound: U(-1, 1) * it
     double eccentricity      # -, lever arm of an off-centre impact over R: U(-1, 1) * it
+    double lever_share       # -, share of a block's own lever scale met here (docs/adr/0021)
     int law                  # LAW_*
 
 
@@ -96,6 +97,7 @@ cdef struct ParamsC:
     double dust_quantum      # m^3, the release's volume / B_d
     int64_t harm_split       # a bin of harmful fragments (>= track_volume) flies this many
     double block_sigma       # -, log-sd of the per-block latent factor (0: off, factor 1)
+    int rest_stop            # 1: below stop_speed only where tan(slope) <= mu_r (docs/adr/0021)
 
 
 cdef struct Block:

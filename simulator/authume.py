@@ -169,10 +169,28 @@ class AuthumeData:
         h = 0.5 * side
         return np.array([[x - h, y - h], [x + h, y - h], [x + h, y + h], [x - h, y + h]])
 
-    def releases(self, density: float = DENSITY, jitter: float = JITTER) -> Releases:
-        """Event k: all blocks from drop corner k % 4 (see the module docstring)."""
+    def lever_scales(self, density: float = DENSITY) -> np.ndarray:
+        """Each block's lever scale epsilon_b = (L1 / 2) / R (-, docs/adr/0021): half its
+        longest bounding-box edge L1 (m) over the radius R = (3 V / (4 pi))^(1/3) (m) of the
+        sphere of its volume V = mass / ``density`` (m3), the kernel's lumped mass.
+
+        The reading: the off-centre law (docs/adr/0020) strikes the equivalent sphere
+        (k^2 = I / m = 2/5 R^2) at a lever arm along the direction of travel; a block
+        tumbling end over end meets the ground with a corner or an edge at most half its
+        longest dimension from its centre, so that is its largest lever, and the arm of one
+        impact is ``epsilon_b R U(-1, 1)`` (times the ground's ``lever_share``). A cube has
+        0.81, P1's blocks 0.93-2.13 (median 1.14). The bounding box's longest edge is the
+        block's own (its volume is not: ``bounding_box_density``)."""
+        radius = np.cbrt(0.75 * self.volumes(density) / np.pi)
+        return 0.5 * np.max(self.dims_m, axis=1) / radius
+
+    def releases(self, density: float = DENSITY, jitter: float = JITTER,
+                 shape: bool = False) -> Releases:
+        """Event k: all blocks from drop corner k % 4 (see the module docstring); with
+        ``shape``, each block carries its lever scale (:meth:`lever_scales`)."""
         return Releases(self.drop_corners(), volumes=self.volumes(density),
-                        height=self.release_height, velocity=(0.0, 0.0, 0.0), jitter=jitter)
+                        height=self.release_height, velocity=(0.0, 0.0, 0.0), jitter=jitter,
+                        levers=self.lever_scales(density) if shape else None)
 
 
 def _read_blocks(path: Path) -> dict:
@@ -221,15 +239,16 @@ def load_authume(data_dir=None) -> AuthumeData:
 # The report
 # --------------------------------------------------------------------------------------------
 def _run(data: AuthumeData, params: SimulationParams, terrain: Terrain, *, events, seed,
-         density, progress=None, field=None) -> dict:
-    """One configuration over ``events`` drops of every block: its stops, runouts (m, from
-    the release point), per-block runouts, epsilon, end states; with ``field``
+         density, progress=None, field=None, shape=False) -> dict:
+    """One configuration over ``events`` drops of every block (with ``shape``, each with its
+    lever scale, :meth:`AuthumeData.lever_scales`): its stops, runouts (m, from the release
+    point), per-block runouts, epsilon, end states; with ``field``
     (:func:`simulator.authume_metrics.field_summary`), the metrics by distribution."""
     from simulator.core import simulate
 
     t0 = time.perf_counter()
-    res = simulate(terrain, data.releases(density), params, fragmentation=False, seed=seed,
-                   n_releases=events, progress=progress)
+    res = simulate(terrain, data.releases(density, shape=shape), params, fragmentation=False,
+                   seed=seed, n_releases=events, progress=progress)
     secs = time.perf_counter() - t0
     d = res.deposits
     runout = np.hypot(d["x"] - data.release_point[0], d["y"] - data.release_point[1])
@@ -260,7 +279,8 @@ def authume_report(data=None, *, events: int = 40, seed: int = 1, mapping=None,
                    density: float = DENSITY, out=None, figures: bool = True,
                    progress=None, calibrated=None, calibrated_params: dict | None = None,
                    calibrated_on: int | None = None, title: str | None = None,
-                   stem: str | None = None) -> dict:
+                   stem: str | None = None, shape: bool = False,
+                   rest_stop: bool = False) -> dict:
     """Run P1 uncalibrated with today's defaults and with the material library (and, with
     ``calibrated``, with a calibrated mapping too), judged by distribution
     (:mod:`simulator.authume_metrics`).
@@ -295,6 +315,9 @@ def authume_report(data=None, *, events: int = 40, seed: int = 1, mapping=None,
     stem : str, optional
         Suffix of the files written (default: ``_calibrated`` with ``calibrated``, else none):
         ``report<stem>.json``, ``runout_cdf<stem>.png``, ...
+    shape, rest_stop : bool
+        The options of docs/adr/0021, off by default, in every run: the blocks' own lever
+        scales (:meth:`AuthumeData.lever_scales`), ``SimulationParams.rest_stop``.
 
     Returns
     -------
@@ -315,18 +338,14 @@ def authume_report(data=None, *, events: int = 40, seed: int = 1, mapping=None,
     mapping_src = DEFAULT_MAPPING if mapping is None else mapping
     lib = materials.load_mapping(mapping_src)
     cal_map = materials.load_mapping(calibrated) if calibrated is not None else None
-    runs = _report_runs(data, SimulationParams(density=density), lib, cal_map,
-                        calibrated_params)
+    runs = _report_runs(data, SimulationParams(density=density, rest_stop=rest_stop), lib,
+                        cal_map, calibrated_params)
     field = metrics.field_summary(data)
-    report = dict(
-        title=title or "Authume P1", data=data.source, blocks=data.n_blocks, events=events,
-        seed=seed, density=density,
-        mapping=str(mapping_src) if not isinstance(mapping_src, dict) else "inline",
-        bounding_box_density=data.bounding_box_density(), field=field,
-        targets=TARGETS, calibrated_targets=CALIBRATED_TARGETS,
-        perfect_model=_perfect_model(data, field, events))
+    report = _report_head(data, field, events=events, seed=seed, density=density,
+                          mapping_src=mapping_src, title=title,
+                          options=dict(shape=bool(shape), rest_stop=bool(rest_stop)))
     raw = {label: _run(data, params, terrain, events=events, seed=seed, density=density,
-                       progress=progress, field=field)
+                       progress=progress, field=field, shape=shape)
            for label, (params, terrain, _) in runs.items()}
     report["runs"] = {label: _run_entry(raw[label], runs[label][2], label, data.n_blocks,
                                         calibrated_on) for label in runs}
@@ -335,6 +354,19 @@ def authume_report(data=None, *, events: int = 40, seed: int = 1, mapping=None,
             stem = "_calibrated" if calibrated is not None else ""
         _write_report(report, data, raw, Path(out), figures=figures, suffix=stem)
     return report
+
+
+def _report_head(data: AuthumeData, field: dict, *, events, seed, density, mapping_src, title,
+                 options) -> dict:
+    """The report's fields before its runs: what was run, the field's summary, the targets,
+    the perfect model's pass rates, the options of docs/adr/0021."""
+    return dict(
+        title=title or "Authume P1", data=data.source, blocks=data.n_blocks, events=events,
+        seed=seed, density=density,
+        mapping=str(mapping_src) if not isinstance(mapping_src, dict) else "inline",
+        bounding_box_density=data.bounding_box_density(), field=field,
+        targets=TARGETS, calibrated_targets=CALIBRATED_TARGETS,
+        perfect_model=_perfect_model(data, field, events), options=options)
 
 
 def _run_entry(r: dict, mats: dict, label: str, n_blocks: int, calibrated_on) -> dict:
@@ -543,6 +575,13 @@ def _perfect_line(r: dict) -> str:
             f"{100 * pm['calibrated']['all']:.0f} % of the time")
 
 
+def _options_line(o: dict) -> str:
+    """The off-by-default laws of docs/adr/0021 the runs use."""
+    return ("options (docs/adr/0021): per-block lever scales "
+            f"{'ON' if o.get('shape') else 'off'}, rest stop rule "
+            f"{'ON' if o.get('rest_stop') else 'off'}")
+
+
 def format_report(r: dict) -> str:
     """The text report (``report.txt``, printed by ``authume-report``)."""
     title = "calibrated" if "calibrated" in r["runs"] else "uncalibrated"
@@ -553,6 +592,7 @@ def format_report(r: dict) -> str:
         f"targets (uncalibrated): median +-{int(t['p50'] * 100)} %, spread ratio in "
         f"[{t['spread'][0]}, {t['spread'][1]}], KS {t['ks']}, lateral ratio in "
         f"[{t['lateral'][0]}, {t['lateral'][1]}]",
+        _options_line(r.get("options") or {}),
         "",
         *_field_lines(r),
         _perfect_line(r),
@@ -582,23 +622,29 @@ RUNOUT_WEIGHTS = {"rbsd": 0.0, "runout": 1.0, "cumulative_volume": 0.0, "cog_m":
 
 
 def calibration_scene(data: AuthumeData, dem, landcover, *, mapping=None,
-                      density: float = DENSITY, jitter: float = JITTER) -> dict:
+                      density: float = DENSITY, jitter: float = JITTER, shape: bool = False,
+                      rest_stop: bool = False) -> dict:
     """The P1 experiment as a scene mapping (``simulator.scene``) for the calibration
     machinery, in-process or on Celery (``CalibrationRun.scene``): the DEM and zones rasters
     by their paths on this server, the four drop corners, the blocks (volume = mass /
-    density, m3), the mapping's materials (resolved to Material fields), no fragmentation,
-    runouts from the release point (``run.runout_from``) as the data set measures them."""
+    density, m3; with ``shape`` their lever scales, :meth:`AuthumeData.lever_scales`), the
+    mapping's materials (resolved to Material fields), ``rest_stop`` (docs/adr/0021), no
+    fragmentation, runouts from the release point (``run.runout_from``) as the data set
+    measures them. Both options off: the scene of every calibration before them."""
     from simulator import materials
 
     lib = materials.load_mapping(DEFAULT_MAPPING if mapping is None else mapping)
+    releases = {"points": data.drop_corners().tolist(),
+                "volumes": data.volumes(density).tolist(),
+                "height": data.release_height, "velocity": [0.0, 0.0, 0.0], "jitter": jitter}
+    if shape:
+        releases["levers"] = data.lever_scales(density).tolist()
+    extra = {"rest_stop": True} if rest_stop else {}
     return {
         "name": "authume-p1",
         "terrain": {"dem": str(dem), "landcover": str(landcover)},
-        "releases": {"points": data.drop_corners().tolist(),
-                     "volumes": data.volumes(density).tolist(),
-                     "height": data.release_height, "velocity": [0.0, 0.0, 0.0],
-                     "jitter": jitter},
-        "params": {"density": density,
+        "releases": releases,
+        "params": {"density": density, **extra,
                    "default_material": dataclasses.asdict(lib.default),
                    "materials": {str(k): dataclasses.asdict(m)
                                  for k, m in sorted(lib.classes.items())}},

@@ -43,7 +43,8 @@ from simulator import calibration as cal
 from simulator.errors import ParameterError
 
 __all__ = ["CALIBRATION_RANGES", "OBJECTIVES", "DEFAULT_SEARCH", "holdout_split",
-           "parse_range", "calibrate_p1", "split_calibrated", "holdout_report"]
+           "parse_range", "calibrate_p1", "split_calibrated", "holdout_report",
+           "shape_ranges"]
 
 #: The searched parameters and their ranges (units of the fields: kna dimensionless,
 #: rolling_friction = tan(phi_r), rolling_roughness m, slope_var rad). The library's values
@@ -74,6 +75,22 @@ CALIBRATION_RANGES = {
     "eccentricity@1": [0.0, 1.0],
     "eccentricity@2": [0.0, 1.5],
 }
+
+
+def shape_ranges(ranges: dict) -> dict:
+    """``ranges`` for blocks that carry their own lever scales (docs/adr/0021): each
+    ``eccentricity@code`` (which such blocks ignore) becomes ``lever_share@code`` in [0, 1]
+    (the share of a block's own lever its impacts on that ground meet); the rest unchanged."""
+    out = {}
+    for k, v in ranges.items():
+        name, sep, code = k.partition(cal.CLASS_SEPARATOR)
+        if name == "eccentricity":
+            out[f"lever_share{sep}{code}"] = [0.0, 1.0]
+        else:
+            out[k] = v
+    return out
+
+
 _OFF = {k: 0.0 for k in cal.CRITERIA}
 #: The objectives: criterion weights of :func:`simulator.calibration.score`.
 OBJECTIVES = {"crps_m": {**_OFF, "crps_m": 1.0}, "ks": {**_OFF, "ks": 1.0},
@@ -116,9 +133,12 @@ def _in_process(scene_dict, target, ranges, settings, weights, repetitions, eval
 def calibrate_p1(data: A.AuthumeData, folder, *, holdout: bool = True, ranges=None,
                  search: dict | None = None, repetitions: int = 60, eval_seed: int = 2,
                  objective: str = "crps_m", mapping=None, density: float = A.DENSITY,
-                 runner: Runner | None = None) -> dict:
-    """Calibrate ``ranges`` (default :data:`CALIBRATION_RANGES`) on P1's blocks (with
-    ``holdout``, on the calibration half only) against ``objective``.
+                 runner: Runner | None = None, shape: bool = False,
+                 rest_stop: bool = False) -> dict:
+    """Calibrate ``ranges`` (default :data:`CALIBRATION_RANGES`; with ``shape``, through
+    :func:`shape_ranges`) on P1's blocks (with ``holdout``, on the calibration half only)
+    against ``objective``; ``shape`` and ``rest_stop``: the options of docs/adr/0021
+    (:func:`simulator.authume.calibration_scene`).
 
     ``folder``: where the DEM and zones rasters are (the scene names them by path);
     ``search``: SearchSettings fields over :data:`DEFAULT_SEARCH`; ``runner``: how the
@@ -131,7 +151,9 @@ def calibrate_p1(data: A.AuthumeData, folder, *, holdout: bool = True, ranges=No
                              f"{objective!r}")
     if repetitions < 1:
         raise ParameterError(f"repetitions must be >= 1, got {repetitions}")
-    ranges = dict(CALIBRATION_RANGES if ranges is None else ranges)
+    if ranges is None:
+        ranges = shape_ranges(CALIBRATION_RANGES) if shape else CALIBRATION_RANGES
+    ranges = dict(ranges)
     settings = cal.SearchSettings.from_json({**DEFAULT_SEARCH, **(search or {})})
     cal.ParameterSpace(ranges)  # a bad name or range fails before anything runs
     blocks, held = holdout_split(data) if holdout else (np.arange(data.n_blocks),
@@ -139,7 +161,8 @@ def calibrate_p1(data: A.AuthumeData, folder, *, holdout: bool = True, ranges=No
     sub = data.subset(blocks)
     folder = Path(folder)
     scene = A.calibration_scene(sub, folder / A.DATA_FILES[0], folder / A.DATA_FILES[1],
-                                mapping=mapping, density=density)
+                                mapping=mapping, density=density, shape=shape,
+                                rest_stop=rest_stop)
     target = A.calibration_target(sub, density)
     weights = OBJECTIVES[objective]
     from simulator.scene import scene_from_dict
@@ -153,7 +176,8 @@ def calibrate_p1(data: A.AuthumeData, folder, *, holdout: bool = True, ranges=No
                 wall_time_s=out["wall_time_s"], history=out["history"],
                 blocks=blocks.tolist(), held_out=held.tolist(), objective=objective,
                 ranges=ranges, search=dataclasses.asdict(settings), how=how,
-                repetitions=repetitions, eval_seed=eval_seed)
+                repetitions=repetitions, eval_seed=eval_seed,
+                options=dict(shape=bool(shape), rest_stop=bool(rest_stop)))
 
 
 def split_calibrated(best: dict, mapping=None) -> tuple[dict, dict]:
@@ -166,7 +190,7 @@ def split_calibrated(best: dict, mapping=None) -> tuple[dict, dict]:
 
 def holdout_report(data: A.AuthumeData, held_out, calibrated_map, calibrated_params=None, *,
                    events: int = 40, seed: int = 1, mapping=None, out=None,
-                   figures: bool = True) -> dict:
+                   figures: bool = True, shape: bool = False, rest_stop: bool = False) -> dict:
     """The held-out blocks simulated with the library and the calibrated set: the report of
     :func:`simulator.authume.authume_report` on them (files ``*_holdout``), whose
     ``held_out_validation`` of the ``calibrated`` run is the validation verdict (the
@@ -177,6 +201,7 @@ def holdout_report(data: A.AuthumeData, held_out, calibrated_map, calibrated_par
     return A.authume_report(data.subset(held_out), events=events, seed=seed, mapping=mapping,
                             calibrated=calibrated_map, calibrated_params=calibrated_params,
                             calibrated_on=0, out=out, figures=figures, stem="_holdout",
+                            shape=shape, rest_stop=rest_stop,
                             title=f"Authume P1 held-out half ({held_out.size} blocks)")
 
 
@@ -198,13 +223,15 @@ def run_calibration(data, folder, out_dir, *, holdout: bool, events: int, seed: 
     path.write_text("# Authume P1 calibrated by distribution (docs/adr/0016): the library\n"
                     "# mapping with the calibrated values as overrides\n"
                     + yaml.safe_dump(mapping, sort_keys=False))
+    opts = dict(shape=bool(kw.get("shape", False)), rest_stop=bool(kw.get("rest_stop", False)))
     full = A.authume_report(data, events=events, seed=seed, mapping=kw.get("mapping"),
                             calibrated=path, calibrated_params=params,
-                            calibrated_on=len(c["blocks"]), out=out_dir, figures=figures)
+                            calibrated_on=len(c["blocks"]), out=out_dir, figures=figures,
+                            **opts)
     held = None
     if holdout:
         held = holdout_report(data, c["held_out"], path, params, events=events, seed=seed,
-                              mapping=kw.get("mapping"), out=out_dir, figures=figures)
+                              mapping=kw.get("mapping"), out=out_dir, figures=figures, **opts)
     summary = {k: v for k, v in c.items() if k != "history"}
     summary.update(mapping=str(path), calibrated_params=params, check_events=events,
                    check_seed=seed, seconds=time.perf_counter() - t0,

@@ -174,6 +174,13 @@ class Material:
             P - v_N and adds the spin P e / k^2 (rad/s) about n x (direction of travel), which
             the next contact turns into rolling forward or back. The energy never rises. 0
             (default): off, the kernel bit for bit.
+        lever_share : dimensionless, 0 <= lever_share <= 1; for a block that carries its own
+            lever scale epsilon_b (``Releases(levers=...)``: half its longest dimension over its
+            volume-equivalent radius, docs/adr/0021), the off-centre law takes the lever arm
+            e = lever_share * epsilon_b * R * U(-1, 1) (m) on this ground instead of
+            ``eccentricity``: 1 (default) a corner's full reach, less where the ground lets a
+            block land on a face (a smooth floor). Blocks without a lever scale (every
+            release but an explicit ``levers``) ignore it: the kernel bit for bit.
     """
 
     kna: float = 19.5
@@ -203,6 +210,7 @@ class Material:
     rg10: float = 0.0
     deviation: float = DEFAULT_DEVIATION
     eccentricity: float = 0.0
+    lever_share: float = 1.0
 
     def __post_init__(self):
         _num("Material.kna", self.kna, 0.0, lo_open=True)
@@ -231,6 +239,7 @@ class Material:
             _num(f"Material.{k}", getattr(self, k), 0.0, 10.0, unit="m")
         _num("Material.deviation", self.deviation, 0.0, math.pi / 4, unit="rad")
         _num("Material.eccentricity", self.eccentricity, 0.0, 1.5)
+        _num("Material.lever_share", self.lever_share, 0.0, 1.0)
 
     def as_kernel_dict(self) -> dict:
         """The plain dict the kernel reads."""
@@ -321,6 +330,16 @@ class SimulationParams:
         E_t0.5 at every impact of its lineage (a block that rolls badly, say an angular or
         platy one, also loses more tangential speed at a rebound). Its fragments inherit it
         exactly. 0: off (factor 1, the kernel without the law). Default 0.2.
+    rest_stop : bool
+        The stop rule below ``stop_speed`` (docs/adr/0021). False (default): a block slower
+        than ``stop_speed`` after an impact stops wherever it is (the kernel bit for bit).
+        True: it stops only where it can rest, where the ground's slope beta is not steeper
+        than its rolling-resistance angle, ``tan(beta) <= mu_r`` with ``mu_r`` the block's
+        rolling coefficient on that ground (``rolling_friction`` times its latent factor plus
+        ``rolling_roughness / R``, ADR 0006: the angle below which a rolling block slows
+        down, and up to which the resisting couple holds it); on steeper ground it goes on
+        (the small-hop rule still applies). On a material without rolling resistance
+        (``rolling_friction`` 0) the rule is today's.
     """
 
     dt: float = _param(0.01, "s", _real(1e-6, 1.0))
@@ -346,6 +365,7 @@ class SimulationParams:
     raster_volume: float = _param(0.0, "m3", _real(0.0))
     harm_split: int = _param(1, "", _int_in(1, 8), int)
     block_sigma: float = _param(DEFAULT_BLOCK_SIGMA, "", _real(0.0, 2.0))
+    rest_stop: bool = _param(False, "", None, _flag)
 
     def __post_init__(self):
         self.validate()
@@ -426,12 +446,19 @@ class Releases:
         m/s; each velocity component is perturbed by U(-1, 1) * speed_jitter.
     spin_jitter : float
         rad/s; each spin component is perturbed by U(-1, 1) * spin_jitter.
+    levers : sequence of float, optional
+        -, >= 0, one per volume: each block's lever scale epsilon_b of the off-centre law
+        (docs/adr/0020, 0021), for instance half its longest dimension over its
+        volume-equivalent radius; its fragments inherit it. A block with epsilon_b > 0 meets
+        lever arms ``Material.lever_share * epsilon_b * R * U(-1, 1)`` (m) instead of the
+        material's ``eccentricity``. None (default): no block carries one.
 
     All perturbations come from release k's own stream, keyed by (seed, k).
     """
 
     def __init__(self, points, volumes=(1.0,), height=1.0, velocity=(0.0, 0.0, 0.0),
-                 spin=(0.0, 0.0, 0.0), jitter=0.5, speed_jitter=0.2, spin_jitter=0.2):
+                 spin=(0.0, 0.0, 0.0), jitter=0.5, speed_jitter=0.2, spin_jitter=0.2,
+                 levers=None):
         pts = np.asarray(points, dtype=np.float64)
         if pts.ndim == 1 and pts.shape == (2,):
             pts = pts[None, :]
@@ -454,6 +481,13 @@ class Releases:
         self.jitter = _num("jitter", jitter, 0.0, unit="m")
         self.speed_jitter = _num("speed_jitter", speed_jitter, 0.0, unit="m/s")
         self.spin_jitter = _num("spin_jitter", spin_jitter, 0.0, unit="rad/s")
+        self.levers = None
+        if levers is not None:
+            lv = np.atleast_1d(np.asarray(levers, dtype=np.float64))
+            if lv.shape != vols.shape or not np.all(np.isfinite(lv)) or np.any(lv < 0):
+                raise ParameterError(f"levers must be one finite lever scale >= 0 (-) per "
+                                     f"volume ({len(vols)}), got {lv.tolist()}")
+            self.levers = np.ascontiguousarray(lv)
 
     @classmethod
     def from_area(cls, polygon, n_points: int, seed: int = 0, **kwargs) -> Releases:
@@ -487,7 +521,8 @@ class Releases:
     def kernel_dict(self) -> dict:
         return dict(points=self.points, volumes=self.volumes, height=self.height,
                     velocity=self.velocity, spin=self.spin, jitter=self.jitter,
-                    speed_jitter=self.speed_jitter, spin_jitter=self.spin_jitter)
+                    speed_jitter=self.speed_jitter, spin_jitter=self.spin_jitter,
+                    levers=self.levers)
 
     def __repr__(self):
         return (f"Releases({len(self.points)} points, volumes={self.volumes.tolist()}, "

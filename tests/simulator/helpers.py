@@ -161,6 +161,7 @@ def compare_with_reference(t, rel, p, fragmentation, seed, n):
             seed,
             k,
             t.slope_tiles(8) if p.adaptive else None,
+            levers=rel.levers,
         )
         rows += [(k,) + o for o in out]
         steps_ref += steps

@@ -476,11 +476,13 @@ def _impact(gr, b, P, m, rng, flight, next_id):
     fac = b.get("factor", 1.0)
     mat = m
     m = dict(m, rolling_friction=m.get("rolling_friction", 0.0) * fac, et05=m["et05"] / fac)
+    rest_mu = rest_coefficient(P, m, b["radius"])
+    stop_ok = rest_mu == 0.0 or can_rest(nrm, rest_mu)
     if m.get("rolling_friction", 0.0) > 0.0:
         prev = flight["prev"]
         dx, dy, dz = b["x"] - prev[0], b["y"] - prev[1], b["z"] - prev[2]
         f = rolling_factor(vin, win, nrm, b["radius"], math.sqrt(dx * dx + dy * dy + dz * dz), m, g)
-        if f == 0.0:
+        if f == 0.0 and stop_ok:
             return 0, None
         if f < 1.0:
             vin = tuple(f * x for x in vin)
@@ -490,8 +492,11 @@ def _impact(gr, b, P, m, rng, flight, next_id):
     u2 = rng.uniform()
     tilt, psi = obstacle(m, b["radius"], b["key"], b["impacts"], vin, nrm) if flight_hop else (0, 0)
     v, w, vnr, *_ = rebound(vin, win, nrm, b["radius"], b["volume"], m, u1, u2, tilt, psi)
-    if flight_hop and m.get("eccentricity", 0.0) > 0.0 and -vni > 0.0:
-        lever = m["eccentricity"] * (
+    ecc = m.get("eccentricity", 0.0)
+    if b.get("lever", 0.0) > 0.0:  # the block's own lever scale (docs/adr/0021)
+        ecc = b["lever"] * m.get("lever_share", 1.0)
+    if flight_hop and ecc > 0.0 and -vni > 0.0:
+        lever = ecc * (
             2.0 * hash_uniform(b["key"] ^ ECCENTRIC_SALT, b["impacts"]) - 1.0)
         e_in = 0.5 * dot(vin, vin) + 0.2 * b["radius"] ** 2 * dot(win, win)
         v, w = eccentric(v, w, nrm, b["radius"], -vni, vnr, lever, e_in)
@@ -506,7 +511,9 @@ def _impact(gr, b, P, m, rng, flight, next_id):
         kids = _break_up(b, P, m, rng, v, vnr, sp, nrm, next_id)
         if kids:
             return None, kids
-    return _stop_check(b, P, v, sp, nrm, flight), None
+    if not stop_ok and sp < P["stop_speed"]:
+        roll_on(b, nrm, rest_mu, P)
+    return _stop_check(b, P, v, sp, nrm, flight, stop_ok), None
 
 
 def _break_up(b, P, m, rng, v, vnr, sp, nrm, next_id):
@@ -558,11 +565,51 @@ def _cone_draw(axis, ch, sl, nrm, rng):
             return axis
 
 
-def _stop_check(b, P, v, sp, nrm, flight):
+def can_rest(nrm, mu):
+    """A block of rolling coefficient ``mu`` (-) can rest on ground of unit normal ``nrm``:
+    tan(slope) <= mu (docs/adr/0021)."""
+    return math.sqrt(nrm[0] * nrm[0] + nrm[1] * nrm[1]) <= mu * nrm[2]
+
+
+def rest_coefficient(P, m, R):
+    """The rolling coefficient holding a block of radius ``R`` (m) at rest on material ``m``
+    (its rolling coefficient already times the block's factor) under ``rest_stop``; 0 when
+    the rule is off or the material has no rolling resistance (docs/adr/0021)."""
+    if not P.get("rest_stop", 0) or not m.get("rolling_friction", 0.0) > 0.0:
+        return 0.0
+    return m["rolling_friction"] + m.get("rolling_roughness", 0.0) / R
+
+
+def roll_on(b, nrm, mu, P):
+    """Mirror of the kernel's ``roll_on``: the speed of one base step rolling down the plane
+    (a = g (sin beta - mu cos beta) / 1.4) added along the steepest descent, spin rolling."""
+    sb = math.sqrt(nrm[0] * nrm[0] + nrm[1] * nrm[1])
+    if not sb > 0.0:
+        return
+    a = P["gravity"] * (sb - mu * nrm[2]) / 1.4
+    if not a > 0.0:
+        return
+    dv = a * P["dt"] / sb
+    b["vx"] += dv * nrm[0] * nrm[2]
+    b["vy"] += dv * nrm[1] * nrm[2]
+    b["vz"] += dv * (nrm[2] * nrm[2] - 1.0)
+    R = b["radius"]
+    b["wx"] = (nrm[1] * b["vz"] - nrm[2] * b["vy"]) / R
+    b["wy"] = (nrm[2] * b["vx"] - nrm[0] * b["vz"]) / R
+    b["wz"] = (nrm[0] * b["vy"] - nrm[1] * b["vx"]) / R
+
+
+def _stop_check(b, P, v, sp, nrm, flight, stop_ok=True):
     """Status 0 (stopped) below the stop speed, or after ``settle_hops`` hops in a row lower
-    than ``settle_height`` none faster than the first; else None."""
+    than ``settle_height`` none faster than the first; else None. ``stop_ok`` False
+    (:func:`can_rest` under ``rest_stop``): the speed rule does not stop it, and moving up
+    the slope the small hops are counted afresh."""
     g = P["gravity"]
-    if sp < P["stop_speed"]:
+    if not stop_ok:
+        if v[0] * nrm[0] + v[1] * nrm[1] < 0.0:
+            flight["small"] = 0
+            return None
+    elif sp < P["stop_speed"]:
         return 0
     vnt = dot(v, nrm)
     if vnt * vnt / (2.0 * g) < P["settle_height"]:
@@ -598,9 +645,11 @@ def simulate_release(
     release,
     tiles=None,
     tile=8,
+    levers=None,
 ):
     """Deposits [(x, y, z, volume, fragment, parent, generation, status), ...] of one release
-    and the number of flight steps."""
+    and the number of flight steps. ``levers``: the blocks' lever scales (-, docs/adr/0021),
+    inherited by their fragments."""
     gr = Ground(z, x0, y0, cs)
     rng = Stream(seed, release)
     sp = points[release % len(points)]
@@ -624,6 +673,7 @@ def simulate_release(
         b["generation"] = 0
         b["key"] = child_key(~release & M64, k)
         b["factor"] = latent_factor(b["key"], P.get("block_sigma", 0.0))
+        b["lever"] = 0.0 if levers is None else float(levers[k])
         stack = []
         steps += fly(gr, b, seed, P, m, grad_max, stack, next_id, out, tiles, tile)
         while stack:

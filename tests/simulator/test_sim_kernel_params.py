@@ -24,7 +24,7 @@ OTHER = dict(dt=0.02, stop_speed=0.4, max_impacts=1234, max_time=123.0, contact_
              min_fragment_volume=2e-4, density=2500.0, gravity=9.5, adaptive=False,
              max_step=0.25, settle_height=0.03, settle_hops=7, track_volume=2e-3,
              fragment_budget=1000, particle_budget=256, dust_budget=16, raster_volume=0.1,
-             harm_split=3, block_sigma=0.35)
+             harm_split=3, block_sigma=0.35, rest_stop=True)
 
 VOLUMES = (1.0, 2.0)             # m3, one release: 3 m3
 
