@@ -237,6 +237,13 @@ def lethal_width(chainages: ArrayLike, half_widths: ArrayLike, vulnerabilities: 
     -------
     float
         m, between 0 and the affected width.
+
+    A sweep over the sorted interval ends, O(n log n) in time and O(n) in memory: the
+    elementary piece between consecutive ends ``e_i < e_(i+1)`` is covered by the intervals
+    that start at or before ``e_i`` and end after it, so its ``sum log(1 - V_k)`` (and its
+    count of V = 1 and of covering intervals) is a difference of two prefix sums. (A fragmental
+    release of a 500 m3 block crosses a section with tens of thousands of fragments: the
+    pairwise cover matrix this replaced asked for 35 GiB.)
     """
     centre = np.asarray(chainages, dtype=np.float64).ravel()
     half = np.asarray(half_widths, dtype=np.float64).ravel()
@@ -247,14 +254,26 @@ def lethal_width(chainages: ArrayLike, half_widths: ArrayLike, vulnerabilities: 
         return 0.0
     if np.any((v < 0) | (v > 1)) or np.any(half < 0):
         raise ValueError("vulnerabilities must lie in 0..1 and half widths be >= 0 m")
-    edges = np.unique(np.concatenate([centre - half, centre + half]))
-    middle = 0.5 * (edges[:-1] + edges[1:])
-    covers = (centre[:, None] - half[:, None] <= middle[None, :]) & (
-        middle[None, :] <= centre[:, None] + half[:, None]
-    )
+    start, end = centre - half, centre + half
+    edges = np.unique(np.concatenate([start, end]))
+    left = edges[:-1]  # each elementary piece [left, left + its length]
+    certain = v >= 1.0  # log(1 - 1) = -inf: counted apart
     with np.errstate(divide="ignore"):
-        log_spared = np.where(covers, np.log1p(-v)[:, None], 0.0).sum(axis=0)
-    killed = np.where(covers.any(axis=0), -np.expm1(log_spared), 0.0)
+        log_spared = np.where(certain, 0.0, np.log1p(-np.minimum(v, 1.0)))
+
+    def covering(weights: np.ndarray) -> np.ndarray:
+        """Per piece: the sum of ``weights`` of the intervals covering it."""
+        by_start, by_end = np.argsort(start, kind="stable"), np.argsort(end, kind="stable")
+        opened = np.concatenate([[0.0], np.cumsum(weights[by_start])])
+        closed = np.concatenate([[0.0], np.cumsum(weights[by_end])])
+        started = np.searchsorted(start[by_start], left, side="right")
+        ended = np.searchsorted(end[by_end], left, side="right")
+        return opened[started] - closed[ended]
+
+    count = covering(np.ones_like(v))
+    sure = covering(certain.astype(np.float64))
+    spared = np.minimum(covering(log_spared), 0.0)
+    killed = np.where(count > 0.5, np.where(sure > 0.5, 1.0, -np.expm1(spared)), 0.0)
     return float(np.sum(killed * np.diff(edges)))
 
 

@@ -255,6 +255,48 @@ def test_the_energy_law_steps_and_the_lethal_length_by_hand():
     assert reach.lethal_width([], [], []) == 0.0
 
 
+def _lethal_width_pairwise(centre, half, v):
+    """The lethal length written out point by point (the definition, O(n^2)): at the middle
+    of every elementary piece, 1 - prod (1 - V_k) over the intervals covering it."""
+    edges = np.unique(np.concatenate([centre - half, centre + half]))
+    total = 0.0
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
+        middle = 0.5 * (a + b)
+        covering = (centre - half <= middle) & (middle <= centre + half)
+        if covering.any():
+            total += (1.0 - float(np.prod(1.0 - v[covering]))) * (b - a)
+    return total
+
+
+def test_the_lethal_length_is_its_definition_on_random_fronts():
+    # the sweep against the definition: touching, nested, zero-width and V = 0 / 1 fronts
+    rng = np.random.default_rng(11)
+    for _ in range(300):
+        n = int(rng.integers(1, 40))
+        centre = np.round(rng.uniform(0.0, 30.0, n), int(rng.integers(0, 3)))
+        half = np.round(rng.uniform(0.0, 4.0, n), int(rng.integers(0, 3)))
+        half[rng.random(n) < 0.1] = 0.0
+        v = rng.choice([0.0, 0.05, 0.3, 0.5, 0.9, 1.0], n)
+        want = _lethal_width_pairwise(centre, half, v)
+        got = reach.lethal_width(centre, half, v)
+        assert got == pytest.approx(want, rel=1e-12, abs=1e-12)
+        assert got <= reach.affected_width(centre, half) * (1 + 1e-12)
+
+
+def test_the_lethal_length_of_tens_of_thousands_of_fragments_fits_in_memory():
+    # a fragmental release of a 500 m3 block crossed one avaGar section with 48,266
+    # fragments: the pairwise cover matrix asked for 35 GiB and killed the worker. The sweep
+    # is O(n) in memory; with V = 1 everywhere it is the union (affected_width)
+    rng = np.random.default_rng(3)
+    n = 60_000
+    centre, half = rng.uniform(0.0, 400.0, n), rng.uniform(0.05, 1.0, n)
+    assert reach.lethal_width(centre, half, np.ones(n)) == pytest.approx(
+        reach.affected_width(centre, half), rel=1e-12
+    )
+    v = rng.uniform(0.0, 1.0, n)
+    assert 0.0 < reach.lethal_width(centre, half, v) <= reach.affected_width(centre, half)
+
+
 def energy_rows():
     # release 0: one fragment of r = 0.5 m at 10 kJ (V 0.5); release 1: a fragment at 50 kJ
     # (V 1) at chainage 20 m and one at 1 kJ (V 0.5) at 30 m, both square to the line
