@@ -72,9 +72,17 @@ def chunk_run(*, chunk_id: int, worker: str = "") -> str:
     worker (its node name; the host name by default). Returns what happened."""
     from simulator import simulate
 
-    chunk = Chunk.objects.select_related(
-        "scenario__site", "scenario__volume_class", "scenario__analysis"
-    ).get(pk=chunk_id)
+    chunk = (
+        Chunk.objects.select_related(
+            "scenario__site", "scenario__volume_class", "scenario__analysis"
+        )
+        .filter(pk=chunk_id)
+        .first()
+    )
+    if chunk is None:
+        # its site or analysis was deleted while the task waited in the queue: nothing to do
+        logger.info("chunk %s no longer exists (its site or analysis was deleted)", chunk_id)
+        return "gone"
     scenario = chunk.scenario
     analysis = scenario.analysis
     if chunk.status in FINISHED:

@@ -149,6 +149,16 @@ def test_cancel_drops_the_queue_and_keeps_the_previous_results(ready, broker_que
     assert chunks.chunk_run(chunk_id=chunk.pk) == "already cancelled"
 
 
+def test_a_chunk_whose_site_was_deleted_is_dropped_quietly(ready):
+    # a queued task outlives its site (deleted while the task waited in the broker): the
+    # task ends as "gone", with no error and nothing written
+    analysis = _start(ready)
+    chunk_id = Chunk.objects.filter(scenario__analysis=analysis).first().pk
+    ready.delete()  # the site, and with it its analyses, scenarios and chunks
+    assert not Chunk.objects.filter(pk=chunk_id).exists()
+    assert chunks.chunk_run(chunk_id=chunk_id) == "gone"
+
+
 def test_resume_queues_a_failed_analysis_again(ready):
     analysis = _start(ready)
     chunk = Chunk.objects.filter(scenario__analysis=analysis).first()
