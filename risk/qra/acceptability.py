@@ -32,9 +32,9 @@ contribution, ADR 0013 point 6) plus the exact one-sided 95 % bound of each of t
 seen fewer than ``MIN_HITS`` times (``bounded_interval``): a union bound, so the claim holds
 with at least ``1 - 0.025 - 0.05 k`` (``level``; the exact bounds are conservative in
 practice: they take the widest width and the largest V). A claim read off the low end
-("above", the low side of "between") is wrong only with a lower miss; it reads the low end of
-the *resolved* classes alone (``individual_risk_ci_low_resolved``: the few-hit classes add
->= 0 to the sum and are not trusted to lift its low end), at most 2.5 %. The true risk lies on
+("above", the low side of "between") is wrong only with a lower miss; the low end is that of
+the *resolved* classes alone (``CiBatch``: the few-hit classes add >= 0 to the sum and are
+not trusted to lift it), at most 2.5 %. The true risk lies on
 one side only, so "between" is wrong with at most the larger of the two, and any wrong side
 at all with at most 5 % (k = 0). A section nothing reached reads ``[0, upper bound]``: only
 "below", "negligible" or "straddles".
@@ -90,8 +90,7 @@ def acceptability(entry: Mapping[str, Any], rule: StopRule) -> dict[str, Any]:
     ----------
     entry : mapping
         A QRA entry with ``individual_risk`` and its interval ``individual_risk_ci_low``,
-        ``individual_risk_ci_high`` (per year; None without an interval), optionally
-        ``individual_risk_ci_low_resolved`` (the low end of its resolved classes alone),
+        ``individual_risk_ci_high`` (per year; None without an interval),
         ``unresolved_parts`` (classes seen fewer than ``MIN_HITS`` times), ``bounded``
         (nothing reached it: the interval is ``[0, individual_risk_upper_bound]``),
         ``lower_bound`` and ``conditional_on_stopping`` (module docstring).
@@ -108,7 +107,7 @@ def acceptability(entry: Mapping[str, Any], rule: StopRule) -> dict[str, Any]:
         ``conditional_on_stopping``.
     """
     high = entry.get("individual_risk_ci_high")
-    low = entry.get("individual_risk_ci_low_resolved", entry.get("individual_risk_ci_low"))
+    low = entry.get("individual_risk_ci_low")
     if entry.get("bounded"):
         low, high = 0.0, entry.get("individual_risk_upper_bound", high)
     unresolved = int(entry.get("unresolved_parts") or 0)

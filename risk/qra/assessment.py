@@ -455,9 +455,10 @@ class CiBatch:
     risk, per year) and ``bounded`` (true when nothing was seen: the value to show is "<
     upper_bound"), and the same 95 % interval and bound of its individual risk
     (``individual_risk_ci_low``, ``individual_risk_ci_high``, ``individual_risk_upper_bound``)
-    and of its PLL (``expected_fatalities_ci_low``, ...). The bootstrap
-    (``uncertainty.segment_bootstrap``) resamples the batches, the same draws for every class
-    and every quantity, each class with all its batches; its upper end is at least the
+    and of its PLL (``expected_fatalities_ci_low``, ...), and ``unresolved_parts``. The
+    bootstrap (``uncertainty.segment_bootstrap``) resamples the batches of the resolved parts
+    (at least ``MIN_HITS`` hits and two batches), the same draws for every class and every
+    quantity, each class with all its batches; its upper end is at least the
     safe-side bound of the sum (``uncertainty.safe_upper``: the largest one-release
     contribution of its resolved parts, ``class_bounds``), which a right-skewed sum of rare
     hits needs.
@@ -505,9 +506,12 @@ class CiBatch:
     def run(self) -> None:
         if not self.groups:
             return
-        # one resampling for every quantity: quantity k's parts are at k * len(parts) + j;
-        # after the groups, each group's resolved parts alone (their low end: what a claim
-        # read off the low end may use, the unresolved parts adding >= 0; ``unresolved_parts``)
+        # one resampling for every quantity: quantity k's parts are at k * len(parts) + j.
+        # A group's interval resamples its resolved parts alone; the unresolved ones (fewer
+        # than MIN_HITS hits, or one batch) add their exact bound to the upper end and >= 0 to
+        # the low end (bounded_interval): the bootstrap-t of a part seen 3 times in 100
+        # batches put a risk's upper end at 5.3e3 /yr (avaGar), and a few-hit part cannot
+        # be trusted to lift a low end either (``unresolved_parts`` counts them)
         count = len(self.parts)
         series = [(n, values[q]) for q in QUANTITIES for n, values in self.parts]
         solved = [
@@ -515,9 +519,7 @@ class CiBatch:
             for _, parts in self.groups
         ]
         groups = [
-            [k * count + j for j in parts]
-            for k in range(len(QUANTITIES))
-            for parts in [*(p for _, p in self.groups), *solved]
+            [k * count + j for j in parts] for k in range(len(QUANTITIES)) for parts in solved
         ]
         # an unresolved part (few hits, one batch) is bounded by its exact bound instead
         largest = [
@@ -526,7 +528,7 @@ class CiBatch:
             for part, fact in zip(self.largest, self.facts, strict=True)
         ]
         low, high = segment_bootstrap(series, groups, largest_release=largest)
-        width = 2 * len(self.groups)
+        width = len(self.groups)
         for k, quantity in enumerate(QUANTITIES):
             for g, (entry, parts) in enumerate(self.groups):
                 facts = [
@@ -539,17 +541,13 @@ class CiBatch:
                     low[k * width + g],
                     high[k * width + g],
                 )
-                resolved_low = low[k * width + len(self.groups) + g] if solved[g] else 0.0
-                resolved_low = max(0.0, float(resolved_low)) if np.isfinite(resolved_low) else 0.0
                 if quantity == "risk":
                     entry.update(shown)
                     entry["unresolved_parts"] = len(parts) - len(solved[g])
-                    entry["ci_low_resolved"] = min(resolved_low, shown["ci_low"])
                     continue
                 entry[f"{quantity}_ci_low"] = shown["ci_low"]
                 entry[f"{quantity}_ci_high"] = shown["ci_high"]
                 entry[f"{quantity}_upper_bound"] = shown["upper_bound"]
-                entry[f"{quantity}_ci_low_resolved"] = min(resolved_low, shown["ci_low"])
 
 
 def section_entry(

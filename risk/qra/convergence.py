@@ -491,14 +491,14 @@ def _relative_verdict(series: _Series, law: _Law, reference_width_m: float):
         if hits == 0:
             why = f"never reached in {n} releases; risk < {bound:.2g}/yr"
             return SectionVerdict(name, 0.0, 0.0, bound, ok, why, settled_by=by * ok), by
-        estimate, low, high = _interval(series, rule)  # the exact bound is the upper end
+        # the exact bound is the upper end: the bootstrap of a handful of hits is not trusted
+        # (its bootstrap-t end reached 5.3e3 /yr for 3 hits in 100 batches on avaGar)
+        estimate = _interval(series, rule)[0]
         why = (
             f"{hits} hits in {n} releases (fewer than min_hits = {rule.min_hits}); "
             f"risk < {bound:.2g}/yr"
         )
-        low = low if low is not None else 0.0
-        high = max(bound, high if high is not None else 0.0)
-        return SectionVerdict(name, estimate, low, high, ok, why, settled_by=by * ok), by
+        return SectionVerdict(name, estimate, 0.0, bound, ok, why, settled_by=by * ok), by
     estimate, low, high = _interval(series, rule, largest_release=largest)
     if low is None:
         return SectionVerdict(name, estimate, None, None, False, "one batch"), "open"
@@ -548,9 +548,13 @@ def _decision_verdict(series: _Series, law: _Law, reference_width_m: float):
     rule, name = law.rule, series.name
     n, hits = int(np.sum(series.counted)), int(np.sum(series.hits))
     few = hits < rule.min_hits
-    largest = None if few else _largest_release(series, law, reference_width_m)
-    estimate, low, high = _interval(series, rule, largest_release=largest)
-    low = None if low is None else max(0.0, low)
+    if few:  # [0, the exact bound]: the bootstrap of a handful of hits is not trusted
+        estimate = _interval(series, rule)[0]
+        low, high = 0.0, _exact_bound(series, law, reference_width_m)
+    else:
+        largest = _largest_release(series, law, reference_width_m)
+        estimate, low, high = _interval(series, rule, largest_release=largest)
+        low = None if low is None else max(0.0, low)
     ir, ir_low, ir_high = _individual_interval(series, law, reference_width_m)
     zone = "" if ir_low is None else decision_zone(ir_low, ir_high, rule, law.classes)
     share = _tail_share(series)

@@ -610,7 +610,8 @@ def bounded_interval(
         Per part: releases that reached (f >= 1), releases simulated, its exact one-sided 95 %
         upper bound on the risk (per year) and, optionally, its number of batches.
     low, high : float
-        The joint bootstrap interval of the sum (``segment_bootstrap``; NaN: none).
+        The joint bootstrap interval of the sum's resolved parts (``segment_bootstrap``; NaN:
+        none; the unresolved parts are not resampled: ``risk.qra.assessment.CiBatch``).
     min_hits : int
         Parts with fewer hits (or fewer than two batches) add their exact bound to the upper
         end.

@@ -119,17 +119,6 @@ def test_a_missing_end_is_unknown():
     assert acceptability(_entry(1e-7, None), RULE)["zone"] == "unknown"
 
 
-def test_the_low_end_claims_read_the_resolved_classes_alone():
-    # the few-hit classes add >= 0 but are not trusted to lift the low end: "above" and
-    # the low side of "between" read the resolved classes' low end
-    entry = {**_entry(2e-4, 5e-4), "individual_risk_ci_low_resolved": 5e-5}
-    assert acceptability(entry, RULE)["zone"] == "straddles"
-    entry = {**_entry(2e-6, 5e-5), "individual_risk_ci_low_resolved": 5e-7}
-    assert acceptability(entry, RULE)["zone"] == "straddles"
-    entry = {**_entry(2e-4, 5e-4), "individual_risk_ci_low_resolved": 1.5e-4}
-    assert acceptability(entry, RULE)["zone"] == "above"
-
-
 @pytest.mark.parametrize(("unresolved", "level"), [(0, 0.975), (1, 0.925), (3, 0.825)])
 def test_the_level_of_a_high_end_claim_pays_for_each_few_hit_class(unresolved, level):
     entry = {**_entry(1e-8, 5e-7), "unresolved_parts": unresolved}

@@ -272,3 +272,28 @@ def test_the_exact_bound_takes_the_sites_law_and_the_largest_v_over_every_f(cap)
         exposure_cap=cap,
     )
     assert called.sections[0].high >= verdict.sections[0].high
+
+
+@pytest.mark.parametrize("settle", ["relative", "decision"])
+def test_a_section_seen_a_handful_of_times_shows_zero_to_its_exact_bound(settle):
+    # 3 hits in 100 batches of 20: the bootstrap-t of such a series put the upper end at
+    # 5.3e3 /yr on avaGar (N_i = 16.32 /yr: no risk can exceed it); the interval shown is
+    # [0, the exact bound], and the bound is below N_i
+    batches = [{"n": 20, "counts": {0: 20}, "width_sum": {0: 0.0}} for _ in range(100)]
+    for b in (2, 88, 90):
+        batches[b] = {"n": 20, "counts": {0: 19, 1: 1}, "width_sum": {0: 0.0, 1: 0.34}}
+    verdict = stop_verdict(
+        rule=StopRule(min_releases=100, settle=settle),
+        releases=2000,
+        n_releases=4000,
+        sections=[("trail", SECTION, batches)],
+        annual_frequency=16.32,
+        vulnerability=0.5,
+        block_diameter_m=0.5,
+        classes=6,
+    )
+    (section,) = verdict.sections
+    assert section.low == 0.0
+    assert 0.0 < section.risk < section.high < 16.32 * 0.5
+    # the exact bound: N_i p_CP(3 of 2000) P(death | W_ref, max V), about 7.75 / 2000 of N_i
+    assert section.high <= 16.32 * 8.0 / 2000

@@ -189,10 +189,9 @@ def test_every_section_and_the_site_are_read_against_the_lines(site):
             read = entry["acceptability"]
             assert read["lower_line"] == 1e-7 and read["upper_line"] == 1e-4
             low, high = read["interval"]
-            # the interval read is the entry's own (its resolved low end, its high end)
+            # the interval read is the entry's own
             assert high == entry["individual_risk_ci_high"]
-            assert low == entry["individual_risk_ci_low_resolved"] <= entry["individual_risk"]
-            assert entry["individual_risk_ci_low_resolved"] <= entry["individual_risk_ci_low"]
+            assert low == entry["individual_risk_ci_low"] <= entry["individual_risk"]
             # and the zone follows from it, written out here
             if high < 1e-8:
                 expected = "negligible"

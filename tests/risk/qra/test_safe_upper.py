@@ -171,7 +171,12 @@ def test_the_qra_puts_the_bound_under_the_upper_end_of_resolved_parts_only():
     assert hits >= MIN_HITS
     assert entries["often"]["ci_high"] > alone[0]
     assert entries["often"]["ci_high"] >= safe_upper(risks.mean(), largest) * (1 - 1e-12)
-    # 0.1 /yr a release would swamp everything: it is not used, the exact bound is added
-    assert entries["seldom"]["ci_high"] == pytest.approx(max(alone[1], rare.mean()) + 5e-5)
-    assert section["ci_high"] >= safe_upper(section["total_risk"], largest) + 5e-5 - 1e-12
+    # 0.1 /yr a release would swamp everything: it is not used, and nor is the bootstrap of
+    # its two hits: the exact bound is added to the estimate
+    assert alone[1] > rare.mean()
+    assert entries["seldom"]["ci_high"] == pytest.approx(rare.mean() + 5e-5)
+    assert entries["seldom"]["unresolved_parts"] == 1 and section["unresolved_parts"] == 1
+    # the section: its resolved class's bootstrap and bound, plus the few-hit class's bound
+    assert section["ci_high"] >= safe_upper(risks.mean(), largest) + 5e-5 - 1e-12
+    assert section["ci_high"] >= section["total_risk"] + 5e-5
     assert section["ci_high"] < 0.1
