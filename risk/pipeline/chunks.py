@@ -72,16 +72,8 @@ def chunk_run(*, chunk_id: int, worker: str = "") -> str:
     worker (its node name; the host name by default). Returns what happened."""
     from simulator import simulate
 
-    chunk = (
-        Chunk.objects.select_related(
-            "scenario__site", "scenario__volume_class", "scenario__analysis"
-        )
-        .filter(pk=chunk_id)
-        .first()
-    )
+    chunk = _chunk_or_none(chunk_id)
     if chunk is None:
-        # its site or analysis was deleted while the task waited in the queue: nothing to do
-        logger.info("chunk %s no longer exists (its site or analysis was deleted)", chunk_id)
         return "gone"
     scenario = chunk.scenario
     analysis = scenario.analysis
@@ -153,6 +145,21 @@ def chunk_run(*, chunk_id: int, worker: str = "") -> str:
         scenario_round_check(scenario_id=scenario.pk)
     dispatch()
     return stored
+
+
+def _chunk_or_none(chunk_id: int) -> Chunk | None:
+    """The chunk with its scenario, site, class and analysis; None when it no longer exists
+    (its site or analysis was deleted while the task waited in the queue: nothing to do)."""
+    chunk = (
+        Chunk.objects.select_related(
+            "scenario__site", "scenario__volume_class", "scenario__analysis"
+        )
+        .filter(pk=chunk_id)
+        .first()
+    )
+    if chunk is None:
+        logger.info("chunk %s no longer exists (its site or analysis was deleted)", chunk_id)
+    return chunk
 
 
 def _chunk_back_to_queue(chunk: Chunk, attempts: int, limit: int, message: str) -> None:

@@ -407,7 +407,8 @@ function showAcceptability(acceptability) {
   }
   cell.dataset.zone = acceptability.zone;
   cell.textContent = acceptability.text;
-  label.textContent = `Against the lines ${formatRisk(acceptability.lower_line, 0)} and ${formatRisk(acceptability.upper_line, 0)} /yr (one person, 95 % CI; simulation uncertainty only)`;
+  label.textContent = `Against the lines ${formatRisk(acceptability.lower_line, 0)} and ${formatRisk(acceptability.upper_line, 0)} /yr`;
+  label.title = "The individual risk's 95 % interval (one person) against the site's lines; simulation uncertainty only, the inputs as given";
   cell.title =
     acceptability.level === null || acceptability.level === undefined
       ? ""
