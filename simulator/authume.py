@@ -417,8 +417,15 @@ def run_targets(run: dict) -> dict:
 
 
 def _mapping_labels(mapping) -> dict:
-    """What a land-cover mapping puts where, for the report: class (zone name) -> preset."""
-    return {**{f"class {k} ({ZONE_NAMES.get(k, '?')})": v
+    """What a land-cover mapping puts where, for the report: class (zone name) -> preset; a
+    class made by the mapping's ``slope_split`` is named by its source and threshold."""
+    names = dict(ZONE_NAMES)
+    for r in mapping.slope_split:
+        names[r.source] = f"{names.get(r.source, '?')}, up to {r.steeper_than_deg:g} deg"
+        names[r.target] = (f"class {r.source} steeper than {r.steeper_than_deg:g} deg"
+                           + (f"; and {ZONE_NAMES[r.target]}" if r.target in ZONE_NAMES
+                              else ""))
+    return {**{f"class {k} ({names.get(k, '?')})": v
                for k, v in sorted(mapping.labels.items())},
             "other cells": mapping.default_label}
 
@@ -432,13 +439,13 @@ def _report_runs(data, base, lib, cal_map, cal_params=None) -> dict:
     runs = {
         "current defaults": (dataclasses.replace(base, default_material=Material()),
                              no_landcover, {"all cells": "Material() (rockrisk-default)"}),
-        "library": (lib.apply(base), t, _mapping_labels(lib)),
+        "library": (lib.apply(base), lib.split_terrain(t), _mapping_labels(lib)),
     }
     if cal_map is not None:
         params = cal_map.apply(base)
         if cal_params:
             params = cal.apply_parameters(params, cal_params)
-        runs["calibrated"] = (params, t, _mapping_labels(cal_map))
+        runs["calibrated"] = (params, cal_map.split_terrain(t), _mapping_labels(cal_map))
     return runs
 
 
@@ -630,7 +637,8 @@ def calibration_scene(data: AuthumeData, dem, landcover, *, mapping=None,
     density, m3; with ``shape`` their lever scales, :meth:`AuthumeData.lever_scales`), the
     mapping's materials (resolved to Material fields), ``rest_stop`` (docs/adr/0021), no
     fragmentation, runouts from the release point (``run.runout_from``) as the data set
-    measures them. Both options off: the scene of every calibration before them."""
+    measures them. Both options off: the scene of every calibration before them. A mapping
+    with a ``slope_split`` puts it under ``terrain`` (the scene splits the zones raster)."""
     from simulator import materials
 
     lib = materials.load_mapping(DEFAULT_MAPPING if mapping is None else mapping)
@@ -640,9 +648,12 @@ def calibration_scene(data: AuthumeData, dem, landcover, *, mapping=None,
     if shape:
         releases["levers"] = data.lever_scales(density).tolist()
     extra = {"rest_stop": True} if rest_stop else {}
+    terrain = {"dem": str(dem), "landcover": str(landcover)}
+    if lib.slope_split:
+        terrain["slope_split"] = lib.slope_split_json()
     return {
         "name": "authume-p1",
-        "terrain": {"dem": str(dem), "landcover": str(landcover)},
+        "terrain": terrain,
         "releases": releases,
         "params": {"density": density, **extra,
                    "default_material": dataclasses.asdict(lib.default),
@@ -665,7 +676,8 @@ def calibration_target(data: AuthumeData, density: float = DENSITY):
 def calibrated_mapping(best: dict, mapping=None) -> dict:
     """The land-cover mapping (file format) of a calibrated set: the mapping's presets with
     the calibrated ``field@code`` values as overrides of class ``code`` (a class the mapping
-    does not list starts from its default), Material fields for every class and the default.
+    does not list starts from its default), Material fields for every class and the default;
+    the mapping's ``slope_split``, if any, kept.
     """
     from simulator import materials
 
@@ -700,5 +712,7 @@ def calibrated_mapping(best: dict, mapping=None) -> dict:
         classes[code] = with_overrides(classes.get(code, default), fields)
     out = {"default": default, "classes": {int(k): v for k, v in sorted(classes.items(),
                                                                        key=lambda kv: int(kv[0]))}}
+    if d.get("slope_split"):
+        out["slope_split"] = {int(k): v for k, v in d["slope_split"].items()}
     materials.mapping_from_dict(out)  # every value within its range
     return out

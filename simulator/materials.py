@@ -59,6 +59,16 @@ A land-cover mapping file (YAML or JSON)::
       1: rockyfor3d-soil2
       2: {material: rockyfor3d-soil5, overrides: {rolling_friction: 0.25}}
       3: {material: rockyfor3d-soil4}
+      4: rockyfor3d-soil6                # the cells slope_split moves out of class 2
+    slope_split:                         # optional: split a class by the DEM's slope
+      2: {steeper_than_deg: 50, class: 4}
+
+``slope_split`` (:class:`SlopeSplit`) moves the cells of a class that are steeper than a
+threshold into another class before the simulation (a rock wall and a flat floor mapped as
+one "hard ground" class get a material each): the slope is each cell's gradient from the DEM
+(:meth:`simulator.terrain.Terrain.slope_deg`, degrees), the split is applied by
+:meth:`LandCoverMapping.split_terrain` to the raster as it was read (splits do not chain),
+and the new class needs its material under ``classes``.
 
 :func:`load_mapping` validates it and raises :class:`simulator.ParameterError` naming the class
 and the field at fault. An entry may also be a mapping of Material fields (``{kna: 20.0}``):
@@ -75,11 +85,14 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from simulator.errors import ParameterError
 from simulator.params import Material, SimulationParams
 
-__all__ = ["Preset", "LandCoverMapping", "DEFAULT", "names", "get", "preset", "families",
-           "library_json", "load_mapping", "mapping_from_dict", "read_mapping_file", "markdown"]
+__all__ = ["Preset", "LandCoverMapping", "SlopeSplit", "parse_slope_split", "split_by_slope",
+           "DEFAULT", "names", "get", "preset", "families", "library_json", "load_mapping",
+           "mapping_from_dict", "read_mapping_file", "markdown"]
 
 #: The recommended material of an uncalibrated run (docs/adr/0009).
 DEFAULT = "rockrisk-default"
@@ -373,6 +386,96 @@ def library_json() -> dict:
 # Land-cover mapping files
 # --------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
+class SlopeSplit:
+    """The cells of land-cover class ``source`` whose DEM slope is steeper than
+    ``steeper_than_deg`` (degrees, strictly) become class ``target``.
+
+    Attributes
+    ----------
+    source : int
+    steeper_than_deg : float
+        Degrees, in (0, 90); the slope of :meth:`simulator.terrain.Terrain.slope_deg`.
+    target : int
+        Another class code (it needs a material in the mapping's ``classes``).
+    """
+
+    source: int
+    steeper_than_deg: float
+    target: int
+
+    def to_json(self) -> dict:
+        return {"steeper_than_deg": self.steeper_than_deg, "class": self.target}
+
+
+def _split_entry(where: str, source: int, value) -> SlopeSplit:
+    """One ``code: {steeper_than_deg: deg, class: code}`` entry of ``slope_split``."""
+    if not isinstance(value, dict):
+        raise ParameterError(f"{where}: expected {{steeper_than_deg: degrees, class: code}}, "
+                             f"got {value!r}")
+    keys = set(map(str, value))
+    if keys != {"steeper_than_deg", "class"}:
+        unknown, missing = sorted(keys - {"steeper_than_deg", "class"}), sorted(
+            {"steeper_than_deg", "class"} - keys)
+        raise ParameterError(f"{where}: expected exactly 'steeper_than_deg' and 'class'"
+                             + (f"; unknown {unknown}" if unknown else "")
+                             + (f"; missing {missing}" if missing else ""))
+    deg = value["steeper_than_deg"]
+    if isinstance(deg, bool) or not isinstance(deg, (int, float)) or not math.isfinite(deg):
+        raise ParameterError(f"{where}: steeper_than_deg must be a number of degrees, got "
+                             f"{deg!r}")
+    if not 0.0 < deg < 90.0:
+        raise ParameterError(f"{where}: steeper_than_deg = {deg!r} must be in (0, 90) degrees")
+    try:
+        target = _class_code(value["class"])
+    except ParameterError as exc:
+        raise ParameterError(f"{where}: 'class': {exc}") from None
+    if target == source:
+        raise ParameterError(f"{where}: 'class' must differ from the class it splits ({source})")
+    return SlopeSplit(source=source, steeper_than_deg=float(deg), target=target)
+
+
+def parse_slope_split(value, *, where: str = "slope_split") -> tuple:
+    """The :class:`SlopeSplit` rules of a ``slope_split`` mapping ``{code: {steeper_than_deg:
+    degrees, class: code}}``, sorted by source class; None or ``{}`` gives ``()``. Raises
+    :class:`simulator.ParameterError` naming the class at fault: a threshold outside
+    (0, 90) degrees, a class that is not an integer, a split onto itself, a class both split
+    and the target of a split (splits do not chain)."""
+    if value is None:
+        return ()
+    if not isinstance(value, dict):
+        raise ParameterError(f"{where}: expected a mapping {{class code: {{steeper_than_deg: "
+                             f"degrees, class: code}}}}, got {value!r}")
+    rules: dict[int, SlopeSplit] = {}
+    for key, entry in value.items():
+        source = _class_code(key)
+        if source in rules:
+            raise ParameterError(f"{where}: class {source} is split twice")
+        rules[source] = _split_entry(f"{where}: class {source}", source, entry)
+    chained = sorted({r.target for r in rules.values()} & set(rules))
+    if chained:
+        raise ParameterError(f"{where}: class(es) {chained} are both split and the target of a "
+                             f"split (splits apply to the raster as read, they do not chain)")
+    return tuple(rules[k] for k in sorted(rules))
+
+
+def split_by_slope(landcover, slope_deg, rules) -> np.ndarray:
+    """A copy of ``landcover`` (int array) with each rule of ``rules`` (:class:`SlopeSplit`)
+    applied: cells of ``rule.source`` whose ``slope_deg`` (degrees, same shape; NaN: no
+    ground, never steeper) exceeds ``rule.steeper_than_deg`` become ``rule.target``. Every
+    rule reads the classes as given (no chaining)."""
+    lc = np.asarray(landcover)
+    slope = np.asarray(slope_deg, dtype=np.float64)
+    if lc.shape != slope.shape:
+        raise ParameterError(f"split_by_slope: land cover {lc.shape} and slope {slope.shape} "
+                             f"must share the grid")
+    out = np.array(lc, dtype=np.int64, copy=True)
+    with np.errstate(invalid="ignore"):
+        for r in rules:
+            out[(lc == r.source) & (slope > r.steeper_than_deg)] = r.target
+    return out
+
+
+@dataclass(frozen=True)
 class LandCoverMapping:
     """Land-cover class code -> Material, read from a mapping file.
 
@@ -384,24 +487,44 @@ class LandCoverMapping:
     default : Material
         For cells of classes not listed (and runs without a land-cover raster).
     default_label : str
+    slope_split : tuple of SlopeSplit
+        Classes split by the DEM's slope before the simulation (:meth:`split_terrain`);
+        ``()``: none.
     """
 
     classes: dict
     labels: dict
     default: Material
     default_label: str
+    slope_split: tuple = ()
 
     def apply(self, params: SimulationParams) -> SimulationParams:
         """A copy of ``params`` with these materials."""
         return dataclasses.replace(params, materials=dict(self.classes),
                                    default_material=self.default)
 
+    def split_terrain(self, terrain):
+        """``terrain`` with its land-cover raster split by :attr:`slope_split` (the slope of
+        :meth:`simulator.terrain.Terrain.slope_deg`, degrees): a new Terrain on the same DEM;
+        ``terrain`` itself when there is nothing to split (no rule or no land cover)."""
+        if not self.slope_split or terrain.landcover is None:
+            return terrain
+        return terrain.with_landcover(split_by_slope(terrain.landcover, terrain.slope_deg(),
+                                                     self.slope_split))
+
+    def slope_split_json(self) -> dict:
+        """``slope_split`` in the file's form ({code: {steeper_than_deg, class}}, str keys)."""
+        return {str(r.source): r.to_json() for r in self.slope_split}
+
     def to_json(self) -> dict:
-        return {"default": {"label": self.default_label,
-                            "material": dataclasses.asdict(self.default)},
-                "classes": {str(k): {"label": self.labels[k],
-                                     "material": dataclasses.asdict(m)}
-                            for k, m in sorted(self.classes.items())}}
+        out = {"default": {"label": self.default_label,
+                           "material": dataclasses.asdict(self.default)},
+               "classes": {str(k): {"label": self.labels[k],
+                                    "material": dataclasses.asdict(m)}
+                           for k, m in sorted(self.classes.items())}}
+        if self.slope_split:
+            out["slope_split"] = self.slope_split_json()
+        return out
 
 
 def _material_kwargs(where: str, value: dict) -> tuple[Material, str]:
@@ -495,44 +618,63 @@ def mapping_from_dict(d, *, where: str = "mapping", require_classes: bool = True
     Parameters
     ----------
     d : dict
-        ``{classes: {code: entry}, default: entry}`` (``default`` optional: the library's
-        :data:`DEFAULT`).
+        ``{classes: {code: entry}, default: entry, slope_split: {code: {steeper_than_deg:
+        degrees, class: code}}}`` (``default`` optional: the library's :data:`DEFAULT`;
+        ``slope_split`` optional, :func:`parse_slope_split`).
     where : str
         Named first in every error (a file name, ``parameters['materials']``).
     require_classes : bool
         A mapping file must list classes; a site's parameters may list none.
     known_classes : iterable of int, optional
         The codes present in the land-cover raster: a listed class outside them is an error
-        (a typo would otherwise silently leave its cells on the default).
+        (a typo would otherwise silently leave its cells on the default), except the new
+        class of a ``slope_split``, whose source must be among them.
     """
     if not isinstance(d, dict):
         raise ParameterError(f"{where}: a land-cover mapping must be a mapping with 'classes' "
-                             f"(and optionally 'default'), got {type(d).__name__}")
-    unknown = set(d) - {"classes", "default"}
+                             f"(and optionally 'default', 'slope_split'), got "
+                             f"{type(d).__name__}")
+    unknown = set(d) - {"classes", "default", "slope_split"}
     if unknown:
         raise ParameterError(f"{where}: unknown key(s) {sorted(map(str, unknown))} (expected "
-                             f"'classes' and optionally 'default')")
+                             f"'classes' and optionally 'default', 'slope_split')")
+    splits = parse_slope_split(d.get("slope_split"), where=f"{where}: slope_split")
     classes = d.get("classes")
     if classes is None and not require_classes:
         classes = {}
     if not isinstance(classes, dict) or (require_classes and not classes):
         raise ParameterError(f"{where}: 'classes' must be a non-empty mapping of land-cover "
                              f"class code -> material")
+    known = None if known_classes is None else {int(c) for c in known_classes}
+    targets = {r.target for r in splits}
     out, labels = {}, {}
     for key, value in classes.items():
         code = _class_code(key)
         if code in out:
             raise ParameterError(f"{where}: land-cover class {code} is listed twice")
-        if known_classes is not None and code not in set(known_classes):
+        if known is not None and code not in known and code not in targets:
             raise ParameterError(f"{where}: class {code} is not in the land-cover raster "
-                                 f"(its classes: {sorted(int(c) for c in known_classes)})")
+                                 f"(its classes: {sorted(known)})")
         out[code], labels[code] = _entry(f"{where}: class {code}", value)
+    _check_splits(where, splits, out, known)
     if "default" in d and d["default"] is not None:
         default, default_label = _entry(f"{where}: default", d["default"])
     else:
         default, default_label = get(DEFAULT), DEFAULT
     return LandCoverMapping(classes=out, labels=labels, default=default,
-                            default_label=default_label)
+                            default_label=default_label, slope_split=splits)
+
+
+def _check_splits(where: str, splits, classes: dict, known) -> None:
+    """A split's new class needs its material; its source must be in the raster (``known``,
+    when given): else the split would silently do nothing."""
+    for r in splits:
+        if r.target not in classes:
+            raise ParameterError(f"{where}: slope_split: class {r.source} -> {r.target}: class "
+                                 f"{r.target} has no material under 'classes'")
+        if known is not None and r.source not in known:
+            raise ParameterError(f"{where}: slope_split: class {r.source} is not in the "
+                                 f"land-cover raster (its classes: {sorted(known)})")
 
 
 def read_mapping_file(path) -> dict:

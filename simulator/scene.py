@@ -5,6 +5,8 @@ A scene is a plain mapping::
     name: example
     terrain:
       dem: dem.tif                 # a GeoTIFF, relative to the scene file (landcover: optional)
+      # slope_split: {2: {steeper_than_deg: 50, class: 4}}   # optional, with a landcover:
+      #   its cells of class 2 steeper than 50 deg become class 4 (simulator.materials)
       # or a synthetic profile falling towards +x, uniform across y:
       synthetic:
         crs: EPSG:2056
@@ -40,6 +42,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from simulator import materials
 from simulator.errors import ParameterError, TerrainError
 from simulator.params import ControlLine, Fence, Material, Releases, SimulationParams
 from simulator.terrain import Terrain
@@ -170,6 +173,7 @@ def scene_from_dict(d: dict, base: Path | None = None) -> Scene:
         terrain = profile_terrain(**s)
     else:
         raise TerrainError("terrain needs 'dem' (a GeoTIFF) or 'synthetic'")
+    terrain = _slope_split(terrain, tr.get("slope_split"))
     r = dict(d.get("releases") or {})
     if "area" in r:
         area = r.pop("area")
@@ -198,6 +202,19 @@ def scene_from_dict(d: dict, base: Path | None = None) -> Scene:
         control_lines=lines,
         run=dict(d.get("run") or {}),
         source=d,
+    )
+
+
+def _slope_split(terrain: Terrain, value) -> Terrain:
+    """``terrain`` with its land cover split by the scene's ``terrain.slope_split`` (the form of
+    a land-cover mapping's, ``simulator.materials.parse_slope_split``)."""
+    rules = materials.parse_slope_split(value, where="terrain.slope_split")
+    if not rules:
+        return terrain
+    if terrain.landcover is None:
+        raise ParameterError("terrain.slope_split splits land-cover classes: give a landcover")
+    return terrain.with_landcover(
+        materials.split_by_slope(terrain.landcover, terrain.slope_deg(), rules)
     )
 
 

@@ -389,12 +389,26 @@ class Terrain:
         ok = (col >= 0) & (row >= 0) & (col < nx) & (row < ny)
         return np.where(ok, row, -1).astype(np.int64), np.where(ok, col, -1).astype(np.int64)
 
+    def slope_deg(self) -> np.ndarray:
+        """Each cell's slope, degrees: ``atan(|grad z|)`` with the gradient by central
+        differences of the DEM's heights (m) over two cells (one-sided on the raster's edges),
+        ``numpy.gradient``; NaN next to nodata cells. The slope a land-cover
+        ``slope_split`` reads (``simulator.materials``) and ``cliff_points`` uses. A vertical
+        wall rendered as a one-cell step of height h on cells of size c reads
+        ``atan(h / (2 c))`` on the two cells beside the step."""
+        gy, gx = np.gradient(self.elevation, self.cell_size)
+        return np.degrees(np.arctan(np.hypot(gx, gy)))
+
+    def with_landcover(self, landcover) -> Terrain:
+        """The same DEM (heights, grid, CRS, nodata) with another land-cover raster."""
+        return Terrain(self.elevation, self.transform, self.crs, nodata=self.nodata,
+                       landcover=landcover)
+
     def cliff_points(self, n: int, min_slope_deg: float = 55.0, seed: int = 0) -> np.ndarray:
         """A fixed random sample of at most ``n`` cell centres (x, y in m, shape (k, 2)) of the
         cells steeper than ``min_slope_deg`` (degrees; central differences), inside the DEM:
         release points on a real cliff. Raises ``TerrainError`` when no cell is that steep."""
-        gy, gx = np.gradient(self.elevation, self.cell_size)
-        slope = np.degrees(np.arctan(np.hypot(gx, gy)))
+        slope = self.slope_deg()
         rows, cols = np.nonzero(np.isfinite(slope) & (slope > min_slope_deg))
         if len(rows) == 0:
             raise TerrainError(f"no cell of the DEM is steeper than {min_slope_deg} degrees")

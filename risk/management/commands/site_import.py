@@ -171,9 +171,16 @@ class Command(BaseCommand):
             )
         try:
             materials.load_mapping(path)
-            return materials.read_mapping_file(path)
+            mapping = materials.read_mapping_file(path)
         except ParameterError as exc:
             raise CommandError(f"Nothing was imported: {exc}") from exc
+        if mapping.get("slope_split"):
+            raise CommandError(
+                f"--materials {path}: 'slope_split' is not supported by the site import yet "
+                f"(a site stores its classes' materials, not a split of its raster); split the "
+                f"land-cover raster before importing it, or run the simulator with the mapping."
+            )
+        return mapping
 
     def _materials_set(self, site, path: Path, mapping: dict) -> None:
         """The mapping's classes against the stored raster's, then into the parameters."""

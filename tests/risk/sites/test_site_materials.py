@@ -193,6 +193,11 @@ def test_site_import_maps_the_land_cover_classes_from_a_file(dem_path, landcover
             MAPPING_YAML + "  8: rockyfor3d-soil6\n",
             r"mapping.yaml: class 8 is not in the land-cover raster \(its classes: \[1, 2, 3\]\)",
         ),
+        (
+            MAPPING_YAML + "  4: rockyfor3d-soil6\nslope_split: {2: {steeper_than_deg: 50, "
+            "class: 4}}\n",
+            r"'slope_split' is not supported by the site import yet",
+        ),
         ("classes: [1, 2]\n", r"mapping.yaml: 'classes' must be a non-empty mapping"),
         ("classes: {1: rockyfor3d-soil2\n", r"mapping.yaml: cannot parse"),
     ],
