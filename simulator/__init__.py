@@ -17,7 +17,15 @@ Public API (see ``docs/simulator-api.md``)::
 
 from simulator.core import simulate
 from simulator.errors import ParameterError, SimulatorError, TerrainError
-from simulator.params import ControlLine, Fence, Material, Releases, SimulationParams
+from simulator.params import (
+    MAX_FRAGMENTS_PER_BREAK,
+    ControlLine,
+    Fence,
+    Material,
+    Releases,
+    SimulationParams,
+    check_fragment_count,
+)
 from simulator.result import (
     CROSSING_DTYPE,
     DEPOSIT_DTYPE,
@@ -53,6 +61,8 @@ __all__ = [
     "Fence",
     "ControlLine",
     "simulate",
+    "check_fragment_count",
+    "MAX_FRAGMENTS_PER_BREAK",
     "merge_results",
     "SimulationResult",
     "TerrainError",

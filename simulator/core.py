@@ -6,7 +6,13 @@ import numpy as np
 
 from simulator import _trajectory
 from simulator.errors import ParameterError, TerrainError
-from simulator.params import ControlLine, Fence, Releases, SimulationParams
+from simulator.params import (
+    ControlLine,
+    Fence,
+    Releases,
+    SimulationParams,
+    check_fragment_count,
+)
 from simulator.percentiles import ENERGY_BINS, HEIGHT_BINS, histograms_from_engine
 from simulator.result import (
     CROSSING_DTYPE,
@@ -123,6 +129,8 @@ def simulate(terrain: Terrain, releases: Releases, params: SimulationParams | No
         terrain, releases, params, fences, control_lines, seed=seed,
         release_start=release_start, n_releases=n_releases, keep_trajectories=keep_trajectories,
         keep_fragments=keep_fragments)
+    if fragmentation and len(releases.volumes):
+        check_fragment_count(float(np.max(releases.volumes)), params.min_fragment_volume)
     if splitting is not None:
         if not isinstance(splitting, Splitting):
             raise ParameterError(f"splitting must be a Splitting, got "

@@ -14,10 +14,30 @@ import numpy as np
 
 from simulator.errors import ParameterError
 
-__all__ = ["Material", "SimulationParams", "Releases", "Fence", "ControlLine", "TRACKING_MODES"]
+__all__ = ["Material", "SimulationParams", "Releases", "Fence", "ControlLine", "TRACKING_MODES",
+           "MAX_FRAGMENTS_PER_BREAK", "check_fragment_count"]
 
 #: How fragments are followed (``SimulationParams.tracking``; docs/adr/0010).
 TRACKING_MODES = ("bounded", "full")
+
+#: The most fragments one break may make, ``V / min_fragment_volume``: the fractal law lists
+#: every fragment volume of a break before the bundles are formed (8 B each: 400 MB at this
+#: bound). A 1,000 m3 block at the default 1e-4 m3 makes at most 1e7.
+MAX_FRAGMENTS_PER_BREAK = 5e7
+
+
+def check_fragment_count(volume_m3: float, min_fragment_volume: float) -> None:
+    """Raise :class:`ParameterError` when a block of ``volume_m3`` (m3) could break into more
+    than :data:`MAX_FRAGMENTS_PER_BREAK` fragments of at least ``min_fragment_volume`` (m3)
+    at one impact (its list of volumes alone would take gigabytes)."""
+    ratio = float(volume_m3) / float(min_fragment_volume)
+    if ratio > MAX_FRAGMENTS_PER_BREAK:
+        raise ParameterError(
+            f"a block of {float(volume_m3):g} m3 with min_fragment_volume "
+            f"{float(min_fragment_volume):g} m3 could break into {ratio:.3g} fragments at one "
+            f"impact (at most {MAX_FRAGMENTS_PER_BREAK:.0e}): raise min_fragment_volume to at "
+            f"least {float(volume_m3) / MAX_FRAGMENTS_PER_BREAK:.3g} m3, or use smaller blocks"
+        )
 
 
 def _num(name, value, lo=None, hi=None, lo_open=False, hi_open=False, unit=""):

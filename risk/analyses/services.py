@@ -60,6 +60,23 @@ def scenario_seed(*, site: Site, volume_class: VolumeClass, base_seed: int = 0) 
     return int.from_bytes(hashlib.blake2b(text.encode(), digest_size=8).digest(), "big") >> 2
 
 
+def _fragment_count_check(site: Site, classes, simulation: dict) -> None:
+    """Refuse, before anything is written, a class whose blocks could break into more
+    fragments at one impact than the simulator lists (``simulator.check_fragment_count``)."""
+    from simulator import ParameterError, SimulationParams, check_fragment_count
+
+    smallest = float(
+        simulation.get("min_fragment_volume", SimulationParams().min_fragment_volume)
+    )
+    for vc in classes:
+        try:
+            check_fragment_count(max(float(v) for v in vc.representative_volumes), smallest)
+        except ParameterError as exc:
+            raise ValidationError(
+                f"Site {site.name!r}, volume class {vc.label!r}: {exc}."
+            ) from None
+
+
 def scenario_matrix(*, site: Site) -> list[Scenario]:
     """The scenarios (unsaved, without analysis) an analysis of ``site`` would run now.
 
@@ -88,6 +105,7 @@ def scenario_matrix(*, site: Site) -> list[Scenario]:
         what=f"n_releases = {n_releases} in batches of chunk_size = {chunk_size} for the "
         f"{4 * len(classes)} scenarios of {len(classes)} volume classes",
     )
+    _fragment_count_check(site, classes, simulation)
     inputs = site_inputs(site)
     scenarios = []
     for vc in classes:

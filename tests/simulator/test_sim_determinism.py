@@ -131,3 +131,17 @@ def test_every_block_has_its_own_stream_common_random_numbers():
         assert (
             rows_a[rows_a["fragment"] == 1].tobytes() == rows_b[rows_b["fragment"] == 1].tobytes()
         )
+
+
+def test_a_break_into_too_many_fragments_is_refused_before_the_kernel():
+    # V / min_fragment_volume above MAX_FRAGMENTS_PER_BREAK: a clear error, not an
+    # allocation of gigabytes; without fragmentation the same block flies
+    from simulator import MAX_FRAGMENTS_PER_BREAK, ParameterError
+
+    t, _, _, _, _ = _scene()
+    rel = Releases([[3.0, 15.0]], volumes=[6000.0], height=2.0)
+    p = SimulationParams(min_fragment_volume=1e-4)
+    assert 6000.0 / 1e-4 > MAX_FRAGMENTS_PER_BREAK
+    with pytest.raises(ParameterError, match="min_fragment_volume to at least 0.00012"):
+        simulate(t, rel, p, fragmentation=True, seed=1, n_releases=1)
+    assert len(simulate(t, rel, p, fragmentation=False, seed=1, n_releases=1).deposits) == 1

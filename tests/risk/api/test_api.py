@@ -193,6 +193,22 @@ def test_analyse_starts_an_analysis_and_enqueues_it(
     assert len(listed) == 24
 
 
+def test_analyse_refuses_a_class_too_large_to_fragment_with_a_400(admin_client, site):
+    from risk.sites import services
+
+    services.volume_classes_replace(
+        site=site,
+        classes=[{"label": "rock avalanche <b>", "lower_m3": 5e4, "upper_m3": None,
+                  "representative_volumes": [1e5]}],
+    )
+    f.SourceAreaFactory(site=site)
+    response = admin_client.post(f"/api/sites/{site.pk}/analyse/", {"confirm": True},
+                                 content_type="application/json")
+    assert response.status_code == 400, response.content
+    assert "min_fragment_volume to at least" in response.content.decode()
+    assert not site.analyses.exists()
+
+
 def test_deposits_are_geojson_points(engineer_client, site):
     sections = f.thesis_site(site)
     analysis = f.done_analysis(site, sections)
