@@ -211,3 +211,20 @@ def test_every_section_and_the_site_are_read_against_the_lines(site):
         (configuration,) = view["configurations"]
         assert configuration["acceptability"] == qra["sections"][0]["acceptability"]
     assert seen - {"straddles", "unknown"}, seen  # the thesis site is decided somewhere
+
+
+def test_the_site_total_is_read_off_its_own_interval_not_off_its_sections(site):
+    # two like sections, each clear below a line while their sum (one person walking both)
+    # is above it: the total's zone comes from the total's interval
+    sections = f.thesis_site(site, n_sections=2)
+    f.done_analysis(site, sections)
+    qra = selectors.site_qra(site=site, fragmentation=False, fences=False)
+    highs = [s["individual_risk_ci_high"] for s in qra["sections"]]
+    total_low = qra["individual_risk_ci_low"]
+    assert max(highs) < total_low  # the model allows a line between them
+    line = 0.5 * (max(highs) + total_low)
+    site.parameters = {**site.parameters, "stop_rule": {"lower_line": line, "upper_line": 1.0}}
+    site.save(update_fields=["parameters"])
+    qra = selectors.site_qra(site=site, fragmentation=False, fences=False)
+    assert [s["acceptability"]["zone"] for s in qra["sections"]] == ["below", "below"]
+    assert qra["acceptability"]["zone"] == "between"
