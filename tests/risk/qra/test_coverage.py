@@ -253,3 +253,34 @@ def test_the_side_of_lines_clear_of_the_interval_is_decided(factor):
     below = [acceptability(entry, StopRule(lower_line=factor * total, upper_line=1.0))["zone"]
              for entry, _ in replicates]
     assert below.count("below") + below.count("negligible") >= 0.95 * REPLICATES
+
+
+def test_a_section_with_a_few_hit_class_keeps_its_levels_through_the_qra():
+    # ``CiBatch`` (what the QRA runs) on a section of a resolved class and one seen about
+    # once in 4,000 releases: the bootstrap resamples the resolved class alone and the rare
+    # one adds its exact bound. The upper end holds the union bound's level (a high-end
+    # claim is right with at least 1 - 0.025 - 0.05 k, k = 1 here: ADR 0017 point 9) and the
+    # low end its 97.5 %
+    from risk.qra.assessment import CiBatch
+
+    weights, reach, width, frequency = _model()
+    reach = {"small": reach["small"], "large": reach["large"] * 5e-4}  # p ~ 1.6e-4
+    frequency = {"small": frequency["small"], "large": 100.0}  # a fifth of the total
+    risks, total = _truth(weights, reach, width, frequency)
+    assert 0.1 < risks["large"] / total < 0.4
+    batches = {"small": 40, "large": 40}
+    high_misses = low_misses = few = 0
+    for r in range(REPLICATES):
+        parts = _replicate(r, weights, reach, width, frequency, batches)
+        batch = CiBatch()
+        section = {"total_risk": sum(float(np.mean(p[1])) for p in parts.values())}
+        indices = [batch.part(p[0], p[1], p[2], p[3], p[4], p[5]) for p in parts.values()]
+        batch.group(section, indices)
+        batch.run()
+        few += section["unresolved_parts"] == 1
+        high_misses += total > section["ci_high"]
+        low_misses += total < section["ci_low"]
+    assert few >= 0.9 * REPLICATES  # the rare class is unresolved: the regime tested
+    sd = np.sqrt(REPLICATES * 0.075 * 0.925)
+    assert high_misses <= 0.075 * REPLICATES + 3 * sd, high_misses
+    assert low_misses <= 0.025 * REPLICATES + 3 * np.sqrt(REPLICATES * 0.025 * 0.975)
