@@ -493,7 +493,7 @@ def _relative_verdict(series: _Series, law: _Law, reference_width_m: float):
             return SectionVerdict(name, 0.0, 0.0, bound, ok, why, settled_by=by * ok), by
         # the exact bound is the upper end: the bootstrap of a handful of hits is not trusted
         # (its bootstrap-t end reached 5.3e3 /yr for 3 hits in 100 batches on avaGar)
-        estimate = _interval(series, rule)[0]
+        estimate = _pooled(series, series.risks)
         why = (
             f"{hits} hits in {n} releases (fewer than min_hits = {rule.min_hits}); "
             f"risk < {bound:.2g}/yr"
@@ -549,7 +549,7 @@ def _decision_verdict(series: _Series, law: _Law, reference_width_m: float):
     n, hits = int(np.sum(series.counted)), int(np.sum(series.hits))
     few = hits < rule.min_hits
     if few:  # [0, the exact bound]: the bootstrap of a handful of hits is not trusted
-        estimate = _interval(series, rule)[0]
+        estimate = _pooled(series, series.risks)
         low, high = 0.0, _exact_bound(series, law, reference_width_m)
     else:
         largest = _largest_release(series, law, reference_width_m)
@@ -587,11 +587,11 @@ def _individual_interval(series: _Series, law: _Law, reference_width_m: float):
     at the Bonferroni level ``1 - (1 - level) / K`` (:func:`lower_end_level`; ``K x
     resamples`` resamples, so its tail holds as many as the rule's), the high end stays
     at ``level``."""
-    few = int(np.sum(series.hits)) < law.rule.min_hits
-    largest = None if few else _largest_release(series, law, reference_width_m, individual=True)
+    if int(np.sum(series.hits)) < law.rule.min_hits:
+        bound = _exact_bound(series, law, reference_width_m, individual=True)
+        return _pooled(series, series.individual), 0.0, bound
+    largest = _largest_release(series, law, reference_width_m, individual=True)
     estimate, low, high = _interval(series, law.rule, series.individual, largest_release=largest)
-    if few:
-        return estimate, 0.0, _exact_bound(series, law, reference_width_m, individual=True)
     if low is None:
         return estimate, None, None
     if law.decision and law.classes > 1:
@@ -626,6 +626,12 @@ def _tail_share(series: _Series) -> float:
     return float(np.max(parts)) / total if total > 0 else 0.0
 
 
+def _pooled(series: _Series, values: np.ndarray) -> float:
+    """The releases-weighted mean of a per-batch series (per year): the pooled estimate."""
+    weights = series.releases
+    return float(np.sum(weights * values) / np.sum(weights)) if values.size else 0.0
+
+
 def _interval(
     series: _Series,
     rule: StopRule,
@@ -642,7 +648,7 @@ def _interval(
     batches."""
     weights = series.releases
     values = series.risks if values is None else values
-    estimate = float(np.sum(weights * values) / np.sum(weights)) if values.size else 0.0
+    estimate = _pooled(series, values)
     if values.size < 2:
         return estimate, None, None
     low, high = segment_bootstrap(
