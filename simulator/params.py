@@ -21,9 +21,11 @@ __all__ = ["Material", "SimulationParams", "Releases", "Fence", "ControlLine", "
 TRACKING_MODES = ("bounded", "full")
 
 #: The most fragments one break may make, ``V / min_fragment_volume``: the fractal law lists
-#: every fragment volume of a break before the bundles are formed (8 B each: 400 MB at this
-#: bound). A 1,000 m3 block at the default 1e-4 m3 makes at most 1e7.
-MAX_FRAGMENTS_PER_BREAK = 5e7
+#: every fragment volume of a break before the bundles are formed (8 B each). ``V / v_min`` is
+#: the worst case (a fractal dimension near 3); real laws make far fewer, about ``(V /
+#: v_min)^(D_f / 3)``, so the bound only refuses absurd inputs (a 1e7 m3 block at the default
+#: 1e-4 m3, or a 1,000 m3 one with 1e-8 m3), not the 10^4 m3 blocks the tests fly.
+MAX_FRAGMENTS_PER_BREAK = 1e10
 
 
 def check_fragment_count(volume_m3: float, min_fragment_volume: float) -> None:

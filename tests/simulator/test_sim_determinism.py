@@ -140,8 +140,8 @@ def test_a_break_into_too_many_fragments_is_refused_before_the_kernel():
 
     t, _, _, _, _ = _scene()
     rel = Releases([[3.0, 15.0]], volumes=[6000.0], height=2.0)
-    p = SimulationParams(min_fragment_volume=1e-4)
-    assert 6000.0 / 1e-4 > MAX_FRAGMENTS_PER_BREAK
-    with pytest.raises(ParameterError, match="min_fragment_volume to at least 0.00012"):
+    p = SimulationParams(min_fragment_volume=1e-7)
+    assert 6000.0 / 1e-7 > MAX_FRAGMENTS_PER_BREAK
+    with pytest.raises(ParameterError, match="min_fragment_volume to at least 6e-07"):
         simulate(t, rel, p, fragmentation=True, seed=1, n_releases=1)
     assert len(simulate(t, rel, p, fragmentation=False, seed=1, n_releases=1).deposits) == 1

@@ -119,16 +119,16 @@ def test_analysis_start_hands_the_analysis_to_the_pipeline(
 
 
 def test_a_block_that_would_break_into_too_many_fragments_is_refused_before_anything(site):
-    # 1e5 m3 over the default min_fragment_volume 1e-4 m3: up to 1e9 fragments at one impact
-    # (8 GB for their list of volumes alone); refused at the start, naming the class and the
-    # volume that would do, and nothing is written
+    # 1e7 m3 over the default min_fragment_volume 1e-4 m3: up to 1e11 fragments at one impact
+    # (800 GB for their list of volumes at worst); refused at the start, naming the class and
+    # the volume that would do, and nothing is written
     services.volume_classes_replace(
         site=site,
-        classes=[{"label": "huge", "lower_m3": 5e4, "upper_m3": None,
-                  "representative_volumes": [1e5]}],
+        classes=[{"label": "huge", "lower_m3": 5e6, "upper_m3": None,
+                  "representative_volumes": [1e7]}],
     )
     f.SourceAreaFactory(site=site)
-    with pytest.raises(ValidationError, match="'huge'.*min_fragment_volume to at least 0.002"):
+    with pytest.raises(ValidationError, match="'huge'.*min_fragment_volume to at least 0.001"):
         control.analysis_start(site=site, confirm=True)
     assert not site.analyses.exists()
     # a coarser smallest fragment makes it possible

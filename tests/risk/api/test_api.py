@@ -198,8 +198,8 @@ def test_analyse_refuses_a_class_too_large_to_fragment_with_a_400(admin_client, 
 
     services.volume_classes_replace(
         site=site,
-        classes=[{"label": "rock avalanche <b>", "lower_m3": 5e4, "upper_m3": None,
-                  "representative_volumes": [1e5]}],
+        classes=[{"label": "rock avalanche <b>", "lower_m3": 5e6, "upper_m3": None,
+                  "representative_volumes": [1e7]}],
     )
     f.SourceAreaFactory(site=site)
     response = admin_client.post(f"/api/sites/{site.pk}/analyse/", {"confirm": True},
