@@ -259,15 +259,16 @@ def lethal_width(chainages: ArrayLike, half_widths: ArrayLike, vulnerabilities: 
     left = edges[:-1]  # each elementary piece [left, left + its length]
     certain = v >= 1.0  # log(1 - 1) = -inf: counted apart
     with np.errstate(divide="ignore"):
-        log_spared = np.where(certain, 0.0, np.log1p(-np.minimum(v, 1.0)))
+        log_spared = np.where(certain, 0.0, np.log1p(-v))
+    # sorted once: per piece, the intervals started at or before its left end, and ended
+    by_start, by_end = np.argsort(start, kind="stable"), np.argsort(end, kind="stable")
+    started = np.searchsorted(start[by_start], left, side="right")
+    ended = np.searchsorted(end[by_end], left, side="right")
 
     def covering(weights: np.ndarray) -> np.ndarray:
         """Per piece: the sum of ``weights`` of the intervals covering it."""
-        by_start, by_end = np.argsort(start, kind="stable"), np.argsort(end, kind="stable")
         opened = np.concatenate([[0.0], np.cumsum(weights[by_start])])
         closed = np.concatenate([[0.0], np.cumsum(weights[by_end])])
-        started = np.searchsorted(start[by_start], left, side="right")
-        ended = np.searchsorted(end[by_end], left, side="right")
         return opened[started] - closed[ended]
 
     count = covering(np.ones_like(v))

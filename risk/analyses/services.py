@@ -23,6 +23,7 @@ from risk.core.parameters import (
     MATRIX_KEYS,
     harm_thresholds,
     reach_settings,
+    simulation_params,
 )
 from risk.core.rounds import StopRule, chunks_at_most
 from risk.core.services import validated_save
@@ -62,15 +63,16 @@ def scenario_seed(*, site: Site, volume_class: VolumeClass, base_seed: int = 0) 
 
 def _fragment_count_check(site: Site, classes, simulation: dict) -> None:
     """Refuse, before anything is written, a class whose blocks could break into more
-    fragments at one impact than the simulator lists (``simulator.check_fragment_count``)."""
-    from simulator import ParameterError, SimulationParams, check_fragment_count
+    fragments at one impact than the simulator lists (``simulator.check_fragment_count``),
+    with the smallest fragment its scenarios will fly (``simulation_params``: the site's
+    ``min_fragment_volume`` or its ``min_fragment_fraction`` of the class's largest block)."""
+    from simulator import ParameterError, check_fragment_count
 
-    smallest = float(
-        simulation.get("min_fragment_volume", SimulationParams().min_fragment_volume)
-    )
     for vc in classes:
+        volumes = [float(v) for v in vc.representative_volumes]
         try:
-            check_fragment_count(max(float(v) for v in vc.representative_volumes), smallest)
+            params, _ = simulation_params(simulation, volumes)
+            check_fragment_count(max(volumes), params.min_fragment_volume)
         except ParameterError as exc:
             raise ValidationError(
                 f"Site {site.name!r}, volume class {vc.label!r}: {exc}."

@@ -58,6 +58,7 @@ __all__ = [
     "CiBatch",
     "ClassBounds",
     "QraInputs",
+    "acceptability_add",
     "block_diameter_m",
     "chunk_class_risks",
     "chunk_class_series",
@@ -67,7 +68,6 @@ __all__ = [
     "lower_bound_classes",
     "qra_header",
     "section_entry",
-    "acceptability_add",
     "site_assessment",
     "stratified_sample",
     "vulnerability_function",
@@ -758,8 +758,7 @@ def site_assessment(
         if site_parts:
             batch.group(total, site_parts)
         batch.run()
-    total["lower_bound"] = any(s["classes"] and any(c["lower_bound"] for c in s["classes"])
-                               for s in sections)
+    total["lower_bound"] = any(c["lower_bound"] for s in sections for c in s["classes"])
     total["conditional_on_stopping"] = any(s["conditional_on_stopping"] for s in sections)
     acceptability_add([*sections, total], inputs.site)
     return {

@@ -135,3 +135,18 @@ def test_a_block_that_would_break_into_too_many_fragments_is_refused_before_anyt
     site.parameters = {**(site.parameters or {}), "min_fragment_volume": 0.01}
     site.save(update_fields=["parameters"])
     assert len(analysis_services.scenario_matrix(site=site)) == 4
+
+
+def test_the_fragment_count_check_takes_the_smallest_fragment_the_scenarios_fly(site):
+    # min_fragment_fraction raises the smallest fragment with the class's block (1e-6 of
+    # 1e7 m3: 10 m3, at most 1e6 fragments a break): the same huge class is accepted
+    services.volume_classes_replace(
+        site=site,
+        classes=[{"label": "huge", "lower_m3": 5e6, "upper_m3": None,
+                  "representative_volumes": [1e7]}],
+    )
+    f.SourceAreaFactory(site=site)
+    site.parameters = {**(site.parameters or {}), "min_fragment_fraction": 1e-6}
+    site.save(update_fields=["parameters"])
+    scenarios = analysis_services.scenario_matrix(site=site)
+    assert len(scenarios) == 4
