@@ -118,16 +118,21 @@ def test_analysis_start_hands_the_analysis_to_the_pipeline(
     assert analysis.estimate["compute_s"] > 0 and len(analysis.estimate["scenarios"]) == 24
 
 
-def test_a_block_that_would_break_into_too_many_fragments_is_refused_before_anything(site):
-    # 1e7 m3 over the default min_fragment_volume 1e-4 m3: up to 1e11 fragments at one impact
-    # (800 GB for their list of volumes at worst); refused at the start, naming the class and
-    # the volume that would do, and nothing is written
+def _with_a_huge_class(site) -> None:
+    """``site`` with one class of a 1e7 m3 block and a source area."""
     services.volume_classes_replace(
         site=site,
         classes=[{"label": "huge", "lower_m3": 5e6, "upper_m3": None,
                   "representative_volumes": [1e7]}],
     )
     f.SourceAreaFactory(site=site)
+
+
+def test_a_block_that_would_break_into_too_many_fragments_is_refused_before_anything(site):
+    # 1e7 m3 over the default min_fragment_volume 1e-4 m3: up to 1e11 fragments at one impact
+    # (800 GB for their list of volumes at worst); refused at the start, naming the class and
+    # the volume that would do, and nothing is written
+    _with_a_huge_class(site)
     with pytest.raises(ValidationError, match="'huge'.*min_fragment_volume to at least 0.001"):
         control.analysis_start(site=site, confirm=True)
     assert not site.analyses.exists()
@@ -140,12 +145,7 @@ def test_a_block_that_would_break_into_too_many_fragments_is_refused_before_anyt
 def test_the_fragment_count_check_takes_the_smallest_fragment_the_scenarios_fly(site):
     # min_fragment_fraction raises the smallest fragment with the class's block (1e-6 of
     # 1e7 m3: 10 m3, at most 1e6 fragments a break): the same huge class is accepted
-    services.volume_classes_replace(
-        site=site,
-        classes=[{"label": "huge", "lower_m3": 5e6, "upper_m3": None,
-                  "representative_volumes": [1e7]}],
-    )
-    f.SourceAreaFactory(site=site)
+    _with_a_huge_class(site)
     site.parameters = {**(site.parameters or {}), "min_fragment_fraction": 1e-6}
     site.save(update_fields=["parameters"])
     scenarios = analysis_services.scenario_matrix(site=site)
