@@ -51,6 +51,11 @@ def parse(argv=None):
     ap.add_argument("--out", default="var/authume-report", help="folder of the outputs")
     ap.add_argument("--mapping", help="starting mapping (default: landcover/authume.yaml)")
     ap.add_argument("--holdout", action="store_true", help="calibrate on half of the blocks")
+    ap.add_argument("--split", choices=AC.SPLITS, default="mass",
+                    help="with --holdout: how the halves are dealt (mass rank, or field zone "
+                         "then mass rank)")
+    ap.add_argument("--fold", type=int, choices=(0, 1), default=0,
+                    help="with --holdout: 1 calibrates on the other half")
     ap.add_argument("--objective", choices=sorted(AC.OBJECTIVES), default="crps_m")
     ap.add_argument("--range", action="append", metavar="NAME=LOW:HIGH",
                     help="add or replace a calibrated parameter; repeatable")
@@ -110,7 +115,7 @@ def main(argv=None) -> int:
         A.load_authume(folder), folder, args.out, holdout=args.holdout,
         events=args.check_events, seed=args.check_seed, ranges=ranges, search=search,
         repetitions=args.repetitions, eval_seed=args.eval_seed, objective=args.objective,
-        mapping=args.mapping, runner=runner)
+        mapping=args.mapping, runner=runner, split=args.split, fold=args.fold)
     print(AC.format_calibration(result))
     return 0
 

@@ -115,14 +115,14 @@ def _authume_calibrate(args, data_dir) -> int:
         seed=args.seed, figures=not args.no_figures, ranges=ranges, search=search,
         repetitions=args.repetitions, eval_seed=args.eval_seed, objective=args.objective,
         mapping=args.mapping, density=args.density, shape=args.shape,
-        rest_stop=args.rest_stop)
+        rest_stop=args.rest_stop, split=args.split, fold=args.fold)
     print(ac.format_calibration(result))
     return 0
 
 
 def _authume_arguments(a) -> None:
     """The calibration options of ``authume-report``."""
-    from simulator.authume_calibration import DEFAULT_SEARCH, OBJECTIVES
+    from simulator.authume_calibration import DEFAULT_SEARCH, OBJECTIVES, SPLITS
 
     a.add_argument("--calibrate", action="store_true",
                    help="calibrate the library mapping on P1 by distribution (in this "
@@ -132,6 +132,11 @@ def _authume_arguments(a) -> None:
                    help="with --calibrate: calibrate on half of the blocks (alternate by mass "
                         "rank) and judge the other half against the uncalibrated targets "
                         "(report_holdout.*)")
+    a.add_argument("--split", choices=SPLITS, default="mass",
+                   help="with --holdout: deal the halves by mass rank, or by the field zone "
+                        "of the stop then mass rank (a stratified hold-out)")
+    a.add_argument("--fold", type=int, choices=(0, 1), default=0,
+                   help="with --holdout: 1 calibrates on the other half")
     a.add_argument("--objective", choices=sorted(OBJECTIVES), default="crps_m")
     a.add_argument("--repetitions", type=int, default=60, help="events per evaluation")
     a.add_argument("--eval-seed", type=int, default=2, help="the evaluations' seed (the "

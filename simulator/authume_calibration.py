@@ -14,13 +14,21 @@
   roughness scale) is calibrated by adding its name and range here, or per run with
   ``--range NAME=LOW:HIGH``; Material fields go into the calibrated mapping's overrides,
   SimulationParams scalars next to it (``calibrated_params`` of the report).
-- **Held-out split** (:func:`holdout_split`): the blocks sorted by mass (ties by their CSV
-  order), alternately to the calibration half (ranks 0, 2, 4, ...: 21 blocks of P1) and to
-  the held-out half (ranks 1, 3, ...: 20 blocks); both halves span the masses alike. The
-  calibration sees only its half's blocks (their volumes are the scene's releases, their
-  stops the target); the held-out half is then simulated with the calibrated set and judged
-  against the UNCALIBRATED targets (:func:`holdout_report`): that is the validation
-  (``held_out_validation``).
+- **Held-out split** (:func:`holdout_split`, :data:`SPLITS`): ``mass`` (the default) sorts
+  the blocks by mass (ties by their CSV order) and deals them alternately to the calibration
+  half (ranks 0, 2, 4, ...: 21 blocks of P1) and to the held-out half (ranks 1, 3, ...: 20
+  blocks); both halves span the masses alike. ``zone`` sorts them by the field zone of their
+  stop (slope, bench, floor), then by mass, and deals them the same way: both halves hold
+  the field's zone shares (a stratified hold-out). ``fold=1`` swaps the halves (the other
+  fold of a two-fold cross-validation). The calibration sees only its half's blocks (their
+  volumes are the scene's releases, their stops the target); the held-out half is then
+  simulated with the calibrated set and judged against the UNCALIBRATED targets
+  (:func:`holdout_report`): that is the validation (``held_out_validation``). Every
+  validation verdict carries its split's CEILING
+  (:func:`simulator.authume_metrics.split_ceiling`): how often a calibration that reproduced
+  its half exactly would pass. P1's mass halves put 8 of the 20 bench stops in the
+  calibration half and 12 in the held-out one (medians 48.4 and 39.6 m): their ceiling is
+  about 1 %, so their FAILs say nothing of the model (docs/adr/0016, decision 8).
 - **In-sample fit**: the calibrated set run on all the blocks (``report_calibrated.*``)
   includes the blocks it was fitted on (all of them without ``--holdout``, the calibration
   half with it): its verdicts, against the calibrated targets and the uncalibrated ones, are
@@ -39,10 +47,11 @@ from pathlib import Path
 import numpy as np
 
 from simulator import authume as A
+from simulator import authume_metrics as M
 from simulator import calibration as cal
 from simulator.errors import ParameterError
 
-__all__ = ["CALIBRATION_RANGES", "OBJECTIVES", "DEFAULT_SEARCH", "holdout_split",
+__all__ = ["CALIBRATION_RANGES", "OBJECTIVES", "DEFAULT_SEARCH", "SPLITS", "holdout_split",
            "parse_range", "calibrate_p1", "split_calibrated", "holdout_report",
            "shape_ranges"]
 
@@ -104,10 +113,28 @@ DEFAULT_SEARCH = dict(n_lhs=32, refine_batches=20, population=12, initial_step=0
 Runner = Callable[..., tuple]
 
 
-def holdout_split(data: A.AuthumeData) -> tuple[np.ndarray, np.ndarray]:
-    """(calibration, held-out) block indices: alternately by mass rank (see the module)."""
-    order = np.argsort(data.mass_kg, kind="stable")
-    return np.sort(order[0::2]), np.sort(order[1::2])
+#: The held-out splits of :func:`holdout_split`.
+SPLITS = ("mass", "zone")
+
+
+def holdout_split(data: A.AuthumeData, split: str = "mass",
+                  fold: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """(calibration, held-out) block indices (see the module): the blocks sorted by mass
+    (``split="mass"``) or by field zone then mass (``"zone"``), dealt alternately; ``fold``
+    1 swaps the two halves."""
+    if split not in SPLITS:
+        raise ParameterError(f"split must be one of {SPLITS}, got {split!r}")
+    if fold not in (0, 1):
+        raise ParameterError(f"fold must be 0 or 1, got {fold!r}")
+    if split == "mass":
+        order = np.argsort(data.mass_kg, kind="stable")
+    else:
+        labels = M.field_zone_labels(data, M.field_summary(data))
+        rank = np.array([M.zones.ZONES.index(z) if z in M.zones.ZONES else len(M.zones.ZONES)
+                         for z in labels])
+        order = np.lexsort((np.arange(data.n_blocks), data.mass_kg, rank))
+    halves = np.sort(order[0::2]), np.sort(order[1::2])
+    return halves if fold == 0 else halves[::-1]
 
 
 def parse_range(text: str) -> tuple[str, list[float]]:
@@ -134,17 +161,18 @@ def calibrate_p1(data: A.AuthumeData, folder, *, holdout: bool = True, ranges=No
                  search: dict | None = None, repetitions: int = 60, eval_seed: int = 2,
                  objective: str = "crps_m", mapping=None, density: float = A.DENSITY,
                  runner: Runner | None = None, shape: bool = False,
-                 rest_stop: bool = False) -> dict:
+                 rest_stop: bool = False, split: str = "mass", fold: int = 0) -> dict:
     """Calibrate ``ranges`` (default :data:`CALIBRATION_RANGES`; with ``shape``, through
     :func:`shape_ranges`) on P1's blocks (with ``holdout``, on the calibration half only)
     against ``objective``; ``shape`` and ``rest_stop``: the options of docs/adr/0021
-    (:func:`simulator.authume.calibration_scene`).
+    (:func:`simulator.authume.calibration_scene`); ``split`` and ``fold``: the halves of
+    :func:`holdout_split`.
 
     ``folder``: where the DEM and zones rasters are (the scene names them by path);
     ``search``: SearchSettings fields over :data:`DEFAULT_SEARCH`; ``runner``: how the
     evaluations run (default: in this process; ``scripts/calibrate_authume.py`` passes the
     Celery one). Returns {best_parameters, best_errors, library_errors, n_evaluations,
-    wall_time_s, history, blocks, held_out, objective, ranges, search, how}.
+    wall_time_s, history, blocks, held_out, split, objective, ranges, search, how}.
     """
     if objective not in OBJECTIVES:
         raise ParameterError(f"objective must be one of {sorted(OBJECTIVES)}, got "
@@ -156,8 +184,8 @@ def calibrate_p1(data: A.AuthumeData, folder, *, holdout: bool = True, ranges=No
     ranges = dict(ranges)
     settings = cal.SearchSettings.from_json({**DEFAULT_SEARCH, **(search or {})})
     cal.ParameterSpace(ranges)  # a bad name or range fails before anything runs
-    blocks, held = holdout_split(data) if holdout else (np.arange(data.n_blocks),
-                                                        np.array([], dtype=np.int64))
+    blocks, held = (holdout_split(data, split, fold) if holdout
+                    else (np.arange(data.n_blocks), np.array([], dtype=np.int64)))
     sub = data.subset(blocks)
     folder = Path(folder)
     scene = A.calibration_scene(sub, folder / A.DATA_FILES[0], folder / A.DATA_FILES[1],
@@ -175,6 +203,7 @@ def calibrate_p1(data: A.AuthumeData, folder, *, holdout: bool = True, ranges=No
                 library_errors=library, n_evaluations=out["n_evaluations"],
                 wall_time_s=out["wall_time_s"], history=out["history"],
                 blocks=blocks.tolist(), held_out=held.tolist(), objective=objective,
+                split=dict(by=split, fold=int(fold)) if holdout else None,
                 ranges=ranges, search=dataclasses.asdict(settings), how=how,
                 repetitions=repetitions, eval_seed=eval_seed,
                 options=dict(shape=bool(shape), rest_stop=bool(rest_stop)))
@@ -243,9 +272,21 @@ def run_calibration(data, folder, out_dir, *, holdout: bool, events: int, seed: 
                        perfect_model=held["perfect_model"], library=held["runs"]["library"],
                        calibrated=held["runs"]["calibrated"],
                        verdict=held["runs"]["calibrated"]["held_out_validation"][
-                           "uncalibrated_targets"]))
+                           "uncalibrated_targets"],
+                       ceiling=M.split_ceiling(data.stops, data.release_point, c["blocks"],
+                                               c["held_out"], m=events * len(c["held_out"]))))
     (out_dir / "calibration.json").write_text(json.dumps(summary, indent=2, default=float))
     return dict(summary=summary, full=full, holdout=held)
+
+
+def ceiling_text(ceiling: dict, split: dict) -> str:
+    """The line that reads a validation against its split's ceiling
+    (:func:`simulator.authume_metrics.split_ceiling`)."""
+    rates = ", ".join(f"{k} {100 * ceiling[k]:.0f} %" for k in ("p50", "spread", "ks", "lateral"))
+    weak = (" A FAIL here is no evidence against the model." if ceiling["all"] < 0.5 else "")
+    return (f"  split by {split['by']}, fold {split['fold']}: a calibration that reproduced its "
+            f"{ceiling['fitted']} blocks exactly would pass these {ceiling['held']} "
+            f"{100 * ceiling['all']:.0f} % of the time ({rates}).{weak}")
 
 
 def format_calibration(result: dict) -> str:
@@ -278,6 +319,7 @@ def format_calibration(result: dict) -> str:
         lines += ["", A.format_report(held), "",
                   f"VALIDATION (held-out half, {held['blocks']} blocks not calibrated on; the "
                   f"uncalibrated targets): "
-                  + A.verdict_text(ok, held["perfect_model"]["uncalibrated"])]
+                  + A.verdict_text(ok, held["perfect_model"]["uncalibrated"]),
+                  ceiling_text(s["held_out_validation"]["ceiling"], s["split"])]
     lines.append(f"\nwrote {s['mapping']}, calibration.json")
     return "\n".join(lines)

@@ -50,7 +50,7 @@ from simulator.errors import ParameterError
 
 __all__ = ["TARGETS", "CALIBRATED_TARGETS", "ZONE_CONFIDENCE", "field_summary", "run_metrics",
            "verdicts", "calibrated_verdicts", "percentiles", "perfect_model",
-           "smoothing_bandwidth", "field_zone_labels"]
+           "smoothing_bandwidth", "field_zone_labels", "split_ceiling"]
 
 #: The uncalibrated targets: |p50 / field - 1| <= p50; spread ratio in ``spread``; KS below
 #: its 95 % critical value; lateral scatter ratio in ``lateral``.
@@ -249,6 +249,69 @@ def perfect_model(stops, origin, zone_labels, m: int, n: int | None = None,
         return out
 
     return dict(uncalibrated=rates(unc), calibrated=rates(calib), n=n, m=int(m),
+                replicates=replicates, seed=seed, bandwidth_m=float(h))
+
+
+def split_ceiling(stops, origin, fitted, held, m: int | None = None, replicates: int = 400,
+                  seed: int = 0) -> dict:
+    """How often a calibration that reproduced its half EXACTLY passes the held-out targets.
+
+    A held-out check of a calibration compares two samples of field stops: the half it was
+    fitted on and the half it is judged on. Two halves of 20 stops of a bench / floor
+    distribution can differ by more than a target allows (P1's mass-alternating halves have
+    medians of 48.4 and 39.6 m, 22 % apart, against the median's +-15 %). So each held-out
+    verdict needs the rate at which a perfect fit to ITS half would pass: a FAIL against a
+    low ceiling is no evidence against the model. The model here is the fitted half's
+    stops ``stops[fitted]`` (m, (N, 2)) smoothed as in :func:`perfect_model` (a stop picked
+    at random, displaced by N(0, h^2) along and across the held-out fall line, h =
+    :func:`smoothing_bandwidth` of the fitted half's runouts from ``origin``, then shrunk
+    towards the half's mean on each axis by 1 / sqrt(1 + h^2 / s^2), s the half's standard
+    deviation on that axis: the shrunk smoothed bootstrap, Silverman 1986 section 6.4.3,
+    which keeps the half's mean and variance; the held-out side is not smoothed, so a plain
+    kernel would widen the simulated lateral scatter alone); each of ``replicates``
+    replicates draws ``m``
+    (default 40 per held-out block, the report's events) simulated stops and judges them
+    against the held-out half's ACTUAL stops ``stops[held]`` with :func:`verdicts` (the
+    uncalibrated targets, the validation's; fall line and KS critical value from the
+    held-out stops). Conditional on the split: only the simulated side is random.
+
+    Returns {p50, spread, ks, lateral, all: pass rates in [0, 1] (standard error
+    <= 0.5 / sqrt(replicates)), fitted, held (block counts), m, replicates, seed, bandwidth_m}.
+    """
+    stops = np.asarray(stops, dtype=np.float64).reshape(-1, 2)
+    fitted = np.asarray(fitted, dtype=np.int64)
+    held = np.asarray(held, dtype=np.int64)
+    origin = np.asarray(origin, dtype=np.float64)
+    if fitted.size < 2 or held.size < 2 or replicates < 1:
+        raise ParameterError(f"split_ceiling needs >= 2 fitted and >= 2 held-out stops and "
+                             f"replicates >= 1; got {fitted.size}, {held.size}, {replicates}")
+    m = 40 * held.size if m is None else int(m)
+    fld = stops[held]
+    rf = np.hypot(*(fld - origin).T)
+    pf = percentiles(rf)
+    line = dist.fall_line(origin, fld)
+    frame = np.array([line, [-line[1], line[0]]])             # rows: along, across
+    model = (stops[fitted] - origin) @ frame.T
+    h = smoothing_bandwidth(np.hypot(*model.T))
+    mean, sd = model.mean(axis=0), model.std(axis=0)
+    shrink = 1.0 / np.sqrt(1.0 + (h / np.where(sd > 0, sd, np.inf)) ** 2)
+    across = dist.across_scatter(fld, origin, line)
+    crit = dist.ks_critical_value(held.size)
+    rng = np.random.default_rng(seed)
+    rows = []
+    for _ in range(replicates):
+        draw = model[rng.integers(0, len(model), m)] + h * rng.standard_normal((m, 2))
+        sim = origin + (mean + (draw - mean) * shrink) @ frame
+        rs = np.hypot(*(sim - origin).T)
+        ps = percentiles(rs)
+        rows.append(verdicts(dict(
+            p50_error=ps["p50"] / pf["p50"] - 1.0,
+            spread_ratio=(ps["p90"] - ps["p10"]) / (pf["p90"] - pf["p10"]),
+            ks=dist.ks_distance(rs, rf), ks_critical=crit,
+            lateral_ratio=dist.across_scatter(sim, origin, line) / across)))
+    out = {k: float(np.mean([r[k] for r in rows])) for k in rows[0]}
+    out["all"] = float(np.mean([all(r.values()) for r in rows]))
+    return dict(out, fitted=int(fitted.size), held=int(held.size), m=m,
                 replicates=replicates, seed=seed, bandwidth_m=float(h))
 
 
