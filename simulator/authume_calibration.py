@@ -5,9 +5,10 @@
 - **Objective** (:data:`OBJECTIVES`): the CRPS (m) of each block's simulated runouts against
   its measured runout, averaged over the blocks (``crps_m``, the default: it rewards the
   right median AND the right spread per block, and is smooth in the parameters), or the KS
-  distance of all runouts (``ks``), or epsilon of Eq. 4.21 on the runout curve (``epsilon``,
-  the thesis's; kept for comparison). Every set is scored on the same events (releases
-  0..repetitions-1 of one seed).
+  distance of all runouts (``ks``), or three calibrated targets at once (``targets``: KS,
+  the median and the spread, each over its tolerance), or epsilon of Eq. 4.21 on the runout
+  curve (``epsilon``, the thesis's; kept for comparison). Every set is scored on the same
+  events (releases 0..repetitions-1 of one seed).
 - **Parameters** (:data:`CALIBRATION_RANGES`): Material fields per substrate class
   (``field@code``) or for every material (``field``), and scalar SimulationParams fields.
   The list is a plain dict: a new law's parameter (a per-block latent-factor sigma, a ground
@@ -101,9 +102,17 @@ def shape_ranges(ranges: dict) -> dict:
 
 
 _OFF = {k: 0.0 for k in cal.CRITERIA}
-#: The objectives: criterion weights of :func:`simulator.calibration.score`.
+#: The objectives: criterion weights of :func:`simulator.calibration.score`. ``targets``:
+#: three of the calibrated targets (:data:`simulator.authume_metrics.CALIBRATED_TARGETS`),
+#: each error over its tolerance, summed: KS / 0.15 + |p50 error| / 0.10 + |ln spread
+#: ratio| / ln 1.25 (a set meeting all three has every term below 1). It searches for what
+#: the targets ask of the calibration half; the held-out half is the check that it did not
+#: fit that half's noise (docs/adr/0016, decision 8).
 OBJECTIVES = {"crps_m": {**_OFF, "crps_m": 1.0}, "ks": {**_OFF, "ks": 1.0},
-              "epsilon": {**_OFF, "runout": 1.0}}
+              "epsilon": {**_OFF, "runout": 1.0},
+              "targets": {**_OFF, "ks": 1.0 / M.CALIBRATED_TARGETS["ks"],
+                          "p50_rel": 1.0 / M.CALIBRATED_TARGETS["p50"],
+                          "spread_log": 1.0 / float(np.log(M.CALIBRATED_TARGETS["spread"][1]))}}
 #: The default search (SearchSettings fields).
 DEFAULT_SEARCH = dict(n_lhs=32, refine_batches=20, population=12, initial_step=0.25,
                       min_step=0.005, sensitivity_points=0, seed=0)
@@ -293,13 +302,14 @@ def format_calibration(result: dict) -> str:
     """The printed outcome of :func:`run_calibration`."""
     s = result["summary"]
     obj = s["objective"]
+    key = obj if obj in s["best_errors"] else "objective"     # "targets": a weighted sum
     lines = [
         f"Authume P1 calibration ({s['how']}): objective {obj} on {len(s['blocks'])} blocks"
         f"{' (the calibration half)' if s['held_out'] else ''} x {s['repetitions']} events "
         f"of seed {s['eval_seed']}; {s['n_evaluations']} evaluations, "
         f"{s['wall_time_s']:.1f} s",
-        f"  {obj}: library {s['library_errors'][obj]:.4f} -> calibrated "
-        f"{s['best_errors'][obj]:.4f}",
+        f"  {obj}: library {s['library_errors'][key]:.4f} -> calibrated "
+        f"{s['best_errors'][key]:.4f}",
     ]
     for k in sorted(s["best_parameters"]):
         lo, hi = s["ranges"][k]

@@ -11,6 +11,7 @@ from django.utils.safestring import mark_safe
 from risk.admin.base import ReadOnlyInline
 from risk.calibration import services as calibration
 from risk.calibration.models import CalibrationEvaluation, CalibrationRun
+from simulator import calibration as cal
 
 
 class CalibrationEvaluationInline(ReadOnlyInline):
@@ -36,8 +37,7 @@ class CalibrationEvaluationInline(ReadOnlyInline):
     @admin.display(description="epsilons")
     def epsilons_text(self, obj):
         e = obj.epsilons or {}
-        keys = ("rbsd", "runout", "cumulative_volume", "cog_m", "fragments_rel", "ks", "crps_m")
-        return ", ".join(f"{k}={e[k]:.4g}" for k in keys if k in e) or obj.error
+        return ", ".join(f"{k}={e[k]:.4g}" for k in cal.CRITERIA if k in e) or obj.error
 
 
 @admin.register(CalibrationRun)
@@ -107,17 +107,7 @@ class CalibrationRunAdmin(admin.ModelAdmin):
         eps = obj.best_epsilons or {}
         erows = "".join(
             format_html("<tr><td>{}</td><td>{}</td></tr>", k, f"{eps[k]:.5g}")
-            for k in (
-                "rbsd",
-                "runout",
-                "cumulative_volume",
-                "cog_m",
-                "fragments_rel",
-                "ks",
-                "crps_m",
-                "objective",
-                "fragments",
-            )
+            for k in (*cal.CRITERIA, "objective", "fragments")
             if k in eps
         )
         return format_html(

@@ -25,19 +25,24 @@ EPSILON_CRITERIA = ("rbsd", "runout", "cumulative_volume")
 #: (``Target.block_runouts``): ``ks``, the KS distance between the simulated runouts (all
 #: events) and the measured ones; ``crps_m``, the CRPS (m) of each block's simulated runouts
 #: (over the events) against its measured runout, averaged over the blocks
-#: (``simulator.calibration.distribution``).
-DISTRIBUTION_CRITERIA = ("ks", "crps_m")
+#: (``simulator.calibration.distribution``); ``p50_rel``, the relative error of the median of
+#: all simulated runouts, ``|p50_sim / p50_obs - 1|``; ``spread_log``, the log ratio of the
+#: spreads, ``|ln((p90 - p10)_sim / (p90 - p10)_obs)|`` (0 when equal; ln 1.25 = 0.223 at a
+#: ratio of 1.25 or 0.8).
+DISTRIBUTION_CRITERIA = ("ks", "crps_m", "p50_rel", "spread_log")
 #: Every error of an evaluation (the three epsilons, then the deposit's centre of gravity, m,
 #: the relative error of the number of fragments, then the errors by distribution).
 CRITERIA = EPSILON_CRITERIA + ("cog_m", "fragments_rel") + DISTRIBUTION_CRITERIA
 DEFAULT_WEIGHTS = {"rbsd": 1.0, "runout": 1.0, "cumulative_volume": 1.0, "cog_m": 0.0,
-                   "fragments_rel": 0.0, "ks": 0.0, "crps_m": 0.0}
+                   "fragments_rel": 0.0, "ks": 0.0, "crps_m": 0.0, "p50_rel": 0.0,
+                   "spread_log": 0.0}
 
 #: How :func:`score` combines the errors into the objective.
 COMBINE = ("sum", "product", "log")
 #: Errors below these count as these in the ``"log"`` objective (epsilons; m; fraction).
 LOG_FLOORS = {"rbsd": 1e-5, "runout": 1e-5, "cumulative_volume": 1e-5, "cog_m": 0.01,
-              "fragments_rel": 0.01, "ks": 1e-3, "crps_m": 0.01}
+              "fragments_rel": 0.01, "ks": 1e-3, "crps_m": 0.01, "p50_rel": 1e-3,
+              "spread_log": 1e-3}
 
 #: Names of the Material fields: a searched parameter of one of these names applies to the
 #: default material and to every land-cover material; ``field@code`` (``rolling_friction@2``)
@@ -331,13 +336,18 @@ def block_ensembles(deposits: np.ndarray, n_blocks: int) -> list[np.ndarray]:
 
 
 def distribution_errors(deposits: np.ndarray, block_runouts) -> dict:
-    """{ks, crps_m} of simulated whole blocks against their measured runouts (m), see
-    :data:`DISTRIBUTION_CRITERIA`."""
+    """{ks, crps_m, p50_rel, spread_log} of simulated whole blocks against their measured
+    runouts (m), see :data:`DISTRIBUTION_CRITERIA`."""
     obs = np.asarray(block_runouts, dtype=np.float64)
     ens = block_ensembles(deposits, len(obs))
-    return {"ks": ks_distance(deposits["runout"], obs),
+    sim = deposits["runout"]
+    q_sim = np.percentile(sim, [10, 50, 90])
+    q_obs = np.percentile(obs, [10, 50, 90])
+    return {"ks": ks_distance(sim, obs),
             "crps_m": float(np.mean([crps_ensemble(e, y) for e, y in zip(ens, obs,
-                                                                          strict=True)]))}
+                                                                          strict=True)])),
+            "p50_rel": float(abs(q_sim[1] / q_obs[1] - 1.0)),
+            "spread_log": float(abs(np.log((q_sim[2] - q_sim[0]) / (q_obs[2] - q_obs[0]))))}
 
 
 # --------------------------------------------------------------------------------------------

@@ -349,6 +349,16 @@ def test_the_calibration_scene_is_the_report_s_experiment(data, tmp_path):
         scene, target, repetitions=3, seed=5, weights=AC.OBJECTIVES["crps_m"]
     )({})
     assert crps["objective"] == crps["crps_m"] == errors["crps_m"]
+    # the median and spread criteria are the report's p50 error and spread ratio
+    lib = report["runs"]["library"]
+    assert errors["p50_rel"] == pytest.approx(abs(lib["p50_error"]), rel=1e-9)
+    assert errors["spread_log"] == pytest.approx(abs(np.log(lib["spread_ratio"])), rel=1e-9)
+    tgt = calibration.scene_evaluator(
+        scene, target, repetitions=3, seed=5, weights=AC.OBJECTIVES["targets"]
+    )({})
+    assert tgt["objective"] == pytest.approx(
+        errors["ks"] / 0.15 + errors["p50_rel"] / 0.10 + errors["spread_log"] / np.log(1.25),
+        rel=1e-12)
     # without runout_from, runouts are from each block's own (jittered) drop corner
     del scene.run["runout_from"]
     moved = calibration.scene_evaluator(

@@ -111,7 +111,8 @@ def test_cli_zone_split_fold_one_reports_its_ceiling(data, tmp_path, capsys):
     write_data_folder(folder, data)
     out = tmp_path / "report"
     args = ["authume-report", "--data", str(folder), "--out", str(out), "--events", "2",
-            "--calibrate", "--holdout", "--split", "zone", "--fold", "1", "--repetitions", "2",
+            "--calibrate", "--holdout", "--split", "zone", "--fold", "1", "--objective",
+            "targets", "--repetitions", "2",
             "--n-lhs", "3", "--refine-batches", "0", "--range", "kna@2=15:25", "--no-figures"]
     assert main(args) == 0
     text = capsys.readouterr().out
@@ -119,6 +120,12 @@ def test_cli_zone_split_fold_one_reports_its_ceiling(data, tmp_path, capsys):
     fitted, held = AC.holdout_split(data, "zone", 1)
     assert summary["blocks"] == fitted.tolist() and summary["held_out"] == held.tolist()
     assert summary["split"] == {"by": "zone", "fold": 1}
+    assert summary["objective"] == "targets"
+    best = summary["best_errors"]
+    assert best["objective"] == pytest.approx(best["ks"] / 0.15 + best["p50_rel"] / 0.10
+                                              + best["spread_log"] / np.log(1.25))
+    assert (f"targets: library {summary['library_errors']['objective']:.4f} -> calibrated "
+            f"{best['objective']:.4f}") in text
     ceiling = summary["held_out_validation"]["ceiling"]
     assert ceiling["fitted"] == len(fitted) and ceiling["held"] == len(held)
     assert ceiling["m"] == 2 * len(held)
