@@ -51,9 +51,12 @@ def parse(argv=None):
     ap.add_argument("--out", default="var/authume-report", help="folder of the outputs")
     ap.add_argument("--mapping", help="starting mapping (default: landcover/authume.yaml)")
     ap.add_argument("--holdout", action="store_true", help="calibrate on half of the blocks")
+    ap.add_argument("--cross", action="store_true",
+                    help="two-fold cross-validation: calibrate on each half, judge every block "
+                         "with the set calibrated on the other half")
     ap.add_argument("--split", choices=AC.SPLITS, default="mass",
-                    help="with --holdout: how the halves are dealt (mass rank, or field zone "
-                         "then mass rank)")
+                    help="with --holdout or --cross: how the halves are dealt (mass rank, or "
+                         "field zone then mass rank)")
     ap.add_argument("--fold", type=int, choices=(0, 1), default=0,
                     help="with --holdout: 1 calibrates on the other half")
     ap.add_argument("--objective", choices=sorted(AC.OBJECTIVES), default="crps_m")
@@ -111,6 +114,14 @@ def main(argv=None) -> int:
                   min_step=args.min_step, sensitivity_points=args.sensitivity_points,
                   sensitivity_span=args.sensitivity_span, seed=args.seed)
     runner = celery_runner(args.workers, args.settings) if args.celery else None
+    if args.cross:
+        result = AC.run_cross_validation(
+            A.load_authume(folder), folder, args.out, split=args.split,
+            events=args.check_events, seed=args.check_seed, ranges=ranges, search=search,
+            repetitions=args.repetitions, eval_seed=args.eval_seed, objective=args.objective,
+            mapping=args.mapping, runner=runner)
+        print(AC.format_cross_validation(result))
+        return 0
     result = AC.run_calibration(
         A.load_authume(folder), folder, args.out, holdout=args.holdout,
         events=args.check_events, seed=args.check_seed, ranges=ranges, search=search,

@@ -110,6 +110,14 @@ def _authume_calibrate(args, data_dir) -> int:
         ranges[name] = rng
     search = dict(n_lhs=args.n_lhs, refine_batches=args.refine_batches,
                   population=args.population, seed=args.search_seed)
+    if args.cross:
+        result = ac.run_cross_validation(
+            load_authume(data_dir), data_dir, args.out, split=args.split, events=args.events,
+            seed=args.seed, ranges=ranges, search=search, repetitions=args.repetitions,
+            eval_seed=args.eval_seed, objective=args.objective, mapping=args.mapping,
+            density=args.density, shape=args.shape, rest_stop=args.rest_stop)
+        print(ac.format_cross_validation(result))
+        return 0
     result = ac.run_calibration(
         load_authume(data_dir), data_dir, args.out, holdout=args.holdout, events=args.events,
         seed=args.seed, figures=not args.no_figures, ranges=ranges, search=search,
@@ -132,9 +140,13 @@ def _authume_arguments(a) -> None:
                    help="with --calibrate: calibrate on half of the blocks (alternate by mass "
                         "rank) and judge the other half against the uncalibrated targets "
                         "(report_holdout.*)")
+    a.add_argument("--cross", action="store_true",
+                   help="with --calibrate: two-fold cross-validation (calibrate on each half, "
+                        "judge the other half with that set; every block's CRPS and PIT out "
+                        "of sample; cross_validation.json, report_cross.txt)")
     a.add_argument("--split", choices=SPLITS, default="mass",
-                   help="with --holdout: deal the halves by mass rank, or by the field zone "
-                        "of the stop then mass rank (a stratified hold-out)")
+                   help="with --holdout or --cross: deal the halves by mass rank, or by the "
+                        "field zone of the stop then mass rank")
     a.add_argument("--fold", type=int, choices=(0, 1), default=0,
                    help="with --holdout: 1 calibrates on the other half")
     a.add_argument("--objective", choices=sorted(OBJECTIVES), default="crps_m")

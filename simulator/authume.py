@@ -61,7 +61,7 @@ __all__ = ["AuthumeData", "load_authume", "default_data_dir", "authume_report",
            "format_report", "AUTHUME_DIR", "DEFAULT_MAPPING", "FIELD_SUMMARY", "TARGETS",
            "CALIBRATED_TARGETS", "DATA_FILES", "calibration_scene", "calibration_target",
            "calibrated_mapping", "RUNOUT_WEIGHTS", "run_verdicts", "run_targets",
-           "verdict_text"]
+           "verdict_text", "pooled_run", "CROSS_VALIDATED"]
 
 DATA_FILES = ("authume_dem_0p5m.tif", "authume_zones_0p5m.tif", "authume_P1_blocks.csv")
 #: The data set's own summary of P1 (README): m.
@@ -265,7 +265,7 @@ def _run(data: AuthumeData, params: SimulationParams, terrain: Terrain, *, event
         z[ok] = terrain.landcover[rows[ok], cols[ok]]
         zone = {str(k): int(np.sum(z == k)) for k in np.unique(z)}
     ensembles = metrics.block_ensembles(d, data.release_point, data.n_blocks)
-    out = dict(runout=runout, x=d["x"], y=d["y"], ensembles=ensembles,
+    out = dict(runout=runout, x=d["x"], y=d["y"], release=d["release"], ensembles=ensembles,
                percentiles=metrics.percentiles(runout), epsilon_runout=eps, seconds=secs,
                blocks=int(len(d)),
                status=dict(stopped=int(status[0]), exited=int(status[2]), limit=int(status[3])),
@@ -273,6 +273,42 @@ def _run(data: AuthumeData, params: SimulationParams, terrain: Terrain, *, event
     if field is not None:
         out["metrics"] = metrics.run_metrics(data, field, runout, d["x"], d["y"], ensembles)
     return out
+
+
+#: The label of a run pooled over the folds of a cross-validation (:func:`pooled_run`).
+CROSS_VALIDATED = "pooled out of fold"
+
+
+def pooled_run(data: AuthumeData, parts, field: dict) -> dict:
+    """One run of all of ``data``'s blocks from ``parts`` = [(block indices, :func:`_run`
+    output on ``data.subset(indices)``), ...] that cover every block once (a cross-validation:
+    each half run with the set calibrated on the other): the stops pooled, each block's
+    ensemble back in ``data``'s order, epsilon over the pooled events, the end states summed,
+    and the metrics against the whole field (``field``)."""
+    order = np.concatenate([np.asarray(i, dtype=np.int64) for i, _ in parts])
+    if np.sort(order).tolist() != list(range(data.n_blocks)):
+        raise ParameterError("the parts of a pooled run must cover every block once")
+    ensembles = [None] * data.n_blocks
+    for idx, r in parts:
+        for i, e in zip(idx, r["ensembles"], strict=True):
+            ensembles[int(i)] = e
+    cat = {k: np.concatenate([r[k] for _, r in parts]) for k in ("runout", "x", "y", "release")}
+    curves = [cal.ecdf_curve(cat["runout"][cat["release"] == k])
+              for k in np.unique(cat["release"])]
+    zone_sum: dict = {}
+    for _, r in parts:
+        for k, v in (r["stops_by_zone"] or {}).items():
+            zone_sum[k] = zone_sum.get(k, 0) + v
+    return dict(**cat, ensembles=ensembles, percentiles=metrics.percentiles(cat["runout"]),
+                epsilon_runout=cal.epsilon(cal.mean_curve(curves),
+                                           cal.ecdf_curve(data.field_runout)),
+                seconds=sum(r["seconds"] for _, r in parts),
+                blocks=sum(r["blocks"] for _, r in parts),
+                status={k: sum(r["status"][k] for _, r in parts) for k in parts[0][1]["status"]},
+                stops_by_zone=zone_sum or None,
+                rolling_stops=sum(r["rolling_stops"] for _, r in parts),
+                metrics=metrics.run_metrics(data, field, cat["runout"], cat["x"], cat["y"],
+                                            ensembles))
 
 
 def authume_report(data=None, *, events: int = 40, seed: int = 1, mapping=None,
@@ -395,8 +431,18 @@ def run_verdicts(m: dict, label: str, n_blocks: int, calibrated_on: int | None) 
       ``in_sample_fit`` = {uncalibrated_targets, calibrated_targets, blocks, fitted_blocks}:
       an in-sample fit, NOT a validation;
     - ``calibrated`` on blocks it never saw (``calibrated_on`` 0, the held-out half):
-      ``held_out_validation`` = {uncalibrated_targets, blocks}: the validation verdict.
+      ``held_out_validation`` = {uncalibrated_targets, blocks}: the validation verdict;
+    - :data:`CROSS_VALIDATED` (every block simulated with the set calibrated on the other
+      half, :func:`pooled_run`): ``pooled_out_of_fold`` = {uncalibrated_targets,
+      calibrated_targets, blocks}. Its per-block scores (CRPS, PIT) are out of sample; its
+      distribution verdicts are NOT a validation: each half's stops were fitted by one of
+      the two sets, and the pool is judged against both halves (a set that copies its half
+      passes them). The validation is each fold's held-out verdict.
     """
+    if label == CROSS_VALIDATED:
+        return dict(pooled_out_of_fold=dict(uncalibrated_targets=metrics.verdicts(m),
+                                          calibrated_targets=metrics.calibrated_verdicts(m),
+                                          blocks=n_blocks))
     if label != "calibrated":
         return dict(within_targets=metrics.verdicts(m))
     if calibrated_on == 0:
@@ -409,7 +455,7 @@ def run_verdicts(m: dict, label: str, n_blocks: int, calibrated_on: int | None) 
 
 def run_targets(run: dict) -> dict:
     """The uncalibrated-target verdicts of a report's run, whichever key holds them."""
-    for key in ("within_targets", "in_sample_fit", "held_out_validation"):
+    for key in ("within_targets", "in_sample_fit", "held_out_validation", "pooled_out_of_fold"):
         if key in run:
             v = run[key]
             return v if key == "within_targets" else v["uncalibrated_targets"]
@@ -520,13 +566,18 @@ def _run_heading(label: str, run: dict) -> str:
     if "held_out_validation" in run:
         return (f"{label} (HELD-OUT VALIDATION: {run['held_out_validation']['blocks']} blocks "
                 f"the calibration never saw):")
+    if "pooled_out_of_fold" in run:
+        return (f"{label} (each of the {run['pooled_out_of_fold']['blocks']} blocks simulated "
+                f"with the set calibrated on the other half: its CRPS and PIT per block are out "
+                f"of sample, its distribution verdicts are not):")
     return f"{label}:"
 
 
 def _reading(run: dict) -> str:
     """How a run's verdicts read: `` (in-sample fit)``, `` (the validation)`` or nothing."""
     return (" (in-sample fit)" if "in_sample_fit" in run
-            else " (the validation)" if "held_out_validation" in run else "")
+            else " (the validation)" if "held_out_validation" in run
+            else " (pooled; not a validation)" if "pooled_out_of_fold" in run else "")
 
 
 def _run_lines(label: str, run: dict, perfect: dict) -> list[str]:
@@ -559,6 +610,9 @@ def _run_lines(label: str, run: dict, perfect: dict) -> list[str]:
     if "in_sample_fit" in run:
         c, pc = run["in_sample_fit"]["calibrated_targets"], perfect["calibrated"]
         lines.append("  calibrated targets (in-sample fit): " + verdict_text(c, pc))
+    if "pooled_out_of_fold" in run:
+        c, pc = run["pooled_out_of_fold"]["calibrated_targets"], perfect["calibrated"]
+        lines.append("  calibrated targets (pooled; not a validation): " + verdict_text(c, pc))
     return lines
 
 

@@ -19,17 +19,19 @@
   the blocks by mass (ties by their CSV order) and deals them alternately to the calibration
   half (ranks 0, 2, 4, ...: 21 blocks of P1) and to the held-out half (ranks 1, 3, ...: 20
   blocks); both halves span the masses alike. ``zone`` sorts them by the field zone of their
-  stop (slope, bench, floor), then by mass, and deals them the same way: both halves hold
-  the field's zone shares (a stratified hold-out). ``fold=1`` swaps the halves (the other
-  fold of a two-fold cross-validation). The calibration sees only its half's blocks (their
-  volumes are the scene's releases, their stops the target); the held-out half is then
-  simulated with the calibrated set and judged against the UNCALIBRATED targets
-  (:func:`holdout_report`): that is the validation (``held_out_validation``). Every
-  validation verdict carries its split's CEILING
-  (:func:`simulator.authume_metrics.split_ceiling`): how often a calibration that reproduced
-  its half exactly would pass. P1's mass halves put 8 of the 20 bench stops in the
-  calibration half and 12 in the held-out one (medians 48.4 and 39.6 m): their ceiling is
-  about 1 %, so their FAILs say nothing of the model (docs/adr/0016, decision 8).
+  stop (slope, bench, floor), then by mass: both halves then hold the field's zone shares,
+  which fixes the held-out bench / floor share (and so, on P1, its median) to the fitted
+  half's: such a check tests the positions within each zone, KS and the lateral scatter,
+  not the share. ``fold=1`` swaps the halves. The calibration sees only its half's blocks
+  (their volumes are the scene's releases, their stops the target); the held-out half is
+  then simulated with the calibrated set and judged against the UNCALIBRATED targets
+  (:func:`holdout_report`): ``held_out_validation``. Each such verdict carries how far apart
+  the two halves are (:func:`simulator.authume_metrics.exact_fit_rate`): P1's mass halves
+  put 8 and 12 of the 20 bench stops apart, and a calibration reproducing its half exactly
+  would pass the other half 0 % of the time (docs/adr/0016, decision 8).
+- **Cross-validation** (:func:`run_cross_validation`, ``--cross``): both folds calibrated
+  and each judged on the other half (the validation: both folds' held-out verdicts); the
+  pool of the two held-out halves gives out-of-sample CRPS and PIT per block.
 - **In-sample fit**: the calibrated set run on all the blocks (``report_calibrated.*``)
   includes the blocks it was fitted on (all of them without ``--holdout``, the calibration
   half with it): its verdicts, against the calibrated targets and the uncalibrated ones, are
@@ -105,14 +107,18 @@ _OFF = {k: 0.0 for k in cal.CRITERIA}
 #: The objectives: criterion weights of :func:`simulator.calibration.score`. ``targets``:
 #: three of the calibrated targets (:data:`simulator.authume_metrics.CALIBRATED_TARGETS`),
 #: each error over its tolerance, summed: KS / 0.15 + |p50 error| / 0.10 + |ln spread
-#: ratio| / ln 1.25 (a set meeting all three has every term below 1). It searches for what
+#: ratio| / ln 1.25 (the tighter side of [0.8, 1.25]; a set meeting all three has every
+#: term below 1). It is target fitting, said plainly: its in-sample verdicts are its
+#: training loss, not evidence. It searches for what
 #: the targets ask of the calibration half; the held-out half is the check that it did not
 #: fit that half's noise (docs/adr/0016, decision 8).
 OBJECTIVES = {"crps_m": {**_OFF, "crps_m": 1.0}, "ks": {**_OFF, "ks": 1.0},
               "epsilon": {**_OFF, "runout": 1.0},
               "targets": {**_OFF, "ks": 1.0 / M.CALIBRATED_TARGETS["ks"],
                           "p50_rel": 1.0 / M.CALIBRATED_TARGETS["p50"],
-                          "spread_log": 1.0 / float(np.log(M.CALIBRATED_TARGETS["spread"][1]))}}
+                          "spread_log": 1.0 / float(min(
+                              -np.log(M.CALIBRATED_TARGETS["spread"][0]),
+                              np.log(M.CALIBRATED_TARGETS["spread"][1])))}}
 #: The default search (SearchSettings fields).
 DEFAULT_SEARCH = dict(n_lhs=32, refine_batches=20, population=12, initial_step=0.25,
                       min_step=0.005, sensitivity_points=0, seed=0)
@@ -282,20 +288,155 @@ def run_calibration(data, folder, out_dir, *, holdout: bool, events: int, seed: 
                        calibrated=held["runs"]["calibrated"],
                        verdict=held["runs"]["calibrated"]["held_out_validation"][
                            "uncalibrated_targets"],
-                       ceiling=M.split_ceiling(data.stops, data.release_point, c["blocks"],
-                                               c["held_out"], m=events * len(c["held_out"]))))
+                       exact_fit=M.exact_fit_rate(data.stops, data.release_point,
+                                                  c["blocks"], c["held_out"],
+                                                  m=events * len(c["held_out"]))))
     (out_dir / "calibration.json").write_text(json.dumps(summary, indent=2, default=float))
     return dict(summary=summary, full=full, holdout=held)
 
 
-def ceiling_text(ceiling: dict, split: dict) -> str:
-    """The line that reads a validation against its split's ceiling
-    (:func:`simulator.authume_metrics.split_ceiling`)."""
-    rates = ", ".join(f"{k} {100 * ceiling[k]:.0f} %" for k in ("p50", "spread", "ks", "lateral"))
-    weak = (" A FAIL here is no evidence against the model." if ceiling["all"] < 0.5 else "")
+def _cross_fold(data, folder, out_dir: Path, fold: int, *, split, events, seed, base, lib,
+                opts, kw) -> tuple[dict, tuple]:
+    """One fold of :func:`run_cross_validation`: calibrate on its half, write its mapping,
+    judge the other half (:func:`holdout_report`, seed ``seed + fold``). Returns (the fold's
+    entry, (held-out indices, :func:`simulator.authume._run` of them) for the pool)."""
+    import yaml
+
+    from simulator import materials
+
+    c = calibrate_p1(data, folder, holdout=True, split=split, fold=fold, **kw)
+    mapping, params = split_calibrated(c["best_parameters"], kw.get("mapping"))
+    path = out_dir / f"calibrated_mapping_fold{fold}.yaml"
+    path.write_text(yaml.safe_dump(mapping, sort_keys=False))
+    held = np.asarray(c["held_out"], dtype=np.int64)
+    sub = data.subset(held)
+    p, terrain, _ = A._report_runs(sub, base, lib, materials.load_mapping(mapping),
+                                   params)["calibrated"]
+    raw = A._run(sub, p, terrain, events=events, seed=seed + fold, density=base.density,
+                 shape=opts["shape"])
+    rep = holdout_report(data, held, mapping, params, events=events, seed=seed + fold,
+                         mapping=kw.get("mapping"), figures=False, **opts)
+    run = rep["runs"]["calibrated"]
+    entry = dict(
+        fold=fold, blocks=c["blocks"], held_out=c["held_out"],
+        best_parameters=c["best_parameters"], best_errors=c["best_errors"],
+        n_evaluations=c["n_evaluations"], wall_time_s=c["wall_time_s"],
+        objective=c["objective"], mapping=str(path), calibrated_params=params,
+        held_out_validation=dict(
+            verdict=run["held_out_validation"]["uncalibrated_targets"],
+            perfect_model=rep["perfect_model"]["uncalibrated"],
+            metrics={k: run[k] for k in ("p50_error", "spread_ratio", "ks", "ks_critical",
+                                          "lateral_ratio", "crps_m")},
+            exact_fit=M.exact_fit_rate(data.stops, data.release_point, c["blocks"],
+                                       c["held_out"], m=events * len(c["held_out"]))))
+    return entry, (held, raw)
+
+
+def run_cross_validation(data: A.AuthumeData, folder, out_dir, *, split: str = "mass",
+                         events: int = 40, seed: int = 1, **kw) -> dict:
+    """Two-fold cross-validation (``authume-report --calibrate --cross``): calibrate on each
+    half of :func:`holdout_split` (``split``, folds 0 and 1; ``kw`` as
+    :func:`calibrate_p1`'s) and judge the OTHER half with that set.
+
+    - **The validation** is each fold's held-out verdict (:func:`holdout_report`: the
+      uncalibrated targets against that half's own stops, next to a perfect model's rates
+      at that size and the split's :func:`simulator.authume_metrics.exact_fit_rate`); fold
+      ``f`` simulates its held-out half with seed ``seed + f`` (independent streams).
+    - **The pool** (:func:`simulator.authume.pooled_run`, run
+      :data:`simulator.authume.CROSS_VALIDATED`): both held-out halves together, every block
+      once, with the set calibrated on the other half. Its CRPS and PIT per block are out of
+      sample (each block's ensemble against its own measured stop); its distribution
+      verdicts are not (each half's stops were fitted by one of the two sets, and a set
+      that copies its half passes them), and are labelled so.
+
+    Writes ``cross_validation.json``, ``report_cross.txt`` and each fold's mapping
+    ``calibrated_mapping_fold{0,1}.yaml``. Returns {report (runs ``library`` and the pool),
+    folds: [{fold, blocks, held_out, best_parameters, best_errors, n_evaluations,
+    wall_time_s, objective, mapping, calibrated_params, held_out_validation: {verdict,
+    perfect_model, metrics, exact_fit}}], validation: {folds_passed, both, perfect_both},
+    split, seconds}."""
+    from simulator import materials
+    from simulator.params import SimulationParams
+
+    t0 = time.perf_counter()
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    density = kw.get("density", A.DENSITY)
+    opts = dict(shape=bool(kw.get("shape", False)), rest_stop=bool(kw.get("rest_stop", False)))
+    base = SimulationParams(density=density, rest_stop=opts["rest_stop"])
+    mapping_src = kw.get("mapping") or A.DEFAULT_MAPPING
+    lib = materials.load_mapping(mapping_src)
+    field = M.field_summary(data)
+    folds, parts = [], []
+    for fold in (0, 1):
+        f, part = _cross_fold(data, folder, out_dir, fold, split=split, events=events,
+                              seed=seed, base=base, lib=lib, opts=opts, kw=kw)
+        folds.append(f)
+        parts.append(part)
+    report = A._report_head(data, field, events=events, seed=seed, density=density,
+                            mapping_src=mapping_src, title=f"Authume P1, two-fold "
+                            f"cross-validation (split by {split})", options=opts)
+    library = A._run(data, lib.apply(base), lib.split_terrain(data.terrain), events=events,
+                     seed=seed, density=density, field=field, shape=opts["shape"])
+    pooled = A.pooled_run(data, parts, field)
+    report["runs"] = {
+        "library": A._run_entry(library, A._mapping_labels(lib), "library", data.n_blocks, None),
+        A.CROSS_VALIDATED: A._run_entry(pooled, {"fold 0 and fold 1": "calibrated mappings"},
+                                        A.CROSS_VALIDATED, data.n_blocks, None)}
+    passed = [all(f["held_out_validation"]["verdict"].values()) for f in folds]
+    result = dict(report=report, folds=folds, split=split, seconds=time.perf_counter() - t0,
+                  validation=dict(folds_passed=int(sum(passed)), both=all(passed),
+                                  perfect_both=float(np.prod(
+                                      [f["held_out_validation"]["perfect_model"]["all"]
+                                       for f in folds]))))
+    (out_dir / "cross_validation.json").write_text(json.dumps(result, indent=2, default=float))
+    (out_dir / "report_cross.txt").write_text(format_cross_validation(result))
+    return result
+
+
+def format_cross_validation(result: dict) -> str:
+    """The printed outcome of :func:`run_cross_validation`."""
+    lines = []
+    for f in result["folds"]:
+        key = f["objective"] if f["objective"] in f["best_errors"] else "objective"
+        lines.append(f"fold {f['fold']}: calibrated on {len(f['blocks'])} blocks "
+                     f"({f['objective']} {f['best_errors'][key]:.4f}, {f['n_evaluations']} "
+                     f"evaluations, {f['wall_time_s']:.1f} s), judged on the other "
+                     f"{len(f['held_out'])}")
+    runs = result["report"]["runs"]
+    lines += ["", A.format_report(result["report"]), "",
+              f"per-block CRPS out of sample {runs[A.CROSS_VALIDATED]['crps_m']:.2f} m "
+              f"(the library, uncalibrated: {runs['library']['crps_m']:.2f} m)"]
+    for f in result["folds"]:
+        h = f["held_out_validation"]
+        m = h["metrics"]
+        lines += [f"VALIDATION fold {f['fold']} ({len(f['held_out'])} blocks not calibrated on; "
+                  f"the uncalibrated targets): median {100 * m['p50_error']:+.1f} %, spread "
+                  f"{m['spread_ratio']:.2f}, KS {m['ks']:.3f} vs {m['ks_critical']:.3f}, "
+                  f"lateral {m['lateral_ratio']:.2f}: "
+                  + A.verdict_text(h["verdict"], h["perfect_model"]),
+                  exact_fit_text(h["exact_fit"], dict(by=result["split"], fold=f["fold"]),
+                                 cross=True)]
+    v = result["validation"]
+    lines.append(f"VALIDATION, both folds: {v['folds_passed']} of 2 pass"
+                 f" (a perfect model passes both about {100 * v['perfect_both']:.0f} % of the "
+                 f"time) ({result['seconds']:.0f} s)")
+    return "\n".join(lines)
+
+
+def exact_fit_text(rate: dict, split: dict, cross: bool = False) -> str:
+    """The line that reads a held-out verdict against how far apart its split's halves are
+    (:func:`simulator.authume_metrics.exact_fit_rate`); ``cross``: a fold of
+    :func:`run_cross_validation` (no pointer to it)."""
+    rates = ", ".join(f"{k} {100 * rate[k]:.0f} %" for k in ("p50", "spread", "ks", "lateral"))
+    far = ""
+    if rate["all"] < 0.5:
+        far = (" The halves differ by more than the targets allow"
+               + ("." if cross else ": read this verdict with the two-fold cross-validation "
+                                    "(--cross)."))
     return (f"  split by {split['by']}, fold {split['fold']}: a calibration that reproduced its "
-            f"{ceiling['fitted']} blocks exactly would pass these {ceiling['held']} "
-            f"{100 * ceiling['all']:.0f} % of the time ({rates}).{weak}")
+            f"{rate['fitted']} blocks exactly would pass these {rate['held']} "
+            f"{100 * rate['all']:.0f} % of the time ({rates}).{far}")
 
 
 def format_calibration(result: dict) -> str:
@@ -330,6 +471,6 @@ def format_calibration(result: dict) -> str:
                   f"VALIDATION (held-out half, {held['blocks']} blocks not calibrated on; the "
                   f"uncalibrated targets): "
                   + A.verdict_text(ok, held["perfect_model"]["uncalibrated"]),
-                  ceiling_text(s["held_out_validation"]["ceiling"], s["split"])]
+                  exact_fit_text(s["held_out_validation"]["exact_fit"], s["split"])]
     lines.append(f"\nwrote {s['mapping']}, calibration.json")
     return "\n".join(lines)

@@ -50,7 +50,8 @@ from simulator.errors import ParameterError
 
 __all__ = ["TARGETS", "CALIBRATED_TARGETS", "ZONE_CONFIDENCE", "field_summary", "run_metrics",
            "verdicts", "calibrated_verdicts", "percentiles", "perfect_model",
-           "smoothing_bandwidth", "field_zone_labels", "split_ceiling"]
+           "smoothing_bandwidth", "field_zone_labels", "exact_fit_rate",
+           "shrunk_bootstrap"]
 
 #: The uncalibrated targets: |p50 / field - 1| <= p50; spread ratio in ``spread``; KS below
 #: its 95 % critical value; lateral scatter ratio in ``lateral``.
@@ -252,56 +253,76 @@ def perfect_model(stops, origin, zone_labels, m: int, n: int | None = None,
                 replicates=replicates, seed=seed, bandwidth_m=float(h))
 
 
-def split_ceiling(stops, origin, fitted, held, m: int | None = None, replicates: int = 400,
-                  seed: int = 0) -> dict:
-    """How often a calibration that reproduced its half EXACTLY passes the held-out targets.
+def shrunk_bootstrap(points, m: int, bandwidth: float, rng) -> np.ndarray:
+    """``m`` draws (m, (m, k)) from ``points`` (n, k), m: resampled with replacement, and
+    with ``bandwidth`` h > 0 (m) each displaced by N(0, h^2) per axis and shrunk towards
+    the points' mean by 1 / sqrt(1 + h^2 / s^2), s their standard deviation on that axis
+    (ddof 0): the shrunk smoothed bootstrap (Silverman 1986, 6.4.3), whose distribution has
+    the points' mean and variance on every axis. ``rng``: a numpy Generator."""
+    p = np.asarray(points, dtype=np.float64)
+    draw = p[rng.integers(0, len(p), m)]
+    if bandwidth > 0.0:
+        mean, sd = p.mean(axis=0), p.std(axis=0)
+        shrink = 1.0 / np.sqrt(1.0 + (bandwidth / np.where(sd > 0, sd, np.inf)) ** 2)
+        draw = mean + (draw + bandwidth * rng.standard_normal(draw.shape) - mean) * shrink
+    return draw
 
-    A held-out check of a calibration compares two samples of field stops: the half it was
-    fitted on and the half it is judged on. Two halves of 20 stops of a bench / floor
-    distribution can differ by more than a target allows (P1's mass-alternating halves have
-    medians of 48.4 and 39.6 m, 22 % apart, against the median's +-15 %). So each held-out
-    verdict needs the rate at which a perfect fit to ITS half would pass: a FAIL against a
-    low ceiling is no evidence against the model. The model here is the fitted half's
-    stops ``stops[fitted]`` (m, (N, 2)) smoothed as in :func:`perfect_model` (a stop picked
-    at random, displaced by N(0, h^2) along and across the held-out fall line, h =
-    :func:`smoothing_bandwidth` of the fitted half's runouts from ``origin``, then shrunk
-    towards the half's mean on each axis by 1 / sqrt(1 + h^2 / s^2), s the half's standard
-    deviation on that axis: the shrunk smoothed bootstrap, Silverman 1986 section 6.4.3,
-    which keeps the half's mean and variance; the held-out side is not smoothed, so a plain
-    kernel would widen the simulated lateral scatter alone); each of ``replicates``
-    replicates draws ``m``
-    (default 40 per held-out block, the report's events) simulated stops and judges them
-    against the held-out half's ACTUAL stops ``stops[held]`` with :func:`verdicts` (the
-    uncalibrated targets, the validation's; fall line and KS critical value from the
-    held-out stops). Conditional on the split: only the simulated side is random.
+
+def exact_fit_rate(stops, origin, fitted, held, m: int | None = None, replicates: int = 400,
+                   seed: int = 0, bandwidth: float = 0.0) -> dict:
+    """How often a calibration that reproduced its fitted half EXACTLY would pass the
+    held-out half's (uncalibrated) targets: how far apart the two halves of a split are.
+
+    Not a ceiling and not a perfect model's rate (that is :func:`perfect_model` at the
+    held-out size): a real calibration does not reproduce its half, it lands between the
+    halves and the population. Conditional on the split, this reads the two halves against
+    each other, like a two-sample statistic: a low rate says the halves differ by more than
+    the targets allow (P1's mass-alternating halves put 8 and 12 of the 20 bench stops
+    apart; their medians are 48.4 and 39.6 m, 22 % apart, against the median's +-15 %).
+
+    The model is the fitted half's stops ``stops[fitted]`` (m, (N, 2)) in the frame of the
+    held-out fall line (along, across), drawn by :func:`shrunk_bootstrap`: ``bandwidth`` 0,
+    the default, is the plain bootstrap (the half's distribution itself); h > 0 (m) smooths
+    it and keeps each axis's mean and variance. A bandwidth of Silverman's rule on P1's
+    bimodal runouts (4-6 m, against a bench cluster of sd 1.6 m) fills the gap between the
+    bench and the floor and moves the median by 2-3 m: keep it 0 for such data. Each of
+    ``replicates`` replicates draws ``m`` (default 40 per held-out block, the report's
+    events) simulated stops and judges them
+    against the held-out half's ACTUAL stops ``stops[held]`` with :func:`verdicts` (fall
+    line and KS critical value from the held-out stops).
 
     Returns {p50, spread, ks, lateral, all: pass rates in [0, 1] (standard error
-    <= 0.5 / sqrt(replicates)), fitted, held (block counts), m, replicates, seed, bandwidth_m}.
+    <= 0.5 / sqrt(replicates)), fitted, held (block counts), m, replicates, seed,
+    bandwidth_m}.
     """
     stops = np.asarray(stops, dtype=np.float64).reshape(-1, 2)
-    fitted = np.asarray(fitted, dtype=np.int64)
-    held = np.asarray(held, dtype=np.int64)
+    fitted = np.asarray(fitted, dtype=np.int64).ravel()
+    held = np.asarray(held, dtype=np.int64).ravel()
     origin = np.asarray(origin, dtype=np.float64)
-    if fitted.size < 2 or held.size < 2 or replicates < 1:
-        raise ParameterError(f"split_ceiling needs >= 2 fitted and >= 2 held-out stops and "
-                             f"replicates >= 1; got {fitted.size}, {held.size}, {replicates}")
     m = 40 * held.size if m is None else int(m)
+    idx = np.concatenate([fitted, held])
+    if (fitted.size < 2 or held.size < 2 or replicates < 1 or m < 2 or not bandwidth >= 0.0
+            or idx.min() < 0 or idx.max() >= len(stops) or np.unique(idx).size != idx.size):
+        raise ParameterError(
+            f"exact_fit_rate needs >= 2 fitted and >= 2 held-out stops, disjoint and within "
+            f"0..{len(stops) - 1}, m >= 2, replicates >= 1 and a bandwidth >= 0; got "
+            f"{fitted.size} and {held.size} stops, m = {m}, replicates = {replicates}, "
+            f"bandwidth = {bandwidth}")
     fld = stops[held]
     rf = np.hypot(*(fld - origin).T)
     pf = percentiles(rf)
     line = dist.fall_line(origin, fld)
+    across = dist.across_scatter(fld, origin, line)
+    if not (pf["p90"] > pf["p10"] and across > 0.0 and pf["p50"] > 0.0):
+        raise ParameterError("the held-out stops need a spread (p90 > p10), a lateral scatter "
+                             "and a median runout above 0")
     frame = np.array([line, [-line[1], line[0]]])             # rows: along, across
     model = (stops[fitted] - origin) @ frame.T
-    h = smoothing_bandwidth(np.hypot(*model.T))
-    mean, sd = model.mean(axis=0), model.std(axis=0)
-    shrink = 1.0 / np.sqrt(1.0 + (h / np.where(sd > 0, sd, np.inf)) ** 2)
-    across = dist.across_scatter(fld, origin, line)
     crit = dist.ks_critical_value(held.size)
     rng = np.random.default_rng(seed)
     rows = []
     for _ in range(replicates):
-        draw = model[rng.integers(0, len(model), m)] + h * rng.standard_normal((m, 2))
-        sim = origin + (mean + (draw - mean) * shrink) @ frame
+        sim = origin + shrunk_bootstrap(model, m, bandwidth, rng) @ frame
         rs = np.hypot(*(sim - origin).T)
         ps = percentiles(rs)
         rows.append(verdicts(dict(
@@ -312,7 +333,7 @@ def split_ceiling(stops, origin, fitted, held, m: int | None = None, replicates:
     out = {k: float(np.mean([r[k] for r in rows])) for k in rows[0]}
     out["all"] = float(np.mean([all(r.values()) for r in rows]))
     return dict(out, fitted=int(fitted.size), held=int(held.size), m=m,
-                replicates=replicates, seed=seed, bandwidth_m=float(h))
+                replicates=replicates, seed=seed, bandwidth_m=float(bandwidth))
 
 
 def field_zone_labels(data, field: dict) -> np.ndarray:

@@ -306,8 +306,8 @@ def score(deposits: np.ndarray, target: Target, weights: dict | None = None,
         raise ParameterError(f"the weights {list(DISTRIBUTION_CRITERIA)} need a target with "
                              f"measured runouts per block (Target.block_runouts)")
     used = [k for k in CRITERIA if k in out]
-    if combine == "sum":
-        out["objective"] = float(sum(w[k] * out[k] for k in used))
+    if combine == "sum":          # criteria of weight 0 left out: 0 x inf would be NaN
+        out["objective"] = float(sum(w[k] * out[k] for k in used if w[k]))
     elif combine == "product":
         out["objective"] = float(np.prod([w[k] * out[k] for k in used if w[k]]))
     elif combine == "log":
@@ -343,11 +343,16 @@ def distribution_errors(deposits: np.ndarray, block_runouts) -> dict:
     sim = deposits["runout"]
     q_sim = np.percentile(sim, [10, 50, 90])
     q_obs = np.percentile(obs, [10, 50, 90])
+    if not (q_obs[1] > 0.0 and q_obs[2] > q_obs[0]):
+        raise ParameterError("the measured runouts need a median above 0 and a spread "
+                             "(p90 > p10) for the errors by distribution")
+    spread = q_sim[2] - q_sim[0]            # 0: every simulated stop alike, an infinite error
     return {"ks": ks_distance(sim, obs),
             "crps_m": float(np.mean([crps_ensemble(e, y) for e, y in zip(ens, obs,
                                                                           strict=True)])),
             "p50_rel": float(abs(q_sim[1] / q_obs[1] - 1.0)),
-            "spread_log": float(abs(np.log((q_sim[2] - q_sim[0]) / (q_obs[2] - q_obs[0]))))}
+            "spread_log": (float(abs(np.log(spread / (q_obs[2] - q_obs[0]))))
+                           if spread > 0.0 else math.inf)}
 
 
 # --------------------------------------------------------------------------------------------
