@@ -11,7 +11,6 @@ from django.utils.safestring import mark_safe
 from risk.admin.base import ReadOnlyInline
 from risk.calibration import services as calibration
 from risk.calibration.models import CalibrationEvaluation, CalibrationRun
-from simulator import calibration as cal
 
 
 class CalibrationEvaluationInline(ReadOnlyInline):
@@ -37,7 +36,9 @@ class CalibrationEvaluationInline(ReadOnlyInline):
     @admin.display(description="epsilons")
     def epsilons_text(self, obj):
         e = obj.epsilons or {}
-        return ", ".join(f"{k}={e[k]:.4g}" for k in cal.CRITERIA if k in e) or obj.error
+        from simulator.calibration import CRITERIA
+
+        return ", ".join(f"{k}={e[k]:.4g}" for k in CRITERIA if k in e) or obj.error
 
 
 @admin.register(CalibrationRun)
@@ -83,7 +84,7 @@ class CalibrationRunAdmin(admin.ModelAdmin):
     def results(self, obj):
         if not obj.best_parameters:
             return "-"
-        from simulator.calibration import ParameterSpace
+        from simulator.calibration import CRITERIA, ParameterSpace
 
         ranges = obj.parameter_ranges or {}
         best = obj.best_parameters
@@ -107,7 +108,7 @@ class CalibrationRunAdmin(admin.ModelAdmin):
         eps = obj.best_epsilons or {}
         erows = "".join(
             format_html("<tr><td>{}</td><td>{}</td></tr>", k, f"{eps[k]:.5g}")
-            for k in (*cal.CRITERIA, "objective", "fragments")
+            for k in (*CRITERIA, "objective", "fragments")
             if k in eps
         )
         return format_html(
