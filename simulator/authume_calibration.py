@@ -298,7 +298,8 @@ def run_calibration(data, folder, out_dir, *, holdout: bool, events: int, seed: 
 def _cross_fold(data, folder, out_dir: Path, fold: int, *, split, events, seed, base, lib,
                 opts, kw) -> tuple[dict, tuple]:
     """One fold of :func:`run_cross_validation`: calibrate on its half, write its mapping,
-    judge the other half (:func:`holdout_report`, seed ``seed + fold``). Returns (the fold's
+    judge the other half with that set (seed ``seed + fold``), one run for the verdict and
+    the pool: the calibrated run :func:`holdout_report` would make. Returns (the fold's
     entry, (held-out indices, :func:`simulator.authume._run` of them) for the pool)."""
     import yaml
 
@@ -312,19 +313,18 @@ def _cross_fold(data, folder, out_dir: Path, fold: int, *, split, events, seed, 
     sub = data.subset(held)
     p, terrain, _ = A._report_runs(sub, base, lib, materials.load_mapping(mapping),
                                    params)["calibrated"]
+    field = M.field_summary(sub)           # the held-out half's own stops, as holdout_report
     raw = A._run(sub, p, terrain, events=events, seed=seed + fold, density=base.density,
-                 shape=opts["shape"])
-    rep = holdout_report(data, held, mapping, params, events=events, seed=seed + fold,
-                         mapping=kw.get("mapping"), figures=False, **opts)
-    run = rep["runs"]["calibrated"]
+                 shape=opts["shape"], field=field)
+    run = raw["metrics"]
     entry = dict(
         fold=fold, blocks=c["blocks"], held_out=c["held_out"],
         best_parameters=c["best_parameters"], best_errors=c["best_errors"],
         n_evaluations=c["n_evaluations"], wall_time_s=c["wall_time_s"],
         objective=c["objective"], mapping=str(path), calibrated_params=params,
         held_out_validation=dict(
-            verdict=run["held_out_validation"]["uncalibrated_targets"],
-            perfect_model=rep["perfect_model"]["uncalibrated"],
+            verdict=M.verdicts(run),
+            perfect_model=A._perfect_model(sub, field, events)["uncalibrated"],
             metrics={k: run[k] for k in ("p50_error", "spread_ratio", "ks", "ks_critical",
                                           "lateral_ratio", "crps_m")},
             exact_fit=M.exact_fit_rate(data.stops, data.release_point, c["blocks"],

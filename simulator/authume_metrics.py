@@ -198,16 +198,22 @@ def _perfect_replicate(rng, stops, labels, origin, n, m, h, ks_critical) -> dict
 
     sim, sim_z = draw(m)
     fld, fld_z = draw(n)
+    line = dist.fall_line(origin, fld)
+    return dict(_sample_metrics(sim, fld, origin, line, ks_critical),
+                zones=_zone_metrics(fld_z, sim_z))
+
+
+def _sample_metrics(sim, fld, origin, line, ks_critical: float) -> dict:
+    """The metrics :func:`verdicts` judges, of simulated stops ``sim`` against field stops
+    ``fld`` (m, (k, 2)), runouts from ``origin``, the lateral scatter across ``line``."""
     rs, rf = (np.hypot(*(p - origin).T) for p in (sim, fld))
     ps, pf = percentiles(rs), percentiles(rf)
-    line = dist.fall_line(origin, fld)
     return dict(
         p50_error=ps["p50"] / pf["p50"] - 1.0,
         spread_ratio=(ps["p90"] - ps["p10"]) / (pf["p90"] - pf["p10"]),
         ks=dist.ks_distance(rs, rf), ks_critical=ks_critical,
         lateral_ratio=dist.across_scatter(sim, origin, line)
-        / dist.across_scatter(fld, origin, line),
-        zones=_zone_metrics(fld_z, sim_z))
+        / dist.across_scatter(fld, origin, line))
 
 
 def perfect_model(stops, origin, zone_labels, m: int, n: int | None = None,
@@ -323,13 +329,7 @@ def exact_fit_rate(stops, origin, fitted, held, m: int | None = None, replicates
     rows = []
     for _ in range(replicates):
         sim = origin + shrunk_bootstrap(model, m, bandwidth, rng) @ frame
-        rs = np.hypot(*(sim - origin).T)
-        ps = percentiles(rs)
-        rows.append(verdicts(dict(
-            p50_error=ps["p50"] / pf["p50"] - 1.0,
-            spread_ratio=(ps["p90"] - ps["p10"]) / (pf["p90"] - pf["p10"]),
-            ks=dist.ks_distance(rs, rf), ks_critical=crit,
-            lateral_ratio=dist.across_scatter(sim, origin, line) / across)))
+        rows.append(verdicts(_sample_metrics(sim, fld, origin, line, crit)))
     out = {k: float(np.mean([r[k] for r in rows])) for k in rows[0]}
     out["all"] = float(np.mean([all(r.values()) for r in rows]))
     return dict(out, fitted=int(fitted.size), held=int(held.size), m=m,
