@@ -89,6 +89,8 @@ def _authume(args) -> int:
         return 0
     if args.calibrate:
         return _authume_calibrate(args, data)
+    if args.feasibility is not None:
+        return _authume_feasibility(args, data)
     r = authume_report(data, events=args.events, seed=args.seed, mapping=args.mapping,
                        density=args.density, out=args.out, figures=not args.no_figures,
                        progress=Progress("Authume", True if args.progress else None),
@@ -98,9 +100,10 @@ def _authume(args) -> int:
     return 0
 
 
-def _authume_calibrate(args, data_dir) -> int:
+def _ranges(args) -> dict:
+    """The searched ranges: CALIBRATION_RANGES (through shape_ranges with --shape), then each
+    --range NAME=LOW:HIGH."""
     from simulator import authume_calibration as ac
-    from simulator.authume import load_authume
 
     ranges = dict(ac.CALIBRATION_RANGES)
     if args.shape:
@@ -108,6 +111,29 @@ def _authume_calibrate(args, data_dir) -> int:
     for text in args.range or []:
         name, rng = ac.parse_range(text)
         ranges[name] = rng
+    return ranges
+
+
+def _authume_feasibility(args, data_dir) -> int:
+    from simulator import authume_feasibility as af
+    from simulator.authume import load_authume
+
+    progress = Progress("Feasibility", True if args.progress else None)
+    r = af.feasibility_probe(load_authume(data_dir), sets=args.feasibility, events=args.events,
+                             seed=args.seed, probe_seed=args.probe_seed, ranges=_ranges(args),
+                             mapping=args.mapping, density=args.density, shape=args.shape,
+                             rest_stop=args.rest_stop, confirm=args.confirm,
+                             progress=progress)
+    af.write_feasibility(r, args.out)
+    print(af.format_feasibility(r))
+    return 0
+
+
+def _authume_calibrate(args, data_dir) -> int:
+    from simulator import authume_calibration as ac
+    from simulator.authume import load_authume
+
+    ranges = _ranges(args)
     search = dict(n_lhs=args.n_lhs, refine_batches=args.refine_batches,
                   population=args.population, seed=args.search_seed)
     if args.cross:
@@ -160,6 +186,13 @@ def _authume_arguments(a) -> None:
     a.add_argument("--refine-batches", type=int, default=DEFAULT_SEARCH["refine_batches"])
     a.add_argument("--population", type=int, default=DEFAULT_SEARCH["population"])
     a.add_argument("--search-seed", type=int, default=0)
+    a.add_argument("--feasibility", type=int, metavar="SETS",
+                   help="instead of a report: judge SETS Latin-hypercube sets of the "
+                        "calibration ranges (and --range) on all blocks against the "
+                        "calibrated targets (feasibility.json, feasibility.txt)")
+    a.add_argument("--probe-seed", type=int, default=0, help="the feasibility sets' seed")
+    a.add_argument("--confirm", type=int, default=5,
+                   help="with --feasibility: the best sets run again on --seed + 1")
 
 
 def main(argv=None) -> int:
