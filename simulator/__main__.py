@@ -87,6 +87,12 @@ def _authume(args) -> int:
         print(f"skipped: data not found at {data} (expects {', '.join(DATA_FILES)}; "
               f"pass --data or set ROCKRISK_AUTHUME_DATA)")
         return 0
+    if args.feasibility is not None and (args.calibrate or args.calibrated or args.holdout
+                                         or args.cross):
+        from simulator.errors import ParameterError
+
+        raise ParameterError("--feasibility probes the calibration box on its own: it takes "
+                             "none of --calibrate, --calibrated, --holdout, --cross")
     if args.calibrate:
         return _authume_calibrate(args, data)
     if args.feasibility is not None:

@@ -11,11 +11,17 @@ the laws cannot meet it or the search missed it. The probe asks the first questi
   calibrated run (:func:`simulator.authume_metrics.calibrated_verdicts`: median within
   +-10 %, spread ratio in [0.8, 1.25], KS <= 0.15, every zone share inside the field's
   interval), and by the uncalibrated targets too.
-- **What it can say.** If k of the N sets pass, the share of the box (its volume, under the
-  uniform measure of the hypercube) where the laws pass is below the one-sided exact 95 %
-  Clopper-Pearson bound (:func:`share_upper_bound`; about 3 / N when k = 0, the "rule of
-  three"). It says nothing about a region smaller than that: a pass in a narrow ridge can be
-  missed, and the ranges bound the search. It is a statement about the box, not a proof.
+- **What it can say.** Every set is judged on ONE evaluation (the same ``seed`` for all: the
+  streams are keyed by seed and block, so a set's verdict is a fixed function of its
+  parameters). If k of the N sets pass, the share of the box (its volume, under the uniform
+  measure of the hypercube) where such an evaluation passes is below the one-sided exact
+  95 % Clopper-Pearson bound B (:func:`share_upper_bound`; 1 - 0.05^(1/N), about 3 / N, when
+  k = 0). Exact for independent uniform points; a Latin hypercube's count varies no more than
+  N / (N - 1) times an independent sample's (Owen 1997), so B holds to that factor. A region
+  where a set passes with probability at least c per evaluation has a volume of at most
+  about B / c (c = 0.55, a perfect model's rate on P1, doubles B). A region smaller than
+  that can be missed, the ranges bound the search and are linear (a range over decades
+  puts few sets in its lowest decade): a statement about the box, not a proof.
 - **Selection.** The best of N noisy evaluations is biased towards passing (a winner's
   curse: the same set on other events scores worse). Every passing set and the ``confirm``
   best ones by the targets score (:data:`simulator.authume_calibration.OBJECTIVES`
@@ -87,10 +93,16 @@ def _judge(run: dict) -> dict:
     shares, both sets of verdicts and the targets score."""
     m = run["metrics"]
     calibrated = M.calibrated_verdicts(m)
+    score = _targets_score(m)
     return dict({k: float(m[k]) for k in KEPT},
                 zones={z: float(v["share"]) for z, v in m["zones"].items()},
                 calibrated=calibrated, passed=all(calibrated.values()),
-                uncalibrated=M.verdicts(m), score=_targets_score(m))
+                uncalibrated=M.verdicts(m), score=score if math.isfinite(score) else None)
+
+
+def _rank(e: dict) -> float:
+    """Sort key of a set by its targets score (None, a zero spread, last)."""
+    return math.inf if e["score"] is None else e["score"]
 
 
 class _Runner:
@@ -175,9 +187,9 @@ def feasibility_probe(data: A.AuthumeData, *, sets: int = 500, events: int = 40,
     passes = {t: int(sum(e["calibrated"][t] for e in entries))
               for t in ("p50", "spread", "ks", "zones")}
     passes["all"] = int(sum(e["passed"] for e in entries))
-    ranked = sorted(range(sets), key=lambda i: entries[i]["score"])
+    ranked = sorted(range(sets), key=lambda i: _rank(entries[i]))
     again = sorted({i for i in range(sets) if entries[i]["passed"]} | set(ranked[:confirm]),
-                   key=lambda i: entries[i]["score"])
+                   key=lambda i: _rank(entries[i]))
     confirmed = [dict(index=i, first=entries[i], again=run(entries[i]["parameters"], seed + 1))
                  for i in again]
     return dict(sets=entries, library=library, passes=passes,
@@ -194,9 +206,10 @@ def feasibility_probe(data: A.AuthumeData, *, sets: int = 500, events: int = 40,
 def _line(e: dict) -> str:
     z = e["zones"]
     failed = [k for k, ok in e["calibrated"].items() if not ok]
+    score = "-" if e["score"] is None else f"{e['score']:.2f}"
     return (f"p50 {e['p50_error'] * 100:+.1f} %, spread {e['spread_ratio']:.2f}, "
             f"KS {e['ks']:.3f}, zones {z['slope'] * 100:.0f}/{z['bench'] * 100:.0f}/"
-            f"{z['floor'] * 100:.0f} %, score {e['score']:.2f}: "
+            f"{z['floor'] * 100:.0f} %, score {score}: "
             + ("all four ok" if not failed else "FAIL " + ", ".join(failed)))
 
 
@@ -212,8 +225,8 @@ def format_feasibility(r: dict) -> str:
              f"  library: {_line(r['library'])}",
              f"  sets meeting each calibrated target: p50 {p['p50']}, spread {p['spread']}, "
              f"KS {p['ks']}, zones {p['zones']}; all four: {p['all']} of {n}",
-             f"  the share of the box where all four pass: below "
-             f"{r['share_bound'] * 100:.2f} % (one-sided exact 95 % bound)"]
+             f"  the share of the box where one evaluation passes all four: below "
+             f"{r['share_bound'] * 100:.2f} % (one-sided exact 95 % bound; in sample)"]
     f = r["front"]
     if f["lowest_ks_set"] is not None:
         lines.append(f"  lowest KS with p50, spread and zones ok: {_line(f['lowest_ks_set'])}")
@@ -224,7 +237,9 @@ def format_feasibility(r: dict) -> str:
                      f"{_line(f['lowest_p50_set'])}")
     else:
         lines.append("  no set meets KS, spread and zones together")
-    lines.append(f"  the best sets by the targets score, again on seed {s['seed'] + 1}:")
+    if r["confirmed"]:
+        lines.append(f"  every passing set and the {s['confirm']} best by the targets score, "
+                     f"again on seed {s['seed'] + 1} (in sample, not a validation):")
     for c in r["confirmed"]:
         lines.append(f"    set {c['index']}: {_line(c['first'])}")
         lines.append(f"      again: {_line(c['again'])}")

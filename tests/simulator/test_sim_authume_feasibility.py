@@ -13,7 +13,6 @@ from simulator import authume as A
 from simulator import authume_calibration as AC
 from simulator import authume_feasibility as AF
 from simulator.__main__ import main
-from simulator.calibration.distribution import binomial_cdf
 from tests.simulator.helpers import synthetic_data, write_data_folder
 
 RANGES = {"kna@2": [12.0, 30.0], "et05@2": [10.0, 400.0], "rolling_friction@1": [0.1, 0.5]}
@@ -32,33 +31,39 @@ def probe(data):
 
 # ---- the bound on the passing share of the box ----------------------------------------------
 def test_the_share_bound_is_the_exact_one_sided_clopper_pearson_bound():
-    for n in (1, 10, 1000):
+    """Two closed forms the bisection must hit (k = 0: 1 - 0.05^(1/n); k = n - 1: P(Bin <=
+    n - 1) = 1 - p^n, so 0.95^(1/n)), monotone in k and in the confidence."""
+    for n in (1, 10, 1000, 8000):
         assert AF.share_upper_bound(0, n) == pytest.approx(1 - 0.05 ** (1 / n), rel=1e-9)
         assert AF.share_upper_bound(n, n) == 1.0
+    for n in (2, 20, 400):
+        assert AF.share_upper_bound(n - 1, n) == pytest.approx(0.95 ** (1 / n), rel=1e-9)
     assert AF.share_upper_bound(0, 1000) == pytest.approx(3 / 1000, rel=0.01)  # rule of three
-    for k, n in ((1, 20), (5, 40), (30, 31)):
-        b = AF.share_upper_bound(k, n)
-        assert binomial_cdf(k, n, b) == pytest.approx(0.05, abs=1e-9)
-        assert k / n < b < 1.0
+    for k, n in ((1, 20), (5, 40), (16, 8000)):
+        assert k / n < AF.share_upper_bound(k, n) < 1.0
     bounds = [AF.share_upper_bound(k, 50) for k in range(51)]
     assert all(a < b for a, b in zip(bounds[:-1], bounds[1:], strict=True))
     assert AF.share_upper_bound(3, 50, conf=0.99) > AF.share_upper_bound(3, 50)
 
 
+def _coverage(n, p, scale=1.0):
+    """Exact P(scale x bound(K, n) >= p) for K ~ Bin(n, p), summed over k."""
+    pmf = [math.exp(math.lgamma(n + 1) - math.lgamma(k + 1) - math.lgamma(n - k + 1)
+                    + k * math.log(p) + (n - k) * math.log1p(-p)) for k in range(n + 1)]
+    return sum(w for k, w in enumerate(pmf)
+               if w > 1e-15 and scale * AF.share_upper_bound(k, n) >= p)
+
+
 @pytest.mark.parametrize("p", [0.004, 0.05, 0.3])
 def test_the_share_bound_covers_the_true_share_at_least_95_percent_of_the_time(p):
-    """4,000 binomial draws at n = 1,000: the bound is at or above the true share in >= 95 %
-    (exact, so up to the draws' noise, sd 0.35 %); a bound 10 % too low (0.9 x) fails that
-    coverage where the share is not tiny."""
-    rng = np.random.default_rng(11)
-    n = 1000
-    ks = rng.binomial(n, p, 4000)
-    table = {k: AF.share_upper_bound(int(k), n) for k in np.unique(ks)}
-    cover = np.mean([table[k] >= p for k in ks])
-    assert cover >= 0.94
+    """Exact coverage at n = 400 (summed over the binomial, not drawn): at least 95 %
+    whatever the share. A bound 10 % too low (0.9 x) covers less than 95 % at the shares
+    where the count is not tiny (5 %, 30 %); at 0.4 % (1.6 expected passes) the count's
+    discreteness hides a 10 % bias, which the closed forms above then catch."""
+    n = 400
+    assert _coverage(n, p) >= 0.95
     if p >= 0.05:
-        low = np.mean([0.9 * table[k] >= p for k in ks])
-        assert low < 0.9
+        assert _coverage(n, p, scale=0.9) < 0.95
 
 
 def test_the_share_bound_refuses_impossible_counts():
@@ -120,9 +125,31 @@ def test_the_best_sets_and_every_pass_run_again_on_other_events(data, probe):
     assert [s["parameters"] for s in twice["sets"]] == [s["parameters"] for s in sets]
     assert [s["ks"] for s in twice["sets"]] == [s["ks"] for s in sets]
     other = AF.feasibility_probe(data, sets=6, events=4, seed=3, probe_seed=3, ranges=RANGES,
-                                 confirm=0)
+                                 confirm=1)
     assert [s["parameters"] for s in other["sets"]] != [s["parameters"] for s in sets]
-    assert other["confirmed"] == [c for c in other["confirmed"] if c["first"]["passed"]]
+
+
+def test_every_passing_set_runs_again_even_beyond_the_confirmed_best(data, monkeypatch):
+    """The verdicts replaced by one that passes the sets with a KS below the median of the
+    probe's (a pure function of the run; the simulation stays real): the passes are counted,
+    bounded, every one of them re-run, and with confirm=0 nothing else is."""
+    runs = AF.feasibility_probe(data, sets=8, events=2, seed=3, ranges=RANGES, confirm=0)
+    cut = float(np.median([s["ks"] for s in runs["sets"]]))
+    assert runs["passes"]["all"] == 0 and runs["confirmed"] == []
+
+    def by_ks(metrics):
+        ok = metrics["ks"] < cut
+        return dict(p50=ok, spread=ok, ks=ok, zones=ok)
+
+    monkeypatch.setattr(AF.M, "calibrated_verdicts", by_ks)
+    r = AF.feasibility_probe(data, sets=8, events=2, seed=3, ranges=RANGES, confirm=0)
+    passing = {i for i, s in enumerate(r["sets"]) if s["passed"]}
+    assert len(passing) == 4 and r["passes"]["all"] == 4
+    assert {c["index"] for c in r["confirmed"]} == passing
+    assert r["share_bound"] == AF.share_upper_bound(4, 8)
+    text = AF.format_feasibility(r)
+    assert "all four: 4 of 8" in text and "all four ok" in text
+    assert "every passing set and the 0 best by the targets score, again on seed 4" in text
 
 
 def _entry(ks, p50, spread=True, zones=True):
@@ -161,10 +188,15 @@ def test_the_cli_writes_the_probe_and_prints_its_bound(data, tmp_path, capsys):
     text = capsys.readouterr().out
     assert "Feasibility probe: 4 Latin-hypercube sets of 14 parameters on all 12 blocks" in text
     assert "in sample and a search over the box, not a validation" in text
-    assert "(one-sided exact 95 % bound)" in text
+    assert "(one-sided exact 95 % bound; in sample)" in text
     r = json.loads((out / "feasibility.json").read_text())
     assert r["settings"]["ranges"]["kna@2"] == [15.0, 25.0]
     assert len(r["sets"]) == 4 and (out / "feasibility.txt").read_text().strip() == text.strip()
     bad = tmp_path / "bad"
     assert main([*args[:4], str(bad), "--feasibility", "0"]) == 2
     assert "sets must be >= 1" in capsys.readouterr().err and not bad.exists()
+    for other in (["--calibrate"], ["--calibrated", str(out / "x.yaml")], ["--holdout"],
+                  ["--cross"]):
+        assert main([*args[:4], str(bad), "--feasibility", "2", *other]) == 2
+        assert "--feasibility probes the calibration box on its own" in capsys.readouterr().err
+        assert not bad.exists()
