@@ -27,6 +27,10 @@ the laws cannot meet it or the search missed it. The probe asks the first questi
   best ones by the targets score (:data:`simulator.authume_calibration.OBJECTIVES`
   ``targets``) are run again with seed ``seed + 1`` (independent events): a pass that does
   not come back is sampling noise.
+- **The size effect.** Each set's size dependence too: the simulated events' Spearman rho
+  of runout on block mass against the field's
+  (:func:`simulator.calibration.distribution.size_dependence`), how many sets reproduce it,
+  and the largest rho the box reaches.
 - **The front.** The lowest KS among the sets meeting the median, spread and zone targets,
   and the lowest median error among those meeting KS, spread and zones: how far the laws are
   from the targets where they come closest.
@@ -89,12 +93,18 @@ def _targets_score(metrics: dict) -> float:
 
 
 def _judge(run: dict) -> dict:
-    """One set's entry from its :func:`simulator.authume._run`: the kept metrics, the zone
-    shares, both sets of verdicts and the targets score."""
+    """One set's entry from its :func:`simulator.authume._run`: the kept metrics, the size
+    dependence (the simulated events' median Spearman rho of runout on mass, whether the
+    field's rho lies in their 95 % range, the field's rho), the zone shares, both sets of
+    verdicts and the targets score."""
     m = run["metrics"]
     calibrated = M.calibrated_verdicts(m)
     score = _targets_score(m)
+    size = m["size_dependence"]
     return dict({k: float(m[k]) for k in KEPT},
+                size_rho=None if size is None else size["simulated"]["median"],
+                size_consistent=None if size is None else size["inside"],
+                size_field_rho=None if size is None else size["field"],
                 zones={z: float(v["share"]) for z, v in m["zones"].items()},
                 calibrated=calibrated, passed=all(calibrated.values()),
                 uncalibrated=M.verdicts(m), score=score if math.isfinite(score) else None)
@@ -163,8 +173,9 @@ def feasibility_probe(data: A.AuthumeData, *, sets: int = 500, events: int = 40,
     on seed ``seed + 1`` (every passing set is); ``progress``: called with (done, total).
 
     Returns {sets: [{parameters, p50_error, spread_ratio, ks, ks_critical, crps_m,
-    lateral_ratio, zones, calibrated, passed, uncalibrated, score}], library (the same entry
-    for the unmodified mapping), passes: {p50, spread, ks, zones, all}, share_bound (95 %
+    lateral_ratio, size_rho, size_consistent, size_field_rho, zones, calibrated, passed,
+    uncalibrated, score}], library (the same entry for the unmodified mapping), passes:
+    {p50, spread, ks, zones, all, size_consistent}, share_bound (95 %
     upper bound of the passing share of the box), front, confirmed: [{index, first, again}],
     settings, seconds}.
     """
@@ -187,6 +198,7 @@ def feasibility_probe(data: A.AuthumeData, *, sets: int = 500, events: int = 40,
     passes = {t: int(sum(e["calibrated"][t] for e in entries))
               for t in ("p50", "spread", "ks", "zones")}
     passes["all"] = int(sum(e["passed"] for e in entries))
+    passes["size_consistent"] = int(sum(bool(e["size_consistent"]) for e in entries))
     ranked = sorted(range(sets), key=lambda i: _rank(entries[i]))
     again = sorted({i for i in range(sets) if entries[i]["passed"]} | set(ranked[:confirm]),
                    key=lambda i: _rank(entries[i]))
@@ -213,6 +225,16 @@ def _line(e: dict) -> str:
             + ("all four ok" if not failed else "FAIL " + ", ".join(failed)))
 
 
+def _field_rho(r: dict) -> str:
+    rho = r["library"].get("size_field_rho")
+    return "-" if rho is None else f"{rho:+.2f}"
+
+
+def _largest_rho(r: dict) -> str:
+    rhos = [e["size_rho"] for e in r["sets"] if e["size_rho"] is not None]
+    return "-" if not rhos else f"{max(rhos):+.2f}"
+
+
 def format_feasibility(r: dict) -> str:
     """The printed outcome of :func:`feasibility_probe`."""
     s, p = r["settings"], r["passes"]
@@ -225,6 +247,9 @@ def format_feasibility(r: dict) -> str:
              f"  library: {_line(r['library'])}",
              f"  sets meeting each calibrated target: p50 {p['p50']}, spread {p['spread']}, "
              f"KS {p['ks']}, zones {p['zones']}; all four: {p['all']} of {n}",
+             f"  sets whose size dependence is consistent with the field's (Spearman rho of "
+             f"runout on mass, field {_field_rho(r)}): {p['size_consistent']} of {n}; the "
+             f"largest simulated median rho {_largest_rho(r)}",
              f"  the share of the box where one evaluation passes all four: below "
              f"{r['share_bound'] * 100:.2f} % (one-sided exact 95 % bound; in sample)"]
     f = r["front"]

@@ -86,6 +86,9 @@ def test_each_set_is_judged_as_the_report_judges_that_calibrated_set(data, probe
     for k in ("p50_error", "spread_ratio", "ks", "crps_m", "lateral_ratio"):
         assert e[k] == pytest.approx(run[k], rel=1e-12), k
     assert e["calibrated"] == run["in_sample_fit"]["calibrated_targets"]
+    size = run["size_dependence"]
+    assert e["size_rho"] == size["simulated"]["median"]
+    assert e["size_consistent"] == size["inside"] and e["size_field_rho"] == size["field"]
     lib = r["runs"]["library"]
     assert probe["library"]["ks"] == pytest.approx(lib["ks"], rel=1e-12)
     assert probe["library"]["p50_error"] == pytest.approx(lib["p50_error"], rel=1e-12)
@@ -102,6 +105,7 @@ def test_the_sets_fill_the_box_and_the_counts_and_score_follow_the_sets(probe):
     for t in ("p50", "spread", "ks", "zones"):
         assert probe["passes"][t] == sum(s["calibrated"][t] for s in sets)
     assert probe["passes"]["all"] == sum(s["passed"] for s in sets)
+    assert probe["passes"]["size_consistent"] == sum(bool(s["size_consistent"]) for s in sets)
     assert probe["share_bound"] == AF.share_upper_bound(probe["passes"]["all"], 6)
     for s in sets:
         by_hand = (s["ks"] / 0.15 + abs(s["p50_error"]) / 0.10
@@ -189,6 +193,8 @@ def test_the_cli_writes_the_probe_and_prints_its_bound(data, tmp_path, capsys):
     assert "Feasibility probe: 4 Latin-hypercube sets of 14 parameters on all 12 blocks" in text
     assert "in sample and a search over the box, not a validation" in text
     assert "(one-sided exact 95 % bound; in sample)" in text
+    rhos = [s["size_rho"] for s in json.loads((out / "feasibility.json").read_text())["sets"]]
+    assert f"the largest simulated median rho {max(rhos):+.2f}" in text
     r = json.loads((out / "feasibility.json").read_text())
     assert r["settings"]["ranges"]["kna@2"] == [15.0, 25.0]
     assert len(r["sets"]) == 4 and (out / "feasibility.txt").read_text().strip() == text.strip()
