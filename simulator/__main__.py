@@ -97,13 +97,24 @@ def _authume(args) -> int:
         return _authume_calibrate(args, data)
     if args.feasibility is not None:
         return _authume_feasibility(args, data)
-    r = authume_report(data, events=args.events, seed=args.seed, mapping=args.mapping,
+    r = authume_report(_authume_data(args, data), events=args.events, seed=args.seed,
+                       mapping=args.mapping,
                        density=args.density, out=args.out, figures=not args.no_figures,
                        progress=Progress("Authume", True if args.progress else None),
                        calibrated=args.calibrated, shape=args.shape,
                        rest_stop=args.rest_stop)
     print(format_report(r))
     return 0
+
+
+def _authume_data(args, data_dir):
+    """The experiment read from ``data_dir``, on the ground under a block's footprint with
+    ``--footprint`` (docs/adr/0023)."""
+    from simulator.authume import load_authume
+
+    data = load_authume(data_dir)
+    return data.with_footprint(args.footprint, args.footprint_refine) if args.footprint \
+        else data
 
 
 def _ranges(args) -> dict:
@@ -122,10 +133,10 @@ def _ranges(args) -> dict:
 
 def _authume_feasibility(args, data_dir) -> int:
     from simulator import authume_feasibility as af
-    from simulator.authume import load_authume
 
     progress = Progress("Feasibility", True if args.progress else None)
-    r = af.feasibility_probe(load_authume(data_dir), sets=args.feasibility, events=args.events,
+    r = af.feasibility_probe(_authume_data(args, data_dir), sets=args.feasibility,
+                             events=args.events,
                              seed=args.seed, probe_seed=args.probe_seed, ranges=_ranges(args),
                              mapping=args.mapping, density=args.density, shape=args.shape,
                              rest_stop=args.rest_stop, confirm=args.confirm,
@@ -137,21 +148,20 @@ def _authume_feasibility(args, data_dir) -> int:
 
 def _authume_calibrate(args, data_dir) -> int:
     from simulator import authume_calibration as ac
-    from simulator.authume import load_authume
 
     ranges = _ranges(args)
     search = dict(n_lhs=args.n_lhs, refine_batches=args.refine_batches,
                   population=args.population, seed=args.search_seed)
     if args.cross:
         result = ac.run_cross_validation(
-            load_authume(data_dir), data_dir, args.out, split=args.split, events=args.events,
+            _authume_data(args, data_dir), data_dir, args.out, split=args.split, events=args.events,
             seed=args.seed, ranges=ranges, search=search, repetitions=args.repetitions,
             eval_seed=args.eval_seed, objective=args.objective, mapping=args.mapping,
             density=args.density, shape=args.shape, rest_stop=args.rest_stop)
         print(ac.format_cross_validation(result))
         return 0
     result = ac.run_calibration(
-        load_authume(data_dir), data_dir, args.out, holdout=args.holdout, events=args.events,
+        _authume_data(args, data_dir), data_dir, args.out, holdout=args.holdout, events=args.events,
         seed=args.seed, figures=not args.no_figures, ranges=ranges, search=search,
         repetitions=args.repetitions, eval_seed=args.eval_seed, objective=args.objective,
         mapping=args.mapping, density=args.density, shape=args.shape,
@@ -241,6 +251,12 @@ def main(argv=None) -> int:
     a.add_argument("--shape", action="store_true",
                    help="each block's own lever scale (L1/2)/R for the off-centre law, "
                         "times the material's lever_share (docs/adr/0021; off by default)")
+    a.add_argument("--footprint", type=float, default=0.0, metavar="M",
+                   help="every run on the ground under a block of footprint radius M (m): "
+                        "the DEM's highest point within M (docs/adr/0023; 0, the default: "
+                        "the DEM itself)")
+    a.add_argument("--footprint-refine", type=int, default=2, metavar="N",
+                   help="with --footprint: the fine grid's nodes per DEM cell edge")
     a.add_argument("--rest-stop", action="store_true",
                    help="below the stop speed a block stops only where the slope is not "
                         "steeper than its rolling-resistance angle (docs/adr/0021; off)")

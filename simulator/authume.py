@@ -112,6 +112,9 @@ class AuthumeData:
         Measured stop points (x, y), m.
     source : str
         Where the data came from.
+    footprint : tuple of (float, int), optional
+        (radius m, refine) when ``terrain`` is the ground under a block's footprint
+        (:meth:`with_footprint`); None: the DEM itself.
     """
 
     terrain: Terrain
@@ -121,6 +124,7 @@ class AuthumeData:
     release_height: float
     stops: np.ndarray
     source: str = ""
+    footprint: tuple | None = None
 
     def __post_init__(self):
         self.mass_kg = np.asarray(self.mass_kg, dtype=np.float64)
@@ -161,7 +165,21 @@ class AuthumeData:
         return AuthumeData(terrain=self.terrain, mass_kg=self.mass_kg[idx],
                            dims_m=self.dims_m[idx], release_point=self.release_point,
                            release_height=self.release_height, stops=self.stops[idx],
-                           source=self.source)
+                           source=self.source, footprint=self.footprint)
+
+    def with_footprint(self, radius: float, refine: int = 2) -> AuthumeData:
+        """The experiment on the ground under a block of footprint radius ``radius`` (m; on a
+        grid ``refine`` times finer): :func:`simulator.footprint.footprint_terrain` of the DEM
+        (docs/adr/0023), for the simulated runs and the field's zones alike; the calibration
+        scene carries it (``terrain.footprint``). Radius 0: the DEM itself."""
+        if self.footprint is not None:
+            raise ParameterError("the data already stand on a footprint terrain")
+        if float(radius) == 0.0:
+            return self
+        from simulator.footprint import footprint_terrain
+
+        return dataclasses.replace(self, terrain=footprint_terrain(self.terrain, radius, refine),
+                                   footprint=(float(radius), int(refine)))
 
     def drop_corners(self, side: float = DROP_SQUARE) -> np.ndarray:
         """(4, 2) corners, m, of the square of drop positions around the release point."""
@@ -402,7 +420,9 @@ def _report_head(data: AuthumeData, field: dict, *, events, seed, density, mappi
         mapping=str(mapping_src) if not isinstance(mapping_src, dict) else "inline",
         bounding_box_density=data.bounding_box_density(), field=field,
         targets=TARGETS, calibrated_targets=CALIBRATED_TARGETS,
-        perfect_model=_perfect_model(data, field, events), options=options)
+        perfect_model=_perfect_model(data, field, events),
+        options={**options, "footprint_m": 0.0 if data.footprint is None
+                 else data.footprint[0]})
 
 
 def _run_entry(r: dict, mats: dict, label: str, n_blocks: int, calibrated_on) -> dict:
@@ -638,9 +658,11 @@ def _perfect_line(r: dict) -> str:
 
 def _options_line(o: dict) -> str:
     """The off-by-default laws of docs/adr/0021 the runs use."""
+    fp = o.get("footprint_m") or 0.0
     return ("options (docs/adr/0021): per-block lever scales "
             f"{'ON' if o.get('shape') else 'off'}, rest stop rule "
-            f"{'ON' if o.get('rest_stop') else 'off'}")
+            f"{'ON' if o.get('rest_stop') else 'off'}; footprint (docs/adr/0023) "
+            + (f"ON, radius {fp:g} m" if fp > 0 else "off"))
 
 
 def format_report(r: dict) -> str:
@@ -705,6 +727,8 @@ def calibration_scene(data: AuthumeData, dem, landcover, *, mapping=None,
     terrain = {"dem": str(dem), "landcover": str(landcover)}
     if lib.slope_split:
         terrain["slope_split"] = lib.slope_split_json()
+    if data.footprint is not None:
+        terrain["footprint"] = {"radius": data.footprint[0], "refine": data.footprint[1]}
     return {
         "name": "authume-p1",
         "terrain": terrain,

@@ -7,6 +7,8 @@ A scene is a plain mapping::
       dem: dem.tif                 # a GeoTIFF, relative to the scene file (landcover: optional)
       # slope_split: {2: {steeper_than_deg: 50, class: 4}}   # optional, with a landcover:
       #   its cells of class 2 steeper than 50 deg become class 4 (simulator.materials)
+      # footprint: {radius: 0.5, refine: 2}   # optional: the ground under a block of that
+      #   footprint radius (m), before slope_split (simulator.footprint, docs/adr/0023)
       # or a synthetic profile falling towards +x, uniform across y:
       synthetic:
         crs: EPSG:2056
@@ -44,6 +46,7 @@ import yaml
 
 from simulator import materials
 from simulator.errors import ParameterError, TerrainError
+from simulator.footprint import footprint_terrain
 from simulator.params import ControlLine, Fence, Material, Releases, SimulationParams
 from simulator.terrain import Terrain
 
@@ -173,7 +176,8 @@ def scene_from_dict(d: dict, base: Path | None = None) -> Scene:
         terrain = profile_terrain(**s)
     else:
         raise TerrainError("terrain needs 'dem' (a GeoTIFF) or 'synthetic'")
-    terrain = _slope_split(terrain, tr.get("slope_split"))
+    # the footprint first, as a mapping's split_terrain of a footprint terrain does
+    terrain = _slope_split(_footprint(terrain, tr.get("footprint")), tr.get("slope_split"))
     r = dict(d.get("releases") or {})
     if "area" in r:
         area = r.pop("area")
@@ -216,6 +220,17 @@ def _slope_split(terrain: Terrain, value) -> Terrain:
     return terrain.with_landcover(
         materials.split_by_slope(terrain.landcover, terrain.slope_deg(), rules)
     )
+
+
+def _footprint(terrain: Terrain, value) -> Terrain:
+    """``terrain`` as the ground under a block's footprint (``terrain.footprint``:
+    {radius: m, refine: n (default 2)}; :func:`simulator.footprint.footprint_terrain`)."""
+    if value is None:
+        return terrain
+    if not isinstance(value, dict) or "radius" not in value or \
+            not set(value) <= {"radius", "refine"}:
+        raise ParameterError(f"terrain.footprint is {{radius: m, refine: n}}, got {value!r}")
+    return footprint_terrain(terrain, value["radius"], value.get("refine", 2))
 
 
 def load_scene(path) -> Scene:

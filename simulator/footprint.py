@@ -1,0 +1,127 @@
+"""The ground a block of finite size stands on: the DEM's highest point under its footprint.
+
+The kernel's block is a lumped mass: it touches the DEM at one point, so it cannot rest on
+ground steeper than its rest angle, it falls into any hollow however narrow, and it meets a
+wall with its centre. A real block rests on the highest points under it. A flat-bottomed
+block whose footprint is a disc of radius ``a`` (m) stands at the height
+
+    h_a(x) = max over |u| <= a of z(x + u)
+
+where z is the DEM's bilinear surface (a morphological dilation of the DEM by a flat disc).
+Its consequences are the geometry of a finite block: on a plane of slope beta the surface is
+the same plane raised by ``a tan(beta)`` (the dynamics there do not change); a platform ends
+``a`` further out at a convex edge (a bench's lip: a block whose centre is up to ``a`` past
+the edge is still carried by the platform), a wall's foot moves ``a`` out (the centre stays
+``a`` from the face), and a hollow narrower than ``2 a`` is bridged.
+
+It is a RockRisk extension (docs/adr/0023), off unless a scene or a run asks for it
+(``terrain.footprint: {radius: m, refine: n}`` in a scene; ``authume-report --footprint``):
+one radius for every block of the run, the terrain computed once, the kernel unchanged.
+
+The surface is computed on a grid ``refine`` times finer than the DEM's (its nodes on the
+bilinear surface, so refine = 1 with radius 0 is the DEM itself): the disc needs nodes
+closer than the radius. The fine nodes in the outer half cell of the DEM lie off its bilinear
+surface (which spans its nodes) and are nodata: a block leaves such a terrain half a DEM cell
+earlier. Land cover is carried to the fine grid by the cell each node lies in.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from simulator.errors import TerrainError
+from simulator.terrain import Terrain
+
+__all__ = ["footprint_terrain", "MAX_REFINE", "MAX_CELLS", "MAX_RADIUS_CELLS"]
+
+#: Finest refinement (nodes per DEM cell edge).
+MAX_REFINE = 8
+#: Largest fine grid (cells): 16 x a 10-million-cell DEM would not fit a worker.
+MAX_CELLS = 60_000_000
+#: Largest disc radius in fine cells (the dilation loops over its (2 r + 1)^2 offsets).
+MAX_RADIUS_CELLS = 24
+
+
+def _check(terrain: Terrain, radius: float, refine: int) -> tuple[float, int]:
+    try:
+        radius = float(radius)
+    except (TypeError, ValueError):
+        raise TerrainError(f"footprint radius must be a number of metres, got {radius!r}") \
+            from None
+    if not (np.isfinite(radius) and radius >= 0.0):
+        raise TerrainError(f"footprint radius must be >= 0 m, got {radius}")
+    if isinstance(refine, bool) or not isinstance(refine, (int, np.integer)) or \
+            not 1 <= int(refine) <= MAX_REFINE:
+        raise TerrainError(f"footprint refine must be an integer in 1..{MAX_REFINE}, got "
+                           f"{refine!r}")
+    refine = int(refine)
+    ny, nx = terrain.shape
+    if ny * nx * refine * refine > MAX_CELLS:
+        raise TerrainError(f"footprint: {ny} x {nx} cells refined {refine} times is more than "
+                           f"{MAX_CELLS:,} cells; use a smaller refine or clip the DEM")
+    cells = radius / (terrain.cell_size / refine)
+    if cells > MAX_RADIUS_CELLS:
+        raise TerrainError(f"footprint radius {radius} m is {cells:.0f} fine cells; at most "
+                           f"{MAX_RADIUS_CELLS} (a block is not wider than a few DEM cells)")
+    return radius, refine
+
+
+def _refined(terrain: Terrain, refine: int) -> tuple[np.ndarray, np.ndarray | None]:
+    """Heights (m) of the bilinear surface at the nodes of a grid ``refine`` times finer
+    (NaN off the ground), and the land cover of the cell each node lies in."""
+    if refine == 1:
+        z = np.array(terrain.elevation, dtype=np.float64)
+        lc = None if terrain.landcover is None else np.array(terrain.landcover)
+        return z, lc
+    cs = terrain.cell_size / refine
+    x0, y0 = terrain.origin
+    ny, nx = terrain.shape
+    xs = x0 + (np.arange(nx * refine) + 0.5) * cs
+    ys = y0 - (np.arange(ny * refine) + 0.5) * cs
+    z = np.empty((ny * refine, nx * refine))
+    for i, y in enumerate(ys):                     # a row at a time: bounded memory
+        z[i] = terrain.height_at(xs, np.full(xs.size, y))
+    lc = None
+    if terrain.landcover is not None:
+        rows = np.arange(ny * refine) // refine
+        cols = np.arange(nx * refine) // refine
+        lc = np.asarray(terrain.landcover)[rows][:, cols]
+    return z, lc
+
+
+def _dilate(z: np.ndarray, cell: float, radius: float) -> np.ndarray:
+    """max of ``z`` over the nodes within ``radius`` (m) of each node, nodes ``cell`` m apart;
+    NaN nodes stay NaN and do not count."""
+    r = int(np.floor(radius / cell + 1e-9))
+    finite = np.isfinite(z)
+    src = np.where(finite, z, -np.inf)
+    out = src.copy()
+    ny, nx = z.shape
+    for di in range(-r, r + 1):
+        for dj in range(-r, r + 1):
+            if (di == 0 and dj == 0) or (di * di + dj * dj) * cell * cell > radius * radius \
+                    * (1.0 + 1e-12):
+                continue
+            # out[i, j] = max(out[i, j], src[i + di, j + dj]) where both are on the grid
+            o = out[max(0, -di):ny - max(0, di), max(0, -dj):nx - max(0, dj)]
+            np.maximum(o, src[max(0, di):ny + min(0, di), max(0, dj):nx + min(0, dj)], out=o)
+    return np.where(finite, out, np.nan)
+
+
+def footprint_terrain(terrain: Terrain, radius: float, refine: int = 2) -> Terrain:
+    """The ground of a flat-bottomed block of footprint radius ``radius`` (m): the maximum of
+    ``terrain``'s bilinear surface over a disc of that radius, on a grid ``refine`` times
+    finer (module docstring). Same CRS and extent; nodata cells stay nodata; land cover
+    carried along.
+
+    Raises :class:`simulator.TerrainError` for a negative or non-finite radius, a refine
+    outside 1..:data:`MAX_REFINE`, a fine grid of more than :data:`MAX_CELLS` cells or a
+    disc wider than :data:`MAX_RADIUS_CELLS` fine cells."""
+    radius, refine = _check(terrain, radius, refine)
+    z, lc = _refined(terrain, refine)
+    cell = terrain.cell_size / refine
+    if radius > 0.0:
+        z = _dilate(z, cell, radius)
+    x0, y0 = terrain.origin
+    return Terrain.from_array(np.where(np.isfinite(z), z, -9999.0), origin_x=x0, origin_y=y0,
+                              cell_size=cell, crs=terrain.crs, nodata=-9999.0, landcover=lc)
