@@ -60,9 +60,9 @@ def parse(argv=None):
     ap.add_argument("--fold", type=int, choices=(0, 1), default=0,
                     help="with --holdout: 1 calibrates on the other half")
     ap.add_argument("--objective", choices=sorted(AC.OBJECTIVES), default="crps_m")
-    ap.add_argument("--footprint", type=float, default=0.0, metavar="M",
+    ap.add_argument("--footprint", type=float, metavar="M",
                     help="the ground under a block of footprint radius M m (docs/adr/0023)")
-    ap.add_argument("--footprint-refine", type=int, default=2, metavar="N")
+    ap.add_argument("--footprint-refine", type=int, default=3, metavar="N")
     ap.add_argument("--range", action="append", metavar="NAME=LOW:HIGH",
                     help="add or replace a calibrated parameter; repeatable")
     ap.add_argument("--repetitions", type=int, default=60, help="events per evaluation")
@@ -117,7 +117,9 @@ def main(argv=None) -> int:
                   min_step=args.min_step, sensitivity_points=args.sensitivity_points,
                   sensitivity_span=args.sensitivity_span, seed=args.seed)
     runner = celery_runner(args.workers, args.settings) if args.celery else None
-    data = A.load_authume(folder).with_footprint(args.footprint, args.footprint_refine)
+    data = A.load_authume(folder)
+    if args.footprint is not None:
+        data = data.with_footprint(args.footprint, args.footprint_refine)
     if args.cross:
         result = AC.run_cross_validation(
             data, folder, args.out, split=args.split,

@@ -113,8 +113,8 @@ def _authume_data(args, data_dir):
     from simulator.authume import load_authume
 
     data = load_authume(data_dir)
-    return data.with_footprint(args.footprint, args.footprint_refine) if args.footprint \
-        else data
+    return data if args.footprint is None else \
+        data.with_footprint(args.footprint, args.footprint_refine)
 
 
 def _ranges(args) -> dict:
@@ -251,12 +251,13 @@ def main(argv=None) -> int:
     a.add_argument("--shape", action="store_true",
                    help="each block's own lever scale (L1/2)/R for the off-centre law, "
                         "times the material's lever_share (docs/adr/0021; off by default)")
-    a.add_argument("--footprint", type=float, default=0.0, metavar="M",
+    a.add_argument("--footprint", type=float, metavar="M",
                    help="every run on the ground under a block of footprint radius M (m): "
-                        "the DEM's highest point within M (docs/adr/0023; 0, the default: "
-                        "the DEM itself)")
-    a.add_argument("--footprint-refine", type=int, default=2, metavar="N",
-                   help="with --footprint: the fine grid's nodes per DEM cell edge")
+                        "the DEM's highest point within M (docs/adr/0023; off by default; "
+                        "0 with --footprint-refine N > 1: the refined grid alone)")
+    a.add_argument("--footprint-refine", type=int, default=3, metavar="N",
+                   help="with --footprint: the fine grid's nodes per DEM cell edge (odd "
+                        "keeps the DEM's nodes)")
     a.add_argument("--rest-stop", action="store_true",
                    help="below the stop speed a block stops only where the slope is not "
                         "steeper than its rolling-resistance angle (docs/adr/0021; off)")

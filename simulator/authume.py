@@ -167,14 +167,16 @@ class AuthumeData:
                            release_height=self.release_height, stops=self.stops[idx],
                            source=self.source, footprint=self.footprint)
 
-    def with_footprint(self, radius: float, refine: int = 2) -> AuthumeData:
+    def with_footprint(self, radius: float, refine: int = 3) -> AuthumeData:
         """The experiment on the ground under a block of footprint radius ``radius`` (m; on a
         grid ``refine`` times finer): :func:`simulator.footprint.footprint_terrain` of the DEM
-        (docs/adr/0023), for the simulated runs and the field's zones alike; the calibration
-        scene carries it (``terrain.footprint``). Radius 0: the DEM itself."""
+        (docs/adr/0023), for the simulated runs and the field's zones alike (the zones'
+        heights are read on it); the calibration scene carries it (``terrain.footprint``).
+        Radius 0 with refine 1: the DEM itself; radius 0 with a larger refine: the refined
+        grid alone (a control of the refinement's own effect)."""
         if self.footprint is not None:
             raise ParameterError("the data already stand on a footprint terrain")
-        if float(radius) == 0.0:
+        if float(radius) == 0.0 and refine == 1:
             return self
         from simulator.footprint import footprint_terrain
 
@@ -422,7 +424,8 @@ def _report_head(data: AuthumeData, field: dict, *, events, seed, density, mappi
         targets=TARGETS, calibrated_targets=CALIBRATED_TARGETS,
         perfect_model=_perfect_model(data, field, events),
         options={**options, "footprint_m": 0.0 if data.footprint is None
-                 else data.footprint[0]})
+                 else data.footprint[0],
+                 "footprint_refine": 1 if data.footprint is None else data.footprint[1]})
 
 
 def _run_entry(r: dict, mats: dict, label: str, n_blocks: int, calibrated_on) -> dict:
@@ -658,11 +661,12 @@ def _perfect_line(r: dict) -> str:
 
 def _options_line(o: dict) -> str:
     """The off-by-default laws of docs/adr/0021 the runs use."""
-    fp = o.get("footprint_m") or 0.0
+    fp, refine = o.get("footprint_m") or 0.0, o.get("footprint_refine") or 1
+    ground = (f"ON, radius {fp:g} m, refine {refine}" if fp > 0 else
+              f"off (the DEM refined {refine} times)" if refine > 1 else "off")
     return ("options (docs/adr/0021): per-block lever scales "
             f"{'ON' if o.get('shape') else 'off'}, rest stop rule "
-            f"{'ON' if o.get('rest_stop') else 'off'}; footprint (docs/adr/0023) "
-            + (f"ON, radius {fp:g} m" if fp > 0 else "off"))
+            f"{'ON' if o.get('rest_stop') else 'off'}; footprint (docs/adr/0023) " + ground)
 
 
 def format_report(r: dict) -> str:

@@ -18,11 +18,22 @@ It is a RockRisk extension (docs/adr/0023), off unless a scene or a run asks for
 (``terrain.footprint: {radius: m, refine: n}`` in a scene; ``authume-report --footprint``):
 one radius for every block of the run, the terrain computed once, the kernel unchanged.
 
-The surface is computed on a grid ``refine`` times finer than the DEM's (its nodes on the
-bilinear surface, so refine = 1 with radius 0 is the DEM itself): the disc needs nodes
-closer than the radius. The fine nodes in the outer half cell of the DEM lie off its bilinear
-surface (which spans its nodes) and are nodata: a block leaves such a terrain half a DEM cell
-earlier. Land cover is carried to the fine grid by the cell each node lies in.
+The surface is computed on a grid ``refine`` times finer (its nodes on the bilinear
+surface): the disc needs nodes closer than the radius. An odd refine (the default, 3) keeps
+every DEM node among the fine nodes, so the DEM's heights are kept (to rounding); an even one puts
+no fine node on a DEM node and rounds peaks and lips by sampling the bilinear surface
+between them. The disc is a set of fine nodes: off the grid's axes it reaches a little less
+than the radius (at refine 3 and a = 0.5 m on a 0.5 m DEM, 0.47 m on the diagonal). The fine
+nodes in the outer half fine cell of the DEM lie off its bilinear surface (which spans its
+nodes) and are nodata. Land cover is carried to the fine grid by the cell each node lies in.
+
+What the surface is, and is not: the locus of the base of a flat-bottomed block that
+translates without rotating. The kernel's point rides on it, so a block whose centre is up
+to ``a`` past an edge is carried where a real one would tip over once its centre of mass
+passes the edge: the support it gives at an edge is an upper bound. It also raises the
+release (placed at the ground plus the release height), moves every wall face, crest and
+landing point ``a`` downhill, bridges hollows narrower than ``2 a`` (less lateral spread),
+and a cell's material is the one under the block's centre, not under its supporting point.
 """
 
 from __future__ import annotations
@@ -36,8 +47,8 @@ __all__ = ["footprint_terrain", "MAX_REFINE", "MAX_CELLS", "MAX_RADIUS_CELLS"]
 
 #: Finest refinement (nodes per DEM cell edge).
 MAX_REFINE = 8
-#: Largest fine grid (cells): 16 x a 10-million-cell DEM would not fit a worker.
-MAX_CELLS = 60_000_000
+#: Largest fine grid (cells): about 5 float64 arrays of it are alive at once (0.8 GB here).
+MAX_CELLS = 20_000_000
 #: Largest disc radius in fine cells (the dilation loops over its (2 r + 1)^2 offsets).
 MAX_RADIUS_CELLS = 24
 
@@ -108,7 +119,7 @@ def _dilate(z: np.ndarray, cell: float, radius: float) -> np.ndarray:
     return np.where(finite, out, np.nan)
 
 
-def footprint_terrain(terrain: Terrain, radius: float, refine: int = 2) -> Terrain:
+def footprint_terrain(terrain: Terrain, radius: float, refine: int = 3) -> Terrain:
     """The ground of a flat-bottomed block of footprint radius ``radius`` (m): the maximum of
     ``terrain``'s bilinear surface over a disc of that radius, on a grid ``refine`` times
     finer (module docstring). Same CRS and extent; nodata cells stay nodata; land cover

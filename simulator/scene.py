@@ -7,7 +7,7 @@ A scene is a plain mapping::
       dem: dem.tif                 # a GeoTIFF, relative to the scene file (landcover: optional)
       # slope_split: {2: {steeper_than_deg: 50, class: 4}}   # optional, with a landcover:
       #   its cells of class 2 steeper than 50 deg become class 4 (simulator.materials)
-      # footprint: {radius: 0.5, refine: 2}   # optional: the ground under a block of that
+      # footprint: {radius: 0.5, refine: 3}   # optional: the ground under a block of that
       #   footprint radius (m), before slope_split (simulator.footprint, docs/adr/0023)
       # or a synthetic profile falling towards +x, uniform across y:
       synthetic:
@@ -224,13 +224,13 @@ def _slope_split(terrain: Terrain, value) -> Terrain:
 
 def _footprint(terrain: Terrain, value) -> Terrain:
     """``terrain`` as the ground under a block's footprint (``terrain.footprint``:
-    {radius: m, refine: n (default 2)}; :func:`simulator.footprint.footprint_terrain`)."""
+    {radius: m, refine: n (default 3)}; :func:`simulator.footprint.footprint_terrain`)."""
     if value is None:
         return terrain
     if not isinstance(value, dict) or "radius" not in value or \
             not set(value) <= {"radius", "refine"}:
         raise ParameterError(f"terrain.footprint is {{radius: m, refine: n}}, got {value!r}")
-    return footprint_terrain(terrain, value["radius"], value.get("refine", 2))
+    return footprint_terrain(terrain, value["radius"], value.get("refine", 3))
 
 
 def load_scene(path) -> Scene:

@@ -56,10 +56,12 @@ def test_the_calibration_scene_with_the_options_is_the_report_s_experiment(data,
     crps = calibration.scene_evaluator(scene_from_dict(scene_dict), target, repetitions=3,
                                        seed=5, weights=AC.OBJECTIVES["crps_m"])({})
     report = A.authume_report(d, events=3, seed=5, figures=False, shape=True, rest_stop=True)
-    assert report["options"] == dict(shape=True, rest_stop=True, footprint_m=0.0)
+    assert report["options"] == dict(shape=True, rest_stop=True, footprint_m=0.0,
+                                     footprint_refine=1)
     assert crps["crps_m"] == pytest.approx(report["runs"]["library"]["crps_m"], rel=1e-9)
     off = A.authume_report(d, events=3, seed=5, figures=False)
-    assert off["options"] == dict(shape=False, rest_stop=False, footprint_m=0.0)
+    assert off["options"] == dict(shape=False, rest_stop=False, footprint_m=0.0,
+                                  footprint_refine=1)
     assert "options (docs/adr/0021): per-block lever scales ON" in A.format_report(report)
 
 

@@ -37,6 +37,16 @@ def test_radius_zero_and_refine_one_is_the_dem_itself():
     assert same.cell_size == t.cell_size and same.origin == t.origin
 
 
+def test_an_odd_refine_keeps_every_dem_node_an_even_one_does_not():
+    rng = np.random.default_rng(4)
+    t = _terrain(rng.uniform(0, 5, (10, 12)))
+    three = footprint_terrain(t, 0.0, refine=3)
+    np.testing.assert_allclose(three.elevation[1::3, 1::3], t.elevation, rtol=0, atol=1e-12)
+    two = footprint_terrain(t, 0.0, refine=2)
+    inner = two.elevation[1:-1, 1:-1]
+    assert np.nanmax(inner) < np.max(t.elevation)       # the bilinear surface between nodes
+
+
 def test_refined_nodes_lie_on_the_bilinear_surface_and_keep_the_land_cover():
     rng = np.random.default_rng(2)
     lc = rng.integers(1, 4, (10, 12))
@@ -65,6 +75,24 @@ def test_a_plane_is_raised_by_the_radius_times_its_slope_and_keeps_its_slope():
     np.testing.assert_allclose(inner - lifted, a * slope, atol=1e-9)
     g = np.gradient(inner, f.cell_size, axis=1)
     np.testing.assert_allclose(g, -slope, atol=1e-9)
+
+
+def test_off_the_grid_axes_the_disc_reaches_a_little_less_than_its_radius():
+    """A plane falling at 30 deg to the grid's x axis, a = 0.5 m on a 0.5 m DEM refined 3
+    times: the raise is between 0.9 a tan(beta) (the disc's nodes reach 0.455 m along that
+    direction) and a tan(beta)."""
+    cs, slope, ang = 0.5, np.tan(np.radians(25.0)), np.radians(30.0)
+    ny, nx = 30, 30
+    x = (np.arange(nx) + 0.5) * cs
+    y = cs * ny - (np.arange(ny) + 0.5) * cs
+    X, Y = np.meshgrid(x, y)
+    t = _terrain(100.0 - slope * (X * np.cos(ang) + Y * np.sin(ang)), cs)
+    a = 0.5
+    raised = footprint_terrain(t, a, 3).elevation - footprint_terrain(t, 0.0, 3).elevation
+    inner = raised[12:-12, 12:-12]
+    assert np.all(inner <= a * slope + 1e-9)
+    assert np.all(inner >= 0.9 * a * slope)
+    assert np.ptp(inner) < 1e-9                          # the same plane, raised
 
 
 def test_a_platform_reaches_one_radius_further_past_its_edge():
@@ -116,11 +144,17 @@ def test_bad_footprints_are_refused(radius, refine, msg):
         footprint_terrain(_step(), radius, refine)
 
 
-def test_an_absurd_fine_grid_is_refused_before_it_is_allocated():
-    t = Terrain.from_array(np.zeros((4000, 4000), dtype=np.float32), origin_x=0.0,
-                           origin_y=4000.0, cell_size=1.0, crs="EPSG:2154")
-    with pytest.raises(TerrainError, match="more than 60,000,000 cells"):
-        footprint_terrain(t, 0.5, refine=2)
+def test_an_absurd_fine_grid_is_refused_before_it_is_allocated(monkeypatch):
+    import simulator.footprint as F
+
+    def no_allocation(*args):
+        raise AssertionError("the fine grid was built before the size check")
+
+    monkeypatch.setattr(F, "_refined", no_allocation)
+    t = Terrain.from_array(np.zeros((1000, 1000), dtype=np.float32), origin_x=0.0,
+                           origin_y=1000.0, cell_size=1.0, crs="EPSG:2154")
+    with pytest.raises(TerrainError, match="more than 20,000,000 cells"):
+        footprint_terrain(t, 0.5, refine=5)
 
 
 # ---- the scene option -----------------------------------------------------------------------
@@ -138,7 +172,8 @@ def test_a_scene_takes_a_footprint_and_refuses_a_malformed_one():
     assert fp.terrain.cell_size == pytest.approx(plain.terrain.cell_size / 2)
     np.testing.assert_array_equal(
         fp.terrain.elevation, footprint_terrain(plain.terrain, 0.5, 2).elevation)
-    assert scene_from_dict(_scene(footprint={"radius": 0.5})).terrain.cell_size == 0.5
+    assert scene_from_dict(_scene(footprint={"radius": 0.5})).terrain.cell_size == \
+        pytest.approx(1.0 / 3)                               # refine 3 by default
     for bad in (0.5, {"refine": 2}, {"radius": 0.5, "shape": "disc"}):
         with pytest.raises(ParameterError, match="terrain.footprint is"):
             scene_from_dict(_scene(footprint=bad))
@@ -155,22 +190,26 @@ def data():
 def test_authume_runs_carry_the_footprint_to_the_report_and_the_calibration_scene(data,
                                                                                 tmp_path):
     on = data.with_footprint(0.5)
-    assert on.footprint == (0.5, 2) and on.subset([0, 1]).footprint == (0.5, 2)
-    assert data.with_footprint(0.0) is data
+    assert on.footprint == (0.5, 3) and on.subset([0, 1]).footprint == (0.5, 3)
+    assert data.with_footprint(0.0, 1) is data
+    control = data.with_footprint(0.0)                      # the refined grid alone
+    assert control.footprint == (0.0, 3) and control.terrain.shape == on.terrain.shape
     with pytest.raises(ParameterError, match="already stand on a footprint"):
         on.with_footprint(0.5)
     np.testing.assert_array_equal(on.terrain.elevation,
-                                  footprint_terrain(data.terrain, 0.5, 2).elevation)
+                                  footprint_terrain(data.terrain, 0.5, 3).elevation)
     r = A.authume_report(on, events=2, seed=3, figures=False)
-    assert r["options"]["footprint_m"] == 0.5
-    assert "footprint (docs/adr/0023) ON, radius 0.5 m" in A.format_report(r)
+    assert r["options"]["footprint_m"] == 0.5 and r["options"]["footprint_refine"] == 3
+    assert "footprint (docs/adr/0023) ON, radius 0.5 m, refine 3" in A.format_report(r)
+    ctl = A.authume_report(control, events=2, seed=3, figures=False)
+    assert "footprint (docs/adr/0023) off (the DEM refined 3 times)" in A.format_report(ctl)
     off = A.authume_report(data, events=2, seed=3, figures=False)
     assert off["options"]["footprint_m"] == 0.0
     assert off["runs"]["library"]["crps_m"] != r["runs"]["library"]["crps_m"]   # other ground
     write_data_folder(tmp_path / "authume", data)
     scene = A.calibration_scene(on, tmp_path / "authume" / A.DATA_FILES[0],
                                 tmp_path / "authume" / A.DATA_FILES[1])
-    assert scene["terrain"]["footprint"] == {"radius": 0.5, "refine": 2}
+    assert scene["terrain"]["footprint"] == {"radius": 0.5, "refine": 3}
     built = scene_from_dict(json.loads(json.dumps(scene)))
     np.testing.assert_allclose(built.terrain.elevation, on.terrain.elevation, equal_nan=True,
                                atol=1e-5)                     # float32 GeoTIFF
@@ -185,8 +224,9 @@ def test_the_cli_runs_on_a_footprint_and_refuses_a_bad_one(data, tmp_path, capsy
     args = ["authume-report", "--data", str(tmp_path / "authume"), "--out", str(out),
             "--events", "2", "--no-figures"]
     assert main([*args, "--footprint", "0.5", "--footprint-refine", "3"]) == 0
-    assert "footprint (docs/adr/0023) ON, radius 0.5 m" in capsys.readouterr().out
-    assert json.loads((out / "report.json").read_text())["options"]["footprint_m"] == 0.5
+    assert "footprint (docs/adr/0023) ON, radius 0.5 m, refine 3" in capsys.readouterr().out
+    options = json.loads((out / "report.json").read_text())["options"]
+    assert options["footprint_m"] == 0.5 and options["footprint_refine"] == 3
     bad = tmp_path / "bad"
     assert main([*args[:4], str(bad), "--footprint", "-1"]) == 2
     assert "radius must be >= 0" in capsys.readouterr().err and not bad.exists()
@@ -211,3 +251,22 @@ def test_a_calibration_on_a_footprint_evaluates_and_reports_on_it(data, tmp_path
     assert "footprint (docs/adr/0023) ON, radius 0.5 m" in capsys.readouterr().out
     report = json.loads((out / "report_calibrated.json").read_text())
     assert report["options"]["footprint_m"] == 0.5
+
+
+def test_a_split_mapping_splits_the_footprint_terrain_in_the_report_and_the_scene(data,
+                                                                                 tmp_path):
+    """With a mapping's slope_split, the scene (footprint first, then the split) and the
+    report (the mapping's split_terrain of the footprint terrain) give the same land cover
+    on the fine grid."""
+    from simulator import materials
+
+    walls = A.DEFAULT_MAPPING.parent / "authume-walls.yaml"
+    write_data_folder(tmp_path / "authume", data)
+    on = A.load_authume(tmp_path / "authume").with_footprint(0.5)
+    scene = A.calibration_scene(on, tmp_path / "authume" / A.DATA_FILES[0],
+                                tmp_path / "authume" / A.DATA_FILES[1], mapping=walls)
+    built = scene_from_dict(json.loads(json.dumps(scene)))
+    report_side = materials.load_mapping(walls).split_terrain(on.terrain)
+    assert built.terrain.shape == on.terrain.shape
+    np.testing.assert_array_equal(built.terrain.landcover, report_side.landcover)
+    assert np.any(built.terrain.landcover == 4)                # the split did act
