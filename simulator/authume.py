@@ -660,7 +660,8 @@ def _perfect_line(r: dict) -> str:
 
 
 def _options_line(o: dict) -> str:
-    """The off-by-default laws of docs/adr/0021 the runs use."""
+    """The off-by-default laws the runs use: docs/adr/0021's options and the footprint ground
+    of docs/adr/0023."""
     fp, refine = o.get("footprint_m") or 0.0, o.get("footprint_refine") or 1
     ground = (f"ON, radius {fp:g} m, refine {refine}" if fp > 0 else
               f"off (the DEM refined {refine} times)" if refine > 1 else "off")
