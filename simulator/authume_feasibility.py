@@ -31,6 +31,8 @@ the laws cannot meet it or the search missed it. The probe asks the first questi
   of runout on block mass against the field's
   (:func:`simulator.calibration.distribution.size_dependence`), how many sets reproduce it,
   and the largest rho the box reaches.
+- **Where the bench stops lie.** Each set's median bench-stop runout against the field's
+  (:func:`bench_p50`): on P1 the sets that make the median put them too near the wall.
 - **The front.** The lowest KS among the sets meeting the median, spread and zone targets,
   and the lowest median error among those meeting KS, spread and zones: how far the laws are
   from the targets where they come closest.
@@ -47,13 +49,17 @@ import math
 import time
 from pathlib import Path
 
+import numpy as np
+
 from simulator import authume as A
 from simulator import authume_metrics as M
+from simulator import authume_zones as Z
 from simulator import calibration as cal
 from simulator.calibration.distribution import binomial_cdf
 from simulator.errors import ParameterError
 
-__all__ = ["feasibility_probe", "format_feasibility", "share_upper_bound", "write_feasibility"]
+__all__ = ["feasibility_probe", "format_feasibility", "share_upper_bound", "write_feasibility",
+           "bench_p50"]
 
 #: The metrics kept per set (:func:`simulator.authume_metrics.run_metrics`' names).
 KEPT = ("p50_error", "spread_ratio", "ks", "ks_critical", "crps_m", "lateral_ratio")
@@ -110,6 +116,15 @@ def _judge(run: dict) -> dict:
                 uncalibrated=M.verdicts(m), score=score if math.isfinite(score) else None)
 
 
+def bench_p50(terrain, x, y, runout, levels) -> float | None:
+    """Median runout (m) of the stops at ``x``, ``y`` (m) that ``terrain``'s heights put on
+    the bench (:func:`simulator.authume_zones.classify_zones` with the zone ``levels``, m);
+    None when none is there. Where a set places its bench stops: on P1 every set with the
+    field's median puts them nearer the wall than the field's (docs/adr/0016, decision 9)."""
+    on = Z.classify_zones(terrain, x, y, levels) == "bench"
+    return float(np.median(np.asarray(runout)[on])) if np.any(on) else None
+
+
 def _rank(e: dict) -> float:
     """Sort key of a set by its targets score (None, a zero spread, last)."""
     return math.inf if e["score"] is None else e["score"]
@@ -129,11 +144,16 @@ class _Runner:
         self.base = lib.apply(SimulationParams(density=density, rest_stop=rest_stop))
         self.terrain = lib.split_terrain(data.terrain)
         self.field = M.field_summary(data)
+        self.field_bench_p50 = bench_p50(data.terrain, data.stops[:, 0], data.stops[:, 1],
+                                         data.field_runout, self.field["zone_levels"])
 
     def __call__(self, values: dict, seed: int) -> dict:
         params = cal.apply_parameters(self.base, values)
-        return _judge(A._run(self.data, params, self.terrain, events=self.events, seed=seed,
-                             density=params.density, field=self.field, shape=self.shape))
+        run = A._run(self.data, params, self.terrain, events=self.events, seed=seed,
+                     density=params.density, field=self.field, shape=self.shape)
+        return dict(_judge(run), bench_p50=bench_p50(self.data.terrain, run["x"], run["y"],
+                                                     run["runout"],
+                                                     self.field["zone_levels"]))
 
 
 def _check(sets: int, events: int, confirm: int) -> None:
@@ -174,7 +194,8 @@ def feasibility_probe(data: A.AuthumeData, *, sets: int = 500, events: int = 40,
 
     Returns {sets: [{parameters, p50_error, spread_ratio, ks, ks_critical, crps_m,
     lateral_ratio, size_rho, size_consistent, size_field_rho, zones, calibrated, passed,
-    uncalibrated, score}], library (the same entry for the unmodified mapping), passes:
+    uncalibrated, score, bench_p50 (m, :func:`bench_p50`)}], library (the same entry for the
+    unmodified mapping), field_bench_p50 (m), passes:
     {p50, spread, ks, zones, all, size_consistent}, share_bound (95 %
     upper bound of the passing share of the box), front, confirmed: [{index, first, again}],
     settings, seconds}.
@@ -205,6 +226,7 @@ def feasibility_probe(data: A.AuthumeData, *, sets: int = 500, events: int = 40,
     confirmed = [dict(index=i, first=entries[i], again=run(entries[i]["parameters"], seed + 1))
                  for i in again]
     return dict(sets=entries, library=library, passes=passes,
+                field_bench_p50=run.field_bench_p50,
                 share_bound=share_upper_bound(passes["all"], sets), front=_front(entries),
                 confirmed=confirmed, seconds=time.perf_counter() - t0,
                 settings=dict(sets=sets, events=events, seed=seed, probe_seed=probe_seed,
@@ -219,10 +241,15 @@ def _line(e: dict) -> str:
     z = e["zones"]
     failed = [k for k, ok in e["calibrated"].items() if not ok]
     score = "-" if e["score"] is None else f"{e['score']:.2f}"
+    bench = "-" if e.get("bench_p50") is None else f"{e['bench_p50']:.1f} m"
     return (f"p50 {e['p50_error'] * 100:+.1f} %, spread {e['spread_ratio']:.2f}, "
             f"KS {e['ks']:.3f}, zones {z['slope'] * 100:.0f}/{z['bench'] * 100:.0f}/"
-            f"{z['floor'] * 100:.0f} %, score {score}: "
+            f"{z['floor'] * 100:.0f} %, bench stops p50 {bench}, score {score}: "
             + ("all four ok" if not failed else "FAIL " + ", ".join(failed)))
+
+
+def _metres(v) -> str:
+    return "-" if v is None else f"{v:.1f} m"
 
 
 def _field_rho(r: dict) -> str:
@@ -244,6 +271,7 @@ def format_feasibility(r: dict) -> str:
              f"seed {s['probe_seed']}; options shape={s['shape']}, rest_stop={s['rest_stop']}"
              f"), {r['seconds']:.0f} s",
              "  in sample and a search over the box, not a validation",
+             f"  field: bench stops p50 {_metres(r.get('field_bench_p50'))}",
              f"  library: {_line(r['library'])}",
              f"  sets meeting each calibrated target: p50 {p['p50']}, spread {p['spread']}, "
              f"KS {p['ks']}, zones {p['zones']}; all four: {p['all']} of {n}",

@@ -91,6 +91,23 @@ def test_each_set_is_judged_as_the_report_judges_that_calibrated_set(data, probe
     assert e["size_consistent"] == size["inside"] and e["size_field_rho"] == size["field"]
     lib = r["runs"]["library"]
     assert probe["library"]["ks"] == pytest.approx(lib["ks"], rel=1e-12)
+    # where the set puts its bench stops: the same run, its stops in the field's zones
+    from simulator import SimulationParams, materials
+    from simulator import authume_metrics as M
+    from simulator import authume_zones as Z
+    from simulator import calibration as cal
+
+    m = materials.load_mapping(A.DEFAULT_MAPPING)
+    field = M.field_summary(data)
+    run = A._run(data, cal.apply_parameters(m.apply(SimulationParams(density=A.DENSITY)),
+                                            e["parameters"]),
+                 m.split_terrain(data.terrain), events=4, seed=3, density=A.DENSITY)
+    zones = Z.classify_zones(data.terrain, run["x"], run["y"], field["zone_levels"])
+    bench = run["runout"][zones == "bench"]
+    assert e["bench_p50"] == (float(np.median(bench)) if bench.size else None)
+    fz = Z.classify_zones(data.terrain, data.stops[:, 0], data.stops[:, 1],
+                          field["zone_levels"])
+    assert probe["field_bench_p50"] == float(np.median(data.field_runout[fz == "bench"]))
     assert probe["library"]["p50_error"] == pytest.approx(lib["p50_error"], rel=1e-12)
 
 
@@ -161,6 +178,14 @@ def _entry(ks, p50, spread=True, zones=True):
     return dict(ks=ks, p50_error=p50, calibrated=ok)
 
 
+def test_the_bench_median_is_none_without_bench_stops(data):
+    from simulator import authume_metrics as M
+
+    levels = M.field_summary(data)["zone_levels"]
+    x, y = data.release_point                                   # on the slope
+    assert AF.bench_p50(data.terrain, [x], [y], [0.0], levels) is None
+
+
 def test_the_front_is_the_closest_approach_on_each_side():
     entries = [_entry(0.30, 0.02), _entry(0.22, -0.05), _entry(0.12, 0.14),
                _entry(0.10, 0.30), _entry(0.05, 0.01, zones=False), _entry(0.20, 0.0, False)]
@@ -192,6 +217,7 @@ def test_the_cli_writes_the_probe_and_prints_its_bound(data, tmp_path, capsys):
     text = capsys.readouterr().out
     assert "Feasibility probe: 4 Latin-hypercube sets of 14 parameters on all 12 blocks" in text
     assert "in sample and a search over the box, not a validation" in text
+    assert "field: bench stops p50 " in text and "bench stops p50 " in text.splitlines()[3]
     assert "(one-sided exact 95 % bound; in sample)" in text
     rhos = [s["size_rho"] for s in json.loads((out / "feasibility.json").read_text())["sets"]]
     assert f"the largest simulated median rho {max(rhos):+.2f}" in text
