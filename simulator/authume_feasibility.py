@@ -61,6 +61,9 @@ from simulator.errors import ParameterError
 __all__ = ["feasibility_probe", "format_feasibility", "share_upper_bound", "write_feasibility",
            "bench_p50"]
 
+#: Most sets a probe takes (each is a full run of every block: 200,000 sets are about 2.5 h
+#: of one core on P1, and the result keeps every set).
+MAX_SETS = 200_000
 #: The metrics kept per set (:func:`simulator.authume_metrics.run_metrics`' names).
 KEPT = ("p50_error", "spread_ratio", "ks", "ks_critical", "crps_m", "lateral_ratio")
 
@@ -157,8 +160,8 @@ class _Runner:
 
 
 def _check(sets: int, events: int, confirm: int) -> None:
-    if sets < 1:
-        raise ParameterError(f"sets must be >= 1, got {sets}")
+    if not 1 <= sets <= MAX_SETS:
+        raise ParameterError(f"sets must be >= 1 and <= {MAX_SETS:,}, got {sets}")
     if events < 1:
         raise ParameterError(f"events must be >= 1, got {events}")
     if confirm < 0:

@@ -43,7 +43,7 @@ import numpy as np
 from simulator.errors import TerrainError
 from simulator.terrain import Terrain
 
-__all__ = ["footprint_terrain", "MAX_REFINE", "MAX_CELLS", "MAX_RADIUS_CELLS"]
+__all__ = ["footprint_terrain", "MAX_REFINE", "MAX_CELLS", "MAX_RADIUS_CELLS", "MAX_WORK"]
 
 #: Finest refinement (nodes per DEM cell edge).
 MAX_REFINE = 8
@@ -51,10 +51,15 @@ MAX_REFINE = 8
 MAX_CELLS = 20_000_000
 #: Largest disc radius in fine cells (the dilation loops over its (2 r + 1)^2 offsets).
 MAX_RADIUS_CELLS = 24
+#: Largest dilation work, fine cells x disc offsets (each a pass over the grid): about a
+#: minute of one core; a scene is rebuilt on every Celery task.
+MAX_WORK = 2_000_000_000
 
 
 def _check(terrain: Terrain, radius: float, refine: int) -> tuple[float, int]:
     try:
+        if isinstance(radius, bool):
+            raise TypeError
         radius = float(radius)
     except (TypeError, ValueError):
         raise TerrainError(f"footprint radius must be a number of metres, got {radius!r}") \
@@ -74,6 +79,11 @@ def _check(terrain: Terrain, radius: float, refine: int) -> tuple[float, int]:
     if cells > MAX_RADIUS_CELLS:
         raise TerrainError(f"footprint radius {radius} m is {cells:.0f} fine cells; at most "
                            f"{MAX_RADIUS_CELLS} (a block is not wider than a few DEM cells)")
+    work = ny * nx * refine * refine * (2 * int(cells) + 1) ** 2
+    if work > MAX_WORK:
+        raise TerrainError(f"footprint: {ny * nx * refine * refine:,} fine cells x a disc of "
+                           f"{2 * int(cells) + 1} x {2 * int(cells) + 1} offsets is more than "
+                           f"{MAX_WORK:,} steps; use a smaller radius or refine, or clip the DEM")
     return radius, refine
 
 

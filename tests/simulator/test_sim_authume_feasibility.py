@@ -198,6 +198,7 @@ def test_the_front_is_the_closest_approach_on_each_side():
 
 def test_bad_probe_settings_are_refused_before_anything_runs(data):
     for kw, msg in ((dict(sets=0), "sets must be >= 1"), (dict(events=0), "events must be"),
+                    (dict(sets=AF.MAX_SETS + 1), "<= 200,000"),
                     (dict(confirm=-1), "confirm must be >= 0"),
                     (dict(ranges={"no_such_field@2": [0, 1]}), "not one"),
                     (dict(ranges={"no_such_param": [0, 1]}), "unknown calibration"),

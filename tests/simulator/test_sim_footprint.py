@@ -138,7 +138,8 @@ def test_nodata_stays_nodata_and_does_not_raise_its_neighbours():
     (-0.1, 2, "radius must be >= 0"), (float("nan"), 2, "radius must be >= 0"),
     ("big", 2, "a number of metres"), (0.5, 0, "refine must be an integer"),
     (0.5, MAX_REFINE + 1, "refine must be an integer"), (0.5, 2.0, "refine must be"),
-    (0.5, True, "refine must be"), (100.0, 2, f"at most {MAX_RADIUS_CELLS}")])
+    (0.5, True, "refine must be"), (100.0, 2, f"at most {MAX_RADIUS_CELLS}"),
+    (True, 2, "a number of metres")])
 def test_bad_footprints_are_refused(radius, refine, msg):
     with pytest.raises(TerrainError, match=msg):
         footprint_terrain(_step(), radius, refine)
@@ -155,6 +156,21 @@ def test_an_absurd_fine_grid_is_refused_before_it_is_allocated(monkeypatch):
                            origin_y=1000.0, cell_size=1.0, crs="EPSG:2154")
     with pytest.raises(TerrainError, match="more than 20,000,000 cells"):
         footprint_terrain(t, 0.5, refine=5)
+
+
+def test_a_dilation_too_long_to_run_is_refused_before_it_starts(monkeypatch):
+    """Inside the cell and radius limits but too much work together (a scene is rebuilt on
+    every Celery task): refused, and nothing is refined."""
+    import simulator.footprint as F
+
+    def no_work(*args):
+        raise AssertionError("the fine grid was built before the work check")
+
+    monkeypatch.setattr(F, "_refined", no_work)
+    t = Terrain.from_array(np.zeros((700, 700), dtype=np.float32), origin_x=0.0,
+                           origin_y=700.0, cell_size=1.0, crs="EPSG:2154")
+    with pytest.raises(TerrainError, match="steps; use a smaller radius"):
+        footprint_terrain(t, 4.0, refine=6)                     # 17.6 M cells, 49 x 49 disc
 
 
 # ---- the scene option -----------------------------------------------------------------------
