@@ -145,32 +145,30 @@ def test_bad_footprints_are_refused(radius, refine, msg):
         footprint_terrain(_step(), radius, refine)
 
 
-def test_an_absurd_fine_grid_is_refused_before_it_is_allocated(monkeypatch):
+@pytest.fixture
+def flat_dem(monkeypatch):
+    """A flat DEM of n x n 1 m cells, with the refinement made to fail: a limit that holds
+    refuses before any fine grid is built."""
     import simulator.footprint as F
 
     def no_allocation(*args):
-        raise AssertionError("the fine grid was built before the size check")
+        raise AssertionError("the fine grid was built before the limits were checked")
 
     monkeypatch.setattr(F, "_refined", no_allocation)
-    t = Terrain.from_array(np.zeros((1000, 1000), dtype=np.float32), origin_x=0.0,
-                           origin_y=1000.0, cell_size=1.0, crs="EPSG:2154")
+    return lambda n: Terrain.from_array(np.zeros((n, n), dtype=np.float32), origin_x=0.0,
+                                        origin_y=float(n), cell_size=1.0, crs="EPSG:2154")
+
+
+def test_an_absurd_fine_grid_is_refused_before_it_is_allocated(flat_dem):
     with pytest.raises(TerrainError, match="more than 20,000,000 cells"):
-        footprint_terrain(t, 0.5, refine=5)
+        footprint_terrain(flat_dem(1000), 0.5, refine=5)
 
 
-def test_a_dilation_too_long_to_run_is_refused_before_it_starts(monkeypatch):
+def test_a_dilation_too_long_to_run_is_refused_before_it_starts(flat_dem):
     """Inside the cell and radius limits but too much work together (a scene is rebuilt on
     every Celery task): refused, and nothing is refined."""
-    import simulator.footprint as F
-
-    def no_work(*args):
-        raise AssertionError("the fine grid was built before the work check")
-
-    monkeypatch.setattr(F, "_refined", no_work)
-    t = Terrain.from_array(np.zeros((700, 700), dtype=np.float32), origin_x=0.0,
-                           origin_y=700.0, cell_size=1.0, crs="EPSG:2154")
     with pytest.raises(TerrainError, match="steps; use a smaller radius"):
-        footprint_terrain(t, 4.0, refine=6)                     # 17.6 M cells, 49 x 49 disc
+        footprint_terrain(flat_dem(700), 4.0, refine=6)         # 17.6 M cells, 49 x 49 disc
 
 
 # ---- the scene option -----------------------------------------------------------------------
